@@ -16,6 +16,14 @@ import yaml
 from offline.cfd.flux import FluxOptions
 from offline.cfd.mesh import MeshSpec
 from offline.cfd.steady import SteadyOptions
+from offline.synthesis.settings import (
+    ConstraintBounds,
+    ControlSettings,
+    DisturbanceBounds,
+    NoiseBounds,
+    ROMSettings,
+    SynthesisConfig,
+)
 from offline.uav import FlightCondition, UAVParams
 
 
@@ -44,6 +52,16 @@ _SECTIONS = {
     "uav": UAVParams,
     "flight": FlightCondition,
 }
+
+
+_SYNTHESIS_SECTIONS = {
+    "rom": ROMSettings,
+    "control": ControlSettings,
+    "constraints": ConstraintBounds,
+    "disturbance": DisturbanceBounds,
+    "noise": NoiseBounds,
+}
+_OTHER_SECTIONS = {"graph", "scenario"}
 
 
 def _build(section: str, cls: type, values: Any) -> Any:
@@ -82,12 +100,23 @@ def cfd_config_from_dict(data: dict | None) -> CFDConfig:
     data = data or {}
     if not isinstance(data, dict):
         raise ConfigError("config: top level must be a mapping")
-    unknown = sorted(set(data) - set(_SECTIONS) - {"controller", "graph", "synthesis"})
+    known = set(_SECTIONS) | set(_SYNTHESIS_SECTIONS) | _OTHER_SECTIONS
+    unknown = sorted(set(data) - known)
     if unknown:
         raise ConfigError(
-            f"config: unknown section(s) {', '.join(unknown)}; expected {', '.join(_SECTIONS)}"
+            f"config: unknown section(s) {', '.join(unknown)}; expected some of "
+            f"{', '.join(sorted(known))}"
         )
     return CFDConfig(**{name: _build(name, cls, data.get(name)) for name, cls in _SECTIONS.items()})
+
+
+def synthesis_config_from_dict(data: dict | None) -> SynthesisConfig:
+    """The synthesis sections of a config mapping (the others are checked by
+    :func:`cfd_config_from_dict`)."""
+    data = data or {}
+    return SynthesisConfig(
+        **{name: _build(name, cls, data.get(name)) for name, cls in _SYNTHESIS_SECTIONS.items()}
+    )
 
 
 def load_config(path: str | Path | None) -> dict:

@@ -17,3 +17,12 @@ def cfd_level1():
 def cfd_default():
     """The default level-2 model (n_CFD = 10,240) that the pipeline uses."""
     return build_cfd_model(CFDConfig())
+
+
+@pytest.fixture(scope="session")
+def rom_level1(cfd_level1):
+    """ROM stage (scaled BT of order 8 with static correction, gains) on the level-1 model."""
+    from offline.synthesis.rom_stage import build_rom_stage
+    from offline.synthesis.settings import ROMSettings, SynthesisConfig
+
+    return build_rom_stage(cfd_level1, SynthesisConfig(rom=ROMSettings(order=8)), None)

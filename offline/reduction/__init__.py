@@ -1,4 +1,5 @@
-"""Model reduction of the fluid subsystem (paper III.E, V.A): balanced truncation."""
+"""Model reduction of the fluid subsystem (paper III.E, V.A): balanced truncation
+with a static correction (exact steady-state gain)."""
 
 from offline.reduction.balanced_truncation import (
     ADIConvergenceError,
@@ -16,6 +17,7 @@ from offline.reduction.balanced_truncation import (
     nested_dissection,
     penzl_shifts,
 )
+from offline.reduction.static_correction import static_correction
 
 __all__ = [
     "ADIConvergenceError",
@@ -32,4 +34,5 @@ __all__ = [
     "lr_adi_result",
     "nested_dissection",
     "penzl_shifts",
+    "static_correction",
 ]

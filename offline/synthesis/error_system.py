@@ -13,8 +13,10 @@ With ``e = x^f - V x_bar`` (reduction and tracking error) and ``delta = x_hat - 
     G_eps = [[B^f_d, 0],
              [0,     L]]
 
-(``C^r = C^f V`` cancels the x_bar term of the delta equation; with W^T V = I,
-``A^f V - V A^r = P_perp A^f V`` as in the paper.)  A_eps is sparse: ``B^f K`` and
+(``C^r = C^f V`` cancels the x_bar term of the delta equation.  The derivation needs
+no property of the projection, so B_eps is assembled as ``A^f V - V A^r`` for any
+lift V; with ``W^T V = I`` this is ``P_perp A^f V`` as in the paper, and with the
+static correction of :mod:`offline.rom` it is the same formula with the corrected V.)  A_eps is sparse: ``B^f K`` and
 ``L C^f`` touch only the six rigid-body rows/columns.
 """
 
@@ -58,8 +60,8 @@ def assemble_error_system(
         format="csr",
     )
     av = rom.basis_times(sp.csr_matrix(a_std))
-    vb = np.vstack([rom.Br[:N_RIGID], rom.V_cfd @ rom.Br[N_RIGID:]])
-    va = np.vstack([rom.Ar[:N_RIGID], rom.V_cfd @ rom.Ar[N_RIGID:]])
+    vb = rom.lift_matrix(rom.Br)
+    va = rom.lift_matrix(rom.Ar)
     b_eps = np.zeros((nf + n, n + b_std.shape[1]))
     b_eps[:nf, :n] = av - va
     b_eps[:nf, n:] = b_std - vb

@@ -38,11 +38,10 @@ def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
 
 
 def state_weight(rom: ReducedOrderModel, q_rigid=Q_RIGID, q_fluid: float = Q_FLUID) -> np.ndarray:
-    """``Q = V^T Q^f V`` for ``Q^f = diag(q_rigid, q_fluid I)``."""
-    r = rom.n_fluid
-    q = np.zeros((N_RIGID + r, N_RIGID + r))
-    q[:N_RIGID, :N_RIGID] = np.diag(q_rigid)
-    q[N_RIGID:, N_RIGID:] = q_fluid * (rom.V_cfd.T @ rom.V_cfd)
+    """``Q = V^T Q^f V`` for ``Q^f = diag(q_rigid, q_fluid I)`` (V with the static correction)."""
+    fluid_rows = np.hstack([rom.T_cfd, rom.V_cfd])  # fluid rows of V
+    q = q_fluid * (fluid_rows.T @ fluid_rows)
+    q[:N_RIGID, :N_RIGID] += np.diag(q_rigid)
     return 0.5 * (q + q.T)
 
 
@@ -95,9 +94,11 @@ def design_gains(
     v_max: np.ndarray,
     dt: float = 0.05,
     r_input: np.ndarray | None = None,
+    q_rigid=Q_RIGID,
+    q_fluid: float = Q_FLUID,
 ) -> Gains:
     """K, L and the ZOH ROM of paper V.B."""
-    q = state_weight(rom)
+    q = state_weight(rom, q_rigid, q_fluid)
     r = np.eye(rom.Br.shape[1]) if r_input is None else r_input
     k, p = lqr(rom.Ar, rom.Br, q, r)
     lgain = estimator_gain(rom.Ar, rom.Cr, rom.Bdr, d_max, v_max)

@@ -1,0 +1,175 @@
+"""The ROM stage: FOM (eqs. 5-6), scaled balanced truncation with static correction,
+coupled ROM (eqs. 7-8), gains K, L (paper V.B) and the full-size A_eps check (eq. 17).
+
+**Scaling.**  Balanced truncation weighs all inputs and outputs in their own units.
+The fluid subsystem's inputs are the rigid-body states (rad and m/s) and its outputs
+the loads (N and N m), so unscaled BT spends its states on whatever is numerically
+large.  We balance the scaled system ``B S_u``, ``S_y C`` with ``S_u`` = the constraint
+box of the rigid-body states (each input in units of its bound) and ``S_y`` = the
+rigid-body acceleration each load causes in units of the rate bound per second,
+``diag(1/(m v_x), 1/(m v_z), 1/(J_y q))``.  The projection is then applied to the
+unscaled system (scaling changes which subspace is kept, not the ROM's units), so
+the Hankel singular values and the error bound are in these scaled units.
+
+**Static correction** (:mod:`offline.reduction.static_correction`): the lift gets
+the quasi-static response of the truncated fluid modes, so the ROM's aerodynamic
+derivatives at zero frequency are the FOM's exactly.
+
+The balanced truncation (~40 s on the default mesh) and the correction are cached as
+a bundle keyed by the CFD model's key, the scaling and the reduction settings.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from offline.artifacts import config_hash
+from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
+from offline.cfd.build import CFDBuild
+from offline.cfd.ordering import grid_lu
+from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
+from offline.reduction import balanced_truncation, hinf_error_on_grid, static_correction
+from offline.rom import ReducedOrderModel, couple_rom
+from offline.synthesis.error_system import (
+    ErrorSystem,
+    assemble_error_system,
+    error_system_eigenvalues,
+)
+from offline.synthesis.gains import Gains, design_gains
+from offline.synthesis.settings import SynthesisConfig
+from offline.systems import DescriptorSystem
+
+log = logging.getLogger(__name__)
+
+GRID_OMEGAS = np.logspace(-2, 4, 25)  # rad/s, frequency grid of the BT error check
+
+
+def fluid_scales(build: CFDBuild, config: SynthesisConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(S_u, S_y)`` of the module docstring."""
+    z = config.constraints.state
+    uav = build.config.uav
+    s_y = np.array([1.0 / (uav.mass * z[3]), 1.0 / (uav.mass * z[4]), 1.0 / (uav.inertia_y * z[5])])
+    return z, s_y
+
+
+def scaled_fluid_subsystem(build: CFDBuild, config: SynthesisConfig) -> DescriptorSystem:
+    fs = fluid_subsystem(build.model)
+    s_u, s_y = fluid_scales(build, config)
+    c = fs.C.toarray() if sp.issparse(fs.C) else np.asarray(fs.C)
+    return DescriptorSystem(
+        E=fs.E,
+        A=fs.A,
+        B=fs.B * s_u,
+        C=s_y[:, None] * c,
+        input_names=fs.input_names,
+        output_names=fs.output_names,
+    )
+
+
+def _reduce_fluid(build: CFDBuild, config: SynthesisConfig, cache: Path | None) -> dict:
+    rs = config.rom
+    s_u, s_y = fluid_scales(build, config)
+    key = config_hash(
+        "bt-scaled-v3",
+        build.model.meta.get("cache_key", ""),
+        rs.order,
+        rs.tail_tol,
+        rs.static_correction,
+        s_u.tolist(),
+        s_y.tolist(),
+    )
+    path = cache / f"bt-{key}.npz" if cache else None
+    if path is not None and path.is_file():
+        try:
+            b = load_bundle(path, required=("V", "W", "T", "hsv"))
+            log.info("rom: loaded cached balanced truncation %s", path)
+            return {"V": b["V"], "W": b["W"], "T": b["T"], "hsv": b["hsv"], **b.meta}
+        except BundleError as exc:
+            log.warning("rom: ignoring unusable cache file (%s)", exc)
+    mesh = build.mesh
+    scaled = scaled_fluid_subsystem(build, config)
+    log.info("rom: balanced truncation of the scaled fluid subsystem (n = %d)", scaled.n)
+    bt = balanced_truncation(scaled, order=rs.order or None, tail_tol=rs.tail_tol)
+    t0 = time.perf_counter()
+    lu = grid_lu(scaled.A, mesh.ni, mesh.nj)
+    t = static_correction(scaled, bt.V, bt.W, solve=lu.solve) if rs.static_correction else None
+    # T of the scaled system maps scaled inputs; in rigid-body units T S_u^-1
+    t_cfd = np.zeros((scaled.n, 6)) if t is None else t / s_u
+    grid_error = hinf_error_on_grid(scaled, bt.reduced, GRID_OMEGAS)
+    corrected_error = grid_error
+    if t is not None:
+        r = bt.reduced
+        corrected = DescriptorSystem(E=r.E, A=r.A, B=r.B, C=r.C, D=scaled.C @ t)
+        corrected_error = hinf_error_on_grid(scaled, corrected, GRID_OMEGAS)
+    meta = {
+        "order": bt.order,
+        "tail_ratio": bt.tail_ratio,
+        "error_bound": bt.error_bound,
+        "grid_error": grid_error,
+        "grid_error_corrected": corrected_error,
+        "bt_seconds": bt.seconds,
+        "correction_seconds": time.perf_counter() - t0,
+        "reduced_spectral_abscissa": bt.reduced_spectral_abscissa,
+    }
+    if path is not None:
+        save_bundle(
+            Bundle(arrays={"V": bt.V, "W": bt.W, "T": t_cfd, "hsv": bt.hsv}, config={}, meta=meta),
+            path,
+        )
+    return {"V": bt.V, "W": bt.W, "T": t_cfd, "hsv": bt.hsv, **meta}
+
+
+@dataclass
+class ROMStage:
+    fom: DescriptorSystem
+    a: sp.csr_matrix  # standard-form FOM
+    b: np.ndarray
+    bw: np.ndarray
+    rom: ReducedOrderModel
+    gains: Gains
+    error_system: ErrorSystem
+    reduction: dict  # V, W, T, hsv and the reduction's figures
+    fom_eigs: np.ndarray
+    a_eps_eigs: np.ndarray
+    seconds: float
+
+
+def build_rom_stage(build: CFDBuild, config: SynthesisConfig, cache: Path | None) -> ROMStage:
+    t0 = time.perf_counter()
+    mesh, model = build.mesh, build.model
+    fom = assemble_fom(model)
+    a, b, bw = standard_form(fom)
+    fom_eigs = rightmost_eigenvalues(a, mesh.ni, mesh.nj)
+    red = _reduce_fluid(build, config, cache)
+    rom = couple_rom(a, b, bw, fom.C, red["V"], red["W"], model.A0, t_cfd=red["T"])
+    cs = config.control
+    gains = design_gains(
+        rom,
+        config.disturbance.box,
+        config.noise.box,
+        dt=cs.dt,
+        r_input=cs.r_input,
+        q_rigid=cs.q_rigid,
+        q_fluid=cs.q_fluid,
+    )
+    err = assemble_error_system(a, b, bw, fom.C, rom, gains.K, gains.L)
+    eps_eigs = error_system_eigenvalues(err, mesh.ni, mesh.nj)
+    return ROMStage(
+        fom=fom,
+        a=a,
+        b=b,
+        bw=bw,
+        rom=rom,
+        gains=gains,
+        error_system=err,
+        reduction=red,
+        fom_eigs=fom_eigs,
+        a_eps_eigs=eps_eigs,
+        seconds=time.perf_counter() - t0,
+    )
