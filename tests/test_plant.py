@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from offline.control.plant import BackwardEulerPlant
+from offline.control.plant import BackwardEulerPlant, ConvolutionPlant
 from offline.fom import assemble_fom
 from offline.systems import DescriptorSystem
 
@@ -44,3 +44,27 @@ def test_bad_step_is_refused():
     sys = DescriptorSystem(E=sp.eye(1), A=-sp.eye(1), B=[[1.0]], C=[[1.0]])
     with pytest.raises(ValueError, match="plant.dt"):
         BackwardEulerPlant(sys, dt=0.0)
+
+
+def test_convolution_plant_equals_backward_euler_to_round_off(cfd_level1):
+    """The kernel form of the backward-Euler step (offline.control.fluid_kernel) flies
+    the same trajectory as the sparse-LU plant, including an initial fluid state."""
+    fom = assemble_fom(cfd_level1.model)
+    grid = (cfd_level1.mesh.ni, cfd_level1.mesh.nj)
+    ref = BackwardEulerPlant(fom, dt=0.01, grid=grid)
+    conv = ConvolutionPlant(fom, dt=0.01, grid=grid)
+    rng = np.random.default_rng(11)
+    x0 = np.zeros(fom.n)
+    x0[:6] = [3.0, -2.0, 0.02, 0.5, -0.3, 0.01]
+    x0[6:] = 1e-3 * rng.standard_normal(fom.n - 6)
+    ref.reset(x0)
+    conv.reset(x0)
+    worst = 0.0
+    for _ in range(400):
+        u, d = rng.uniform(-20, 20, 2), rng.uniform(-1, 1, 3)
+        ref.advance(u, d)
+        conv.advance(u, d)
+        a, b = ref.measure(), conv.measure()
+        worst = max(worst, float(np.max(np.abs(a - b) / (np.abs(a) + 1e-3))))
+    assert conv.kernel.lags > 50
+    assert worst < 1e-9, f"relative difference {worst:.2e}"

@@ -2,9 +2,23 @@
 
 Backward Euler is L-stable, so the stiff acoustic modes of the fluid are damped
 rather than resolved (their time scales are far below the 0.01 s step), and it
-works for singular ``E`` as well (algebraic rows are enforced at every step).  The
-step matrix is factorised once: with the grid given, by :class:`BorderedLU`
-(nested-dissection order for the fluid block), otherwise by SuperLU's default.
+works for singular ``E`` as well (algebraic rows are enforced at every step).
+
+Two implementations of the same step, with one stateful interface
+(``reset(x0)``, ``advance(u, d)``, ``measure()``: the noise-free output) used by the
+simulator and the plant node:
+
+* :class:`BackwardEulerPlant`: any descriptor system; the step matrix is factorised
+  once (with the grid given by :class:`BorderedLU`, nested-dissection order for the
+  fluid block, otherwise by SuperLU's default) and each step is one sparse solve;
+* :class:`ConvolutionPlant`: the FOM of eqs. (5)-(6), whose inputs enter the
+  rigid-body rows only, as the exact block elimination of
+  :mod:`offline.control.fluid_kernel`: a 6-state recursion plus the convolution of
+  the rigid-body history with the fluid kernel.  A step costs a 3 x 6L product
+  (L ~ 900 lags) instead of a sparse solve with millions of fill entries, and does
+  not grow with n_CFD.  It keeps the rigid-body state only (the fluid state is
+  implicit in the history); the kernel is truncated where it has decayed to 1e-14
+  of its peak, so it agrees with :class:`BackwardEulerPlant` to round-off (tested).
 """
 
 from __future__ import annotations
@@ -13,8 +27,15 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from offline.control.fluid_kernel import FluidKernel, fluid_kernel
 from offline.fom import N_RIGID, BorderedLU
 from offline.systems import DescriptorSystem
+
+
+def _check_dt(dt: float) -> float:
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise ValueError(f"plant.dt must be a positive number of seconds, got {dt}")
+    return float(dt)
 
 
 class BackwardEulerPlant:
@@ -23,10 +44,8 @@ class BackwardEulerPlant:
     def __init__(
         self, sys: DescriptorSystem, dt: float = 0.01, grid: tuple[int, int] | None = None
     ) -> None:
-        if not np.isfinite(dt) or dt <= 0.0:
-            raise ValueError(f"plant.dt must be a positive number of seconds, got {dt}")
         self.sys = sys
-        self.dt = float(dt)
+        self.dt = _check_dt(dt)
         step = (sys.E - self.dt * sys.A).tocsr()
         if grid is not None:
             self._lu = BorderedLU(step, grid[0], grid[1], n_head=N_RIGID)
@@ -35,6 +54,15 @@ class BackwardEulerPlant:
         self._e = sys.E.tocsr()
         self._hb = self.dt * sys.B
         self._hbw = None if sys.Bw is None else self.dt * sys.Bw
+        self._x: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return self.sys.n
+
+    @property
+    def p(self) -> int:
+        return self.sys.p
 
     def step(self, x: np.ndarray, u: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
         """State after one step of ``dt`` with ``u`` (and disturbance ``d``) held."""
@@ -49,3 +77,116 @@ class BackwardEulerPlant:
         """Noise-free measurement ``y = C x + D u``."""
         y = self.sys.C @ x
         return y if u is None else y + self.sys.D @ u
+
+    # stateful interface
+    def reset(self, x0: np.ndarray) -> None:
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (self.n,):
+            raise ValueError(f"plant.reset: x0 must have {self.n} entries, got {x0.shape}")
+        self._x = x0.copy()
+
+    def advance(self, u: np.ndarray, d: np.ndarray | None = None) -> None:
+        self._x = self.step(self._x, u, d)
+
+    def measure(self) -> np.ndarray:
+        return self.output(self._x)
+
+
+class ConvolutionPlant:
+    """Backward Euler on the FOM through the fluid kernel (module docstring)."""
+
+    def __init__(
+        self,
+        sys: DescriptorSystem,
+        dt: float = 0.01,
+        grid: tuple[int, int] | None = None,
+        kernel: FluidKernel | None = None,
+        rel_tol: float = 1e-14,
+        max_lags: int = 20000,
+    ) -> None:
+        self.sys = sys
+        self.dt = _check_dt(dt)
+        if grid is None and kernel is None:
+            raise ValueError("ConvolutionPlant needs the grid (ni, nj) or a precomputed kernel")
+        c = np.asarray(sys.C)
+        if c.shape[0] != N_RIGID or np.any(c[:, N_RIGID:]) or np.any(c[:, :N_RIGID] != np.eye(6)):
+            raise ValueError("ConvolutionPlant: C must be [I_6 0] (the rigid-body states)")
+        self.kernel = kernel or fluid_kernel(sys, self.dt, grid, max_lags, rel_tol)
+        k = self.kernel
+        self._lags = k.lags
+        rows = k.load_rows
+        # oldest lag first, to multiply the history buffer in time order
+        self._f_rev = np.ascontiguousarray(
+            k.f[::-1][:, rows, :].transpose(1, 0, 2).reshape(rows.size, self._lags * N_RIGID)
+        )
+        self._rows = rows
+        self._sig_inv = np.linalg.inv(k.sigma)
+        self._hist = np.zeros((2 * self._lags, N_RIGID))
+        self._pos = 0
+        self._k = 0
+        self._q = np.zeros(N_RIGID)
+        self._free: np.ndarray | None = None
+        self._known_free: dict[bytes, np.ndarray] = {}
+
+    @property
+    def n(self) -> int:
+        return self.sys.n
+
+    @property
+    def p(self) -> int:
+        return N_RIGID
+
+    def register_free_response(self, w0: np.ndarray, free: np.ndarray) -> None:
+        """Make a precomputed ``R Phi_w^k w0`` (lags x 6) known, for kernels without an LU
+        (e.g. loaded from a bundle)."""
+        free = np.asarray(free, dtype=float)
+        if free.shape != (self._lags, N_RIGID) or not np.all(np.isfinite(free)):
+            raise ValueError(f"free response must be finite, shape {(self._lags, N_RIGID)}")
+        self._known_free[np.asarray(w0, dtype=float).tobytes()] = free
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Start from the full FOM state ``x0`` (rigid-body states and fluid state)."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (self.n,):
+            raise ValueError(f"plant.reset: x0 must have {self.n} entries, got {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError("plant.reset: x0 has non-finite entries")
+        self._q = x0[:N_RIGID].copy()
+        w0 = x0[N_RIGID:]
+        self._free = None
+        if np.any(w0):
+            key = w0.tobytes()
+            if key in self._known_free:
+                self._free = self._known_free[key]
+            elif self.kernel.lu is not None:
+                self._free = self.kernel.free_response(w0, self._lags)
+            else:
+                raise ValueError(
+                    "plant.reset: x0 has a fluid state whose free response is unknown "
+                    "(register_free_response, or build the kernel from the FOM)"
+                )
+        self._hist[:] = 0.0
+        self._pos = 0
+        self._k = 0
+
+    def advance(self, u: np.ndarray, d: np.ndarray | None = None) -> None:
+        k = self.kernel
+        rhs = k.e11 @ self._q + k.hb1 @ u
+        if d is not None:
+            rhs += k.hbw1 @ d
+        # -R w_k: history convolution (q_1..q_k; unwritten slots are zero) minus the
+        # free response of the initial fluid state
+        window = self._hist[self._pos + 1 : self._pos + 1 + self._lags]
+        rhs[self._rows] += self._f_rev @ window.ravel()
+        if self._free is not None and self._k < self._lags:
+            rhs -= self._free[self._k]
+        q = self._sig_inv @ rhs
+        self._k += 1
+        pos = (self._pos + 1) % self._lags
+        self._hist[pos] = q
+        self._hist[pos + self._lags] = q
+        self._pos = pos
+        self._q = q
+
+    def measure(self) -> np.ndarray:
+        return self._q.copy()

@@ -1,0 +1,125 @@
+"""The backward-Euler FOM as a 6-state rigid-body recursion plus a fluid convolution.
+
+For the FOM of eqs. (5)-(6) in descriptor form, inputs and disturbances enter only
+the rigid-body rows and the fluid enters them only through ``P0 w``.  With the step
+matrix ``S = E - h A`` split into rigid (6) and fluid blocks, block elimination of a
+backward-Euler step gives exactly
+
+    Sigma q_{k+1} = E_11 q_k + h B_1 u_k + h B_d1 d_k - R w_k,
+    w_{k+1} = Phi_w w_k - Y q_{k+1},     Phi_w = S22^-1 A0,  Y = S22^-1 S21,
+    R = S12 S22^-1 A0,                   Sigma = S11 - S12 Y,
+
+and so ``R w_k = R Phi_w^k w_0 - sum_{i=1..k} F_{k-i} q_i`` with the kernel
+``F_l = R Phi_w^l Y`` (6 x 6, only the three load rows nonzero).  ``R Phi_w^l`` is
+propagated as three rows by transposed solves with the nested-dissection LU of
+``S22`` until the kernel has decayed to ``rel_tol`` of its peak (the fluid's slowest
+mode is about -4 1/s: ~900 lags of 0.01 s for 1e-14).  This is the same backward
+Euler, rearranged: used by the constraint tightening (impulse responses of the
+closed loop) and by :class:`offline.control.plant.ConvolutionPlant` (a plant step
+that costs a 6 x 6L product instead of a sparse solve).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from offline.cfd.ordering import grid_lu
+from offline.fom import N_RIGID
+from offline.systems import DescriptorSystem
+
+
+@dataclass
+class FluidKernel:
+    """The backward-Euler FOM split into a 6-state rigid recursion and a fluid kernel."""
+
+    sigma: np.ndarray  # 6 x 6 Schur complement
+    e11: np.ndarray  # 6 x 6
+    hb1: np.ndarray  # 6 x m
+    hbw1: np.ndarray  # 6 x 3
+    f: np.ndarray  # (lags, 6, 6) kernel F_l (rows 3..5 nonzero)
+    truncation: float  # max |F_l| of the last kept lag / max |F|
+    seconds: float
+    load_rows: np.ndarray  # rigid rows the fluid enters (3..5)
+    lu: object = None  # OrderedLU of S22 (kept for free responses of a fluid state)
+    y: np.ndarray | None = None  # S22^-1 S21
+    s12_rows: np.ndarray | None = None  # S12[load_rows], dense (3 x n_CFD)
+    e22: object = None  # A0 block of E (sparse)
+
+    @property
+    def lags(self) -> int:
+        return int(self.f.shape[0])
+
+    def free_response(self, w0: np.ndarray, steps: int) -> np.ndarray:
+        """``R Phi_w^k w_0`` for k = 0..steps-1 (steps x 6): the loads of an initial
+        fluid state, by forward solves (zero after the kernel has decayed)."""
+        out = np.zeros((steps, N_RIGID))
+        w = np.asarray(w0, dtype=float)
+        for k in range(steps):
+            aw = self.e22 @ w
+            z = self.lu.solve(aw)
+            out[k, self.load_rows] = self.s12_rows @ z
+            w = z
+        return out
+
+
+def fluid_kernel(
+    fom: DescriptorSystem,
+    h: float,
+    grid: tuple[int, int],
+    max_lags: int,
+    rel_tol: float = 1e-14,
+) -> FluidKernel:
+    """Kernel ``F_l = R Phi_w^l Y`` of the module docstring, until it decays to ``rel_tol``."""
+    t0 = time.perf_counter()
+    s = (fom.E - h * fom.A).tocsr()
+    e = fom.E.tocsr()
+    s11 = s[:N_RIGID, :N_RIGID].toarray()
+    s12 = s[:N_RIGID, N_RIGID:].tocsr()
+    s21 = s[N_RIGID:, :N_RIGID].toarray()
+    s22 = s[N_RIGID:, N_RIGID:]
+    e22 = e[N_RIGID:, N_RIGID:].tocsr()
+    if e[:N_RIGID, N_RIGID:].nnz or e[N_RIGID:, :N_RIGID].nnz:
+        raise ValueError("fluid_kernel: E must be block diagonal (rigid, fluid)")
+    rows = np.flatnonzero(np.abs(s12).sum(axis=1).A1 > 0.0)
+    lu = grid_lu(s22, *grid)
+    y = lu.solve(s21)
+    sigma = s11 - (s12 @ y)
+    # psi_0^T = E22^T S22^-T S12[rows]^T; psi_{l+1}^T = E22^T S22^-T psi_l^T
+    psi_t = e22.T @ lu.solve(s12[rows].toarray().T, trans="T")
+    kernels = []
+    peak = 0.0
+    truncation = np.inf
+    for _ in range(max_lags):
+        f_l = psi_t.T @ y  # (len(rows), 6)
+        size = float(np.max(np.abs(f_l)))
+        peak = max(peak, size)
+        kernels.append(f_l)
+        if peak > 0.0 and size <= rel_tol * peak and len(kernels) > 10:
+            truncation = size / peak
+            break
+        psi_t = e22.T @ lu.solve(psi_t, trans="T")
+    else:
+        truncation = float(np.max(np.abs(kernels[-1]))) / peak if peak else 0.0
+    f = np.zeros((len(kernels), N_RIGID, N_RIGID))
+    f[:, rows, :] = np.asarray(kernels)
+    hb = h * fom.B
+    hbw = h * fom.Bw if fom.Bw is not None else np.zeros((fom.n, 0))
+    if np.any(hb[N_RIGID:]) or np.any(hbw[N_RIGID:]):
+        raise ValueError("fluid_kernel: inputs and disturbances must enter the rigid rows only")
+    return FluidKernel(
+        sigma=sigma,
+        e11=e[:N_RIGID, :N_RIGID].toarray(),
+        hb1=hb[:N_RIGID],
+        hbw1=hbw[:N_RIGID],
+        f=f,
+        truncation=float(truncation),
+        seconds=time.perf_counter() - t0,
+        load_rows=rows,
+        lu=lu,
+        y=y,
+        s12_rows=s12[rows].toarray(),
+        e22=e22,
+    )
