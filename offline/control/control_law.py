@@ -1,0 +1,32 @@
+"""The UAV control law of paper eq. (16): ``u = u_bar + K (x_hat - x_bar)``.
+
+``u_bar`` is the first input of the current ROMPC plan (held between solves),
+``x_hat`` the estimate of eq. (15) and ``x_bar`` the nominal ROM state of eq. (12),
+both at the current substep.  ``K`` is the LQR gain of paper V.B with the sign
+convention of :mod:`offline.synthesis.gains` (``A^r + B^r K`` Hurwitz).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from offline.control.estimator import check_matrix, check_vector
+
+
+class ControlLaw:
+    """Eq. (16)."""
+
+    def __init__(self, k) -> None:
+        self.k = check_matrix("control_law.k", k, (None, None))
+        self.m, self.n = self.k.shape
+
+    def feedback(self, xhat: np.ndarray, xbar: np.ndarray) -> np.ndarray:
+        """The ancillary term ``K (x_hat - x_bar)``."""
+        xhat = check_vector("control_law.xhat", xhat, self.n)
+        xbar = check_vector("control_law.xbar", xbar, self.n)
+        return self.k @ (xhat - xbar)
+
+    def compute(self, ubar: np.ndarray, xhat: np.ndarray, xbar: np.ndarray) -> np.ndarray:
+        """The command ``u = u_bar + K (x_hat - x_bar)`` applied to the UAV."""
+        ubar = check_vector("control_law.ubar", ubar, self.m)
+        return ubar + self.feedback(xhat, xbar)

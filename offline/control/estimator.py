@@ -1,0 +1,86 @@
+"""The reduced order state estimator of paper eq. (15), discretised exactly.
+
+Continuous time (eq. 15)::
+
+    x_hat' = A^r x_hat + B^r u + L (y^f - C^r x_hat)
+           = (A^r - L C^r) x_hat + B^r u + L y^f
+
+With ``u`` and ``y^f`` both held constant over one step ``dt`` (the 0.01 s substep
+of paper V.C, where the measurement and the command are sampled), the exact
+zero-order-hold solution is::
+
+    x_hat+ = Phi_e x_hat + Gamma_u u + Gamma_y y,
+    [Phi_e, Gamma_u, Gamma_y] = first n rows of expm([[A^r - L C^r, B^r, L], [0, 0, 0]] dt)
+
+(the same augmented exponential as :func:`offline.synthesis.gains.zoh`).
+
+This module also holds the small validation helpers the other run-time core
+classes share (:func:`check_matrix`, :func:`check_vector`): every error names the
+offending field and the expected shape.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from offline.synthesis.gains import zoh
+
+
+def check_matrix(name: str, a, shape: tuple[int | None, int | None]) -> np.ndarray:
+    """``a`` as a finite float matrix of ``shape`` (``None``: any size); else ValueError."""
+    out = np.asarray(a, dtype=float)
+    if out.ndim != 2:
+        raise ValueError(f"{name} must be a matrix, got an array of shape {out.shape}")
+    for got, want in zip(out.shape, shape, strict=True):
+        if want is not None and got != want:
+            want_txt = " x ".join("any" if s is None else str(s) for s in shape)
+            raise ValueError(f"{name} must be {want_txt}, got {out.shape[0]} x {out.shape[1]}")
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{name} has non-finite entries")
+    return out
+
+
+def check_vector(name: str, x, n: int) -> np.ndarray:
+    """``x`` as a finite float vector of length ``n``; else ValueError naming ``name``."""
+    out = np.asarray(x, dtype=float)
+    if out.shape != (n,):
+        raise ValueError(f"{name} must be a vector of length {n}, got shape {out.shape}")
+    # the sum is finite iff every entry is (up to overflow near 1e308): a few times
+    # cheaper than np.isfinite on small vectors, which matters at 100 Hz
+    if not math.isfinite(out.sum()):
+        raise ValueError(f"{name} has non-finite entries: {out}")
+    return out
+
+
+def check_dt(name: str, dt: float) -> float:
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise ValueError(f"{name} must be a positive number of seconds, got {dt}")
+    return float(dt)
+
+
+class ReducedOrderEstimator:
+    """Eq. (15) at a fixed step ``dt``: ``x_hat+ = Phi_e x_hat + Gamma_u u + Gamma_y y``."""
+
+    def __init__(self, ar, br, cr, lgain, dt: float = 0.01) -> None:
+        ar = check_matrix("estimator.ar", ar, (None, None))
+        n = ar.shape[0]
+        ar = check_matrix("estimator.ar", ar, (n, n))
+        br = check_matrix("estimator.br", br, (n, None))
+        cr = check_matrix("estimator.cr", cr, (None, n))
+        p = cr.shape[0]
+        lgain = check_matrix("estimator.lgain", lgain, (n, p))
+        self.dt = check_dt("estimator.dt", dt)
+        self.n, self.m, self.p = n, br.shape[1], p
+        phi, gam = zoh(ar - lgain @ cr, np.hstack([br, lgain]), self.dt)
+        self.phi = phi
+        self.gamma_u = np.ascontiguousarray(gam[:, : self.m])
+        self.gamma_y = np.ascontiguousarray(gam[:, self.m :])
+
+    def step(self, xhat: np.ndarray, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The estimate one step later, with the applied ``u`` and measured ``y`` held."""
+        xhat = check_vector("estimator.xhat", xhat, self.n)
+        u = check_vector("estimator.u", u, self.m)
+        y = check_vector("estimator.y", y, self.p)
+        return self.phi @ xhat + self.gamma_u @ u + self.gamma_y @ y

@@ -1,0 +1,39 @@
+"""The nominal ROM of paper eq. (12), propagated at the control substep.
+
+``x_bar' = A^r x_bar + B^r u_bar`` with ``u_bar`` held (zero-order hold).  Exact ZOH
+at ``dt``::
+
+    x_bar+ = Phi_h x_bar + Gamma_h u_bar,   Phi_h = exp(A^r dt),
+    Gamma_h = int_0^dt exp(A^r s) ds B^r.
+
+Because the exponential is a semigroup, five such steps at dt = 0.01 s with the
+same ``u_bar`` give exactly the 0.05 s model of eq. (13) that the MPC plans with
+(``Phi_h^5 = A``, ``sum_i Phi_h^i Gamma_h = B``), so between QP solves ``x_bar``
+is the continuous-time ROM trajectory of paper IV.D sampled every substep.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from offline.control.estimator import check_dt, check_matrix, check_vector
+from offline.synthesis.gains import zoh
+
+
+class NominalROM:
+    """Eq. (12) under ZOH at ``dt``: ``x_bar+ = Phi_h x_bar + Gamma_h u_bar``."""
+
+    def __init__(self, ar, br, dt: float = 0.01) -> None:
+        ar = check_matrix("nominal.ar", ar, (None, None))
+        n = ar.shape[0]
+        ar = check_matrix("nominal.ar", ar, (n, n))
+        br = check_matrix("nominal.br", br, (n, None))
+        self.dt = check_dt("nominal.dt", dt)
+        self.n, self.m = n, br.shape[1]
+        self.phi, self.gamma = zoh(ar, br, self.dt)
+
+    def step(self, xbar: np.ndarray, ubar: np.ndarray) -> np.ndarray:
+        """The nominal state one step later with ``ubar`` held."""
+        xbar = check_vector("nominal.xbar", xbar, self.n)
+        ubar = check_vector("nominal.ubar", ubar, self.m)
+        return self.phi @ xbar + self.gamma @ ubar

@@ -1,0 +1,469 @@
+"""Reference closed-loop simulator of paper V.C: the FOM plant with the ROMPC scheme.
+
+Time runs in substeps of ``dt = 0.01 s``; the planner (the ROMPC QP, eq. 14) is
+solved every ``steps_per_solve = 5`` substeps (0.05 s).  With ``k`` the substep and
+``j = k // 5`` the MPC step, each substep does, in this order (the constraint-
+tightening bounds are computed for exactly this algebra and these discretisations):
+
+1. if ``k % 5 == 0`` and the MPC phase is active: ``u_bar_j = planner.solve(x_bar_k).u0``
+   (the plan is kept for plots);
+2. ``y_k = C x^f_k + v_k``;
+3. ``u_k = u_bar_j + K (x_hat_k - x_bar_k)`` (eq. 16);
+4. plant: ``plant.advance(u_k, d_k)``: x^f_{k+1} by backward Euler (paper V.C);
+5. ``x_hat_{k+1} = estimator.step(x_hat_k, u_k, y_k)`` (eq. 15, exact ZOH at dt);
+6. ``x_bar_{k+1} = nominal.step(x_bar_k, u_bar_j)`` (eq. 12, exact ZOH at dt).
+
+(Steps 1 and 2 are independent: the solve uses ``x_bar_k`` only.  The measurement
+is taken first so that a scenario that initialises from it can do so at ``k = 0``.)
+
+Pre-intercept phase (scenario B, paper V.C.2), ``t < 0``: no MPC; the plant flies the
+constant ``u_pre``, the estimator runs normally and the nominal ROM is driven by
+``u_bar_k = u_k - K (x_hat_k - x_bar_k)`` (so that eq. 16 holds with this ``u_bar``).
+At the first substep ``x_bar = x_hat = [y^f_0; 0]`` if the scenario says so.  At
+``t = 0`` the MPC takes over; its first solve uses ``x_bar`` at ``t = 0``.
+
+Disturbances ``d_k`` and noise ``v_k`` are drawn once per substep (held over it) from
+the boxes ``|d| <= DISTURBANCE_BOX``, ``|v| <= NOISE_BOX`` (paper V), each switchable:
+``"off"``, ``"uniform"`` (uniform in the box) or ``"vertices"`` (each component
+``+-bound`` with probability 1/2, for worst-case Monte Carlo).  Both come from one
+seeded :class:`numpy.random.Generator`, split into two independent streams, so
+switching one of them leaves the other's realisation unchanged.
+
+Recorded: states at ``t_0 .. t_K`` (``K + 1`` rows: true rigid-body state, ``x_hat``,
+``x_bar``), inputs at ``t_0 .. t_{K-1}`` (``K`` rows: ``u``, ``u_bar``, ``d``, ``v``) and,
+per MPC step, the plan.  :func:`metrics` evaluates a run against the constraints
+over the MPC phase (``t >= 0``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from offline.control.control_law import ControlLaw
+from offline.control.estimator import ReducedOrderEstimator, check_vector
+from offline.control.nominal import NominalROM
+from offline.control.scenarios import Scenario
+from offline.fom import INPUTS, N_RIGID, RIGID_STATES
+
+DISTURBANCE_BOX = np.array([1.0, 10.0, 0.1])  # paper V: N, N, N m
+NOISE_BOX = np.array([0.1, 0.1, np.radians(0.5), 0.1, 0.1, np.radians(1.0)])  # m, rad, m/s, rad/s
+DRAW_MODES = ("off", "uniform", "vertices")
+ON_FAILURE = ("shift", "raise")
+
+CONSTRAINT_NAMES = RIGID_STATES + INPUTS
+ANGLE_NAMES = ("dtheta", "dtheta_dot")
+# paper V: |dp_x| <= 50 m, |dp_z| <= 10 m, |dtheta| <= 10 deg, |dp_x_dot| <= 20 m/s,
+# |dp_z_dot| <= 5 m/s, |dtheta_dot| <= 10 deg/s, |dT_c| <= 100 N, |dM_c| <= 50 N m
+PAPER_CONSTRAINTS: dict[str, float] = {
+    "dp_x": 50.0,
+    "dp_z": 10.0,
+    "dtheta": float(np.radians(10.0)),
+    "dp_x_dot": 20.0,
+    "dp_z_dot": 5.0,
+    "dtheta_dot": float(np.radians(10.0)),
+    "dT_c": 100.0,
+    "dM_c": 50.0,
+}
+# "converged": every rigid-body state inside this ball over the final CONVERGENCE_WINDOW.
+# Sized to hold under the paper's disturbance and noise boxes (the noise alone is
+# 0.1 m / 0.5 deg on the measurements) while excluding a run that is still moving.
+CONVERGENCE_BALL = np.array([0.5, 0.5, np.radians(0.5), 0.2, 0.2, np.radians(1.0)])
+CONVERGENCE_WINDOW = 1.0  # s
+
+
+class Planner(Protocol):
+    """What the simulator needs of the ROMPC (``offline.control.mpc.ROMPC``)."""
+
+    def solve(self, x0: np.ndarray) -> Any:
+        """A solution with ``u0`` (m,), ``x_plan`` (N+1, n), ``u_plan`` (N, m), ``ok``, ``status``."""
+        ...
+
+
+@dataclass
+class SimulationResult:
+    """One closed-loop run (module docstring for the timing of each array)."""
+
+    dt: float
+    steps_per_solve: int
+    mpc_start: int  # substep index of t = 0, where the MPC takes over
+    gain: np.ndarray  # K of eq. (16), m x n
+    t: np.ndarray  # (K+1,)
+    xi: np.ndarray  # (K+1, 6) true rigid-body state C x^f
+    xhat: np.ndarray  # (K+1, n)
+    xbar: np.ndarray  # (K+1, n)
+    u: np.ndarray  # (K, m) applied command
+    ubar: np.ndarray  # (K, m) nominal input
+    d: np.ndarray  # (K, 3) disturbance
+    v: np.ndarray  # (K, 6) measurement noise
+    plan_k: np.ndarray  # (J,) substep of each solve
+    x_plan: np.ndarray  # (J, N+1, n)
+    u_plan: np.ndarray  # (J, N, m)
+    plan_ok: np.ndarray  # (J,) bool
+    plan_status: list[str]
+    solve_seconds: np.ndarray  # (J,) wall time of each planner.solve
+    wall_seconds: float
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.u.shape[0])
+
+    @property
+    def t_u(self) -> np.ndarray:
+        """Times of the input rows (``t_0 .. t_{K-1}``)."""
+        return self.t[:-1]
+
+    def grid_index(self) -> np.ndarray:
+        """For each state row k, the substep ``5 j`` of the last MPC grid time (``j = k // 5``)."""
+        k = np.arange(self.t.size)
+        s = self.steps_per_solve
+        return self.mpc_start + s * ((k - self.mpc_start) // s)
+
+    def rigid_error(self) -> np.ndarray:
+        """``xi_true_k - x_bar_{5j}[:6]`` (K+1, 6): error w.r.t. the nominal at the grid time.
+
+        Rows before ``mpc_start`` (pre-intercept phase) use the same 5-substep grid
+        counted from ``t = 0``; clipped at the first row.
+        """
+        idx = np.clip(self.grid_index(), 0, None)
+        return self.xi - self.xbar[idx, :N_RIGID]
+
+    def control_error_term(self) -> np.ndarray:
+        """``K (x_hat_k - x_bar_k)`` (K, m), with the substep ``x_bar``."""
+        return (self.xhat[:-1] - self.xbar[:-1]) @ self.gain.T
+
+
+def draw_box(rng: np.random.Generator, bound: np.ndarray, count: int, mode: str) -> np.ndarray:
+    """``count`` draws from the box ``|w| <= bound`` (``mode`` in :data:`DRAW_MODES`)."""
+    bound = np.asarray(bound, dtype=float)
+    if mode == "off":
+        return np.zeros((count, bound.size))
+    if mode == "uniform":
+        return rng.uniform(-1.0, 1.0, size=(count, bound.size)) * bound
+    if mode == "vertices":
+        return (2.0 * rng.integers(0, 2, size=(count, bound.size)) - 1.0) * bound
+    raise ValueError(f"draw mode must be one of {DRAW_MODES}, got {mode!r}")
+
+
+def _check_mode(name: str, mode: str) -> str:
+    if mode not in DRAW_MODES:
+        raise ValueError(f"simulate: {name} must be one of {DRAW_MODES}, got {mode!r}")
+    return mode
+
+
+def _check_box(name: str, bound, size: int) -> np.ndarray:
+    out = np.asarray(bound, dtype=float)
+    if out.shape != (size,) or not np.all(np.isfinite(out)) or np.any(out < 0.0):
+        raise ValueError(
+            f"simulate: {name} must be {size} finite non-negative bounds, got {np.ravel(out)}"
+        )
+    return out
+
+
+def _steps(name: str, seconds: float, dt: float, multiple: int) -> int:
+    n = round(seconds / dt)
+    if not np.isfinite(seconds) or abs(n * dt - seconds) > 1e-9 * max(1.0, abs(seconds)):
+        raise ValueError(f"simulate: {name} = {seconds} s is not a whole number of dt = {dt} s")
+    if n % multiple:
+        raise ValueError(
+            f"simulate: {name} = {seconds} s must be a whole number of MPC steps "
+            f"({multiple} x {dt} s)"
+        )
+    return n
+
+
+@dataclass
+class _Shifted:
+    u0: np.ndarray
+    x_plan: np.ndarray
+    u_plan: np.ndarray
+    ok: bool
+    status: str
+
+
+def _fallback(planner: Planner, last: Any, on_failure: str, k: int, status: str) -> Any:
+    """The previous ok plan shifted by one MPC step (see ``simulate``'s ``on_failure``)."""
+    if on_failure == "raise" or last is None:
+        why = "on_failure='raise'" if on_failure == "raise" else "no earlier ok plan to shift"
+        raise RuntimeError(f"simulate: planner.solve failed at substep {k} ({status}); {why}")
+    if hasattr(planner, "shifted_plan"):
+        sol = planner.shifted_plan(last)
+    else:
+        u_plan = np.vstack([last.u_plan[1:], last.u_plan[-1:]])
+        x_plan = np.vstack([last.x_plan[1:], np.full((1, last.x_plan.shape[1]), np.nan)])
+        sol = _Shifted(u_plan[0].copy(), x_plan, u_plan, True, "shifted")
+    return sol
+
+
+def simulate(
+    plant: Any,
+    estimator: ReducedOrderEstimator,
+    nominal: NominalROM,
+    law: ControlLaw,
+    planner: Planner,
+    scenario: Scenario,
+    duration: float,
+    *,
+    steps_per_solve: int = 5,
+    disturbance: str = "off",
+    noise: str = "off",
+    d_max: np.ndarray = DISTURBANCE_BOX,
+    v_max: np.ndarray = NOISE_BOX,
+    rng: np.random.Generator | int | None = None,
+    on_failure: str = "shift",
+    progress: bool = False,
+) -> SimulationResult:
+    """Run the closed loop of paper V.C from ``scenario.t_start`` to ``duration`` s after t = 0.
+
+    ``plant`` has the stateful interface of :mod:`offline.control.plant`
+    (``n``, ``p``, ``reset(x0)``, ``advance(u, d)``, ``measure()``; e.g.
+    :class:`~offline.control.plant.ConvolutionPlant` or
+    :class:`~offline.control.plant.BackwardEulerPlant`); its step must be ``estimator.dt``.
+    ``rng``: a Generator, or a seed for :func:`numpy.random.default_rng`; required
+    unless both draws are ``"off"``.
+    ``on_failure``: what to do when a solve is not ``ok`` (its plan must not be used):
+    ``"shift"`` continues with the previous ok plan shifted by one MPC step
+    (``planner.shifted_plan(previous)`` if the planner has it, else the plain shift
+    with the last input repeated; the candidate of the recursive-feasibility
+    argument, consistent with ``x_bar``, which followed that plan), ``"raise"`` stops
+    with RuntimeError.  The first solve has no fallback.  ``plan_ok`` records the
+    solver's verdict and ``plan_status`` what was used.
+    """
+    dt = estimator.dt
+    for name, obj in (("nominal", nominal), ("plant", plant)):
+        other = getattr(obj, "dt", dt)
+        if abs(other - dt) > 1e-12:
+            raise ValueError(f"simulate: {name}.dt = {other} differs from estimator.dt = {dt}")
+    n, m = estimator.n, estimator.m
+    if (nominal.n, nominal.m) != (n, m) or (law.n, law.m) != (n, m):
+        raise ValueError(
+            f"simulate: sizes disagree: estimator (n, m) = {(n, m)}, nominal "
+            f"{(nominal.n, nominal.m)}, law {(law.n, law.m)}"
+        )
+    if scenario.n_rom != n:
+        raise ValueError(f"simulate: scenario.n_rom = {scenario.n_rom}, the ROM has n = {n}")
+    if scenario.xf0.size != plant.n:
+        raise ValueError(
+            f"simulate: scenario.xf0 has {scenario.xf0.size} entries, plant has {plant.n}"
+        )
+    if plant.p != estimator.p:
+        raise ValueError(
+            f"simulate: the plant measures {plant.p} outputs, the estimator expects {estimator.p}"
+        )
+    if int(steps_per_solve) != steps_per_solve or steps_per_solve < 1:
+        raise ValueError(
+            f"simulate: steps_per_solve must be a positive integer, got {steps_per_solve}"
+        )
+    s = int(steps_per_solve)
+    if not np.isfinite(duration) or duration <= 0.0:
+        raise ValueError(f"simulate: duration must be a positive number of seconds, got {duration}")
+    n_mpc = _steps("duration", float(duration), dt, s)
+    n_pre = _steps("scenario.t_start", -scenario.t_start, dt, s)
+    if n_pre and (scenario.u_pre is None or scenario.u_pre.shape != (m,)):
+        raise ValueError(f"simulate: scenario.u_pre must have length {m}")
+    if on_failure not in ON_FAILURE:
+        raise ValueError(f"simulate: on_failure must be one of {ON_FAILURE}, got {on_failure!r}")
+    _check_mode("disturbance", disturbance)
+    _check_mode("noise", noise)
+    d_max = _check_box("d_max", d_max, 3)
+    v_max = _check_box("v_max", v_max, estimator.p)
+    if rng is None and (disturbance != "off" or noise != "off"):
+        raise ValueError("simulate: rng (a numpy Generator or a seed) is required for draws")
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    rng_d, rng_v = gen.spawn(2)
+
+    n_steps = n_pre + n_mpc
+    dist = draw_box(rng_d, d_max, n_steps, disturbance)
+    vnoise = draw_box(rng_v, v_max, n_steps, noise)
+    use_d = disturbance != "off"
+
+    plant.reset(np.array(scenario.xf0, dtype=float))
+    p = estimator.p
+    xi = np.empty((n_steps + 1, p))
+    xhat_rec = np.empty((n_steps + 1, n))
+    xbar_rec = np.empty((n_steps + 1, n))
+    u_rec = np.empty((n_steps, m))
+    ubar_rec = np.empty((n_steps, m))
+    plan_k: list[int] = []
+    x_plans: list[np.ndarray] = []
+    u_plans: list[np.ndarray] = []
+    plan_ok: list[bool] = []
+    plan_status: list[str] = []
+    solve_s: list[float] = []
+
+    if scenario.init_from_measurement:
+        xhat = xbar = None
+    else:
+        xhat = np.array(scenario.xhat0, dtype=float)
+        xbar = np.array(scenario.xbar0, dtype=float)
+    ubar_j = np.zeros(m)
+    last_ok = None
+
+    steps = range(n_steps)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc=f"scenario {scenario.name}", unit="step", mininterval=1.0)
+    t_wall = time.perf_counter()
+    for k in steps:
+        # (2) measurement (taken first: the initialisation below may need it)
+        y_true = plant.measure()
+        xi[k] = y_true
+        y = y_true + vnoise[k]
+        if xhat is None:
+            xhat = np.zeros(n)
+            xhat[:p] = y
+            xbar = xhat.copy()
+        xhat_rec[k] = xhat
+        xbar_rec[k] = xbar
+        if k >= n_pre:
+            # (1) planner on the nominal state at the MPC grid time
+            if (k - n_pre) % s == 0:
+                t0 = time.perf_counter()
+                sol = planner.solve(xbar)
+                solve_s.append(time.perf_counter() - t0)
+                ok = bool(getattr(sol, "ok", True))
+                status = str(getattr(sol, "status", ""))
+                if ok:
+                    last_ok = sol
+                else:
+                    sol = last_ok = _fallback(planner, last_ok, on_failure, k, status)
+                    status = f"failed ({status}); using {sol.status}"
+                ubar_j = check_vector(f"planner.solve(...).u0 at substep {k}", sol.u0, m)
+                plan_k.append(k)
+                x_plans.append(np.asarray(sol.x_plan, dtype=float))
+                u_plans.append(np.asarray(sol.u_plan, dtype=float))
+                plan_ok.append(ok)
+                plan_status.append(status)
+            ubar = ubar_j
+            # (3) eq. (16)
+            u = law.compute(ubar, xhat, xbar)
+        else:
+            u = scenario.u_pre
+            ubar = u - law.feedback(xhat, xbar)
+        u_rec[k] = u
+        ubar_rec[k] = ubar
+        # (4) plant, (5) estimator, (6) nominal ROM
+        plant.advance(u, dist[k] if use_d else None)
+        xhat = estimator.step(xhat, u, y)
+        xbar = nominal.step(xbar, ubar)
+    wall = time.perf_counter() - t_wall
+    xi[n_steps] = plant.measure()
+    xhat_rec[n_steps] = xhat
+    xbar_rec[n_steps] = xbar
+
+    t = dt * (np.arange(n_steps + 1) - n_pre)
+    j = len(plan_k)
+    return SimulationResult(
+        dt=dt,
+        steps_per_solve=s,
+        mpc_start=n_pre,
+        gain=law.k.copy(),
+        t=t,
+        xi=xi,
+        xhat=xhat_rec,
+        xbar=xbar_rec,
+        u=u_rec,
+        ubar=ubar_rec,
+        d=dist,
+        v=vnoise,
+        plan_k=np.asarray(plan_k, dtype=int),
+        x_plan=np.stack(x_plans) if j else np.zeros((0, 0, n)),
+        u_plan=np.stack(u_plans) if j else np.zeros((0, 0, m)),
+        plan_ok=np.asarray(plan_ok, dtype=bool),
+        plan_status=plan_status,
+        solve_seconds=np.asarray(solve_s),
+        wall_seconds=wall,
+        meta={
+            "scenario": scenario.name,
+            "scenario_info": dict(scenario.info),
+            "disturbance": disturbance,
+            "noise": noise,
+            "duration": float(duration),
+            "t_start": float(scenario.t_start),
+        },
+    )
+
+
+def _check_named(name: str, values: Mapping[str, float]) -> dict[str, float]:
+    out = {}
+    for key, val in values.items():
+        if key not in CONSTRAINT_NAMES:
+            raise ValueError(
+                f"metrics: {name} has unknown key {key!r}; expected {CONSTRAINT_NAMES}"
+            )
+        val = float(val)
+        if not np.isfinite(val) or val <= 0.0:
+            raise ValueError(f"metrics: {name}[{key!r}] must be a positive bound, got {val}")
+        out[key] = val
+    return out
+
+
+def metrics(
+    result: SimulationResult,
+    constraints: Mapping[str, float] = PAPER_CONSTRAINTS,
+    bounds: Mapping[str, float] | None = None,
+    ball: np.ndarray = CONVERGENCE_BALL,
+    window: float = CONVERGENCE_WINDOW,
+    bounds_at: str = "samples",
+) -> dict[str, Any]:
+    """Constraint margins, convergence and error-bound usage over the MPC phase (t >= 0).
+
+    * ``converged``: every rigid-body state within ``ball`` (SI; default
+      :data:`CONVERGENCE_BALL`: 0.5 m, 0.5 m, 0.5 deg, 0.2 m/s, 0.2 m/s, 1 deg/s) at all
+      samples of the final ``window`` seconds of the run.
+    * ``min_margin[name] = bound - max |value|`` for each constraint (symmetric box,
+      SI: m, rad, m/s, rad/s, N, N m; plus ``dtheta_deg``, ``dtheta_dot_deg``), values
+      being the true rigid-body state and the applied command; ``violated`` if any
+      margin is negative.
+    * with ``bounds`` (the per-row error bounds of the tightening, same names, SI):
+      ``max_abs_error_over_bound[name] = max |error row| / bound`` with the error rows
+      :meth:`SimulationResult.rigid_error` (states) and
+      :meth:`SimulationResult.control_error_term` (inputs), at the MPC sample times
+      (``bounds_at="samples"``, where the tightening's bounds hold by default) or at
+      every substep (``"all"``).
+    """
+    if bounds_at not in ("samples", "all"):
+        raise ValueError(f"metrics: bounds_at must be 'samples' or 'all', got {bounds_at!r}")
+    cons = _check_named("constraints", constraints)
+    k0 = result.mpc_start
+    states = result.xi[k0:]
+    inputs = result.u[k0:]
+    values = {name: states[:, i] for i, name in enumerate(RIGID_STATES)}
+    values.update({name: inputs[:, i] for i, name in enumerate(INPUTS)})
+
+    max_abs = {name: float(np.max(np.abs(values[name]))) for name in CONSTRAINT_NAMES}
+    margin: dict[str, float] = {}
+    for name, bound in cons.items():
+        margin[name] = bound - max_abs[name]
+        if name in ANGLE_NAMES:
+            margin[f"{name}_deg"] = float(np.degrees(margin[name]))
+    ball = np.asarray(ball, dtype=float)
+    if ball.shape != (N_RIGID,):
+        raise ValueError(f"metrics: ball must have {N_RIGID} entries, got shape {ball.shape}")
+    n_win = round(window / result.dt) + 1
+    tail = result.xi[-min(n_win, states.shape[0]) :]
+    out: dict[str, Any] = {
+        "converged": bool(np.all(np.abs(tail) <= ball)),
+        "final_rigid_state": result.xi[-1].tolist(),
+        "min_margin": margin,
+        "violated": bool(any(v < 0.0 for v in margin.values())),
+        "max_abs": max_abs,
+        "planner_failures": int(np.count_nonzero(~result.plan_ok)),
+    }
+    if bounds is not None:
+        bnd = _check_named("bounds", bounds)
+        step = result.steps_per_solve if bounds_at == "samples" else 1
+        rigid = result.rigid_error()[k0::step]
+        cterm = result.control_error_term()[k0::step]
+        err = {name: rigid[:, i] for i, name in enumerate(RIGID_STATES)}
+        err.update({name: cterm[:, i] for i, name in enumerate(INPUTS)})
+        out["max_abs_error_over_bound"] = {
+            name: float(np.max(np.abs(err[name])) / b) for name, b in bnd.items()
+        }
+    return out
