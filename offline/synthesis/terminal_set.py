@@ -1,40 +1,90 @@
-"""Terminal ingredients of the ROMPC QP (paper IV.B, ref. [10]): P and X_f.
+"""Terminal ingredients of the ROMPC QP (paper IV.B, eq. 14, ref. [10]): P, K_t and X_f.
 
-``P`` is the solution of the discrete Riccati equation of the ZOH ROM with the
-stage weights Q, R, and ``K_t`` the matching LQR gain.  ``X_f`` is the maximal
-positively invariant set of ``x+ = (A + B K_t) x`` inside the (tightened) state and
-input constraints ``H x <= h``, ``F u <= f`` (Gilbert & Tan, IEEE TAC 36, 1991)::
+``P`` is the solution of the discrete Riccati equation of the ZOH ROM with the stage
+weights Q, R, and ``K_t`` the matching LQR gain (``u = K_t x``).  ``X_f`` is the
+maximal positively invariant set of ``x+ = A_K x``, ``A_K = A + B K_t``, inside the
+(tightened) state and input constraints ``H x <= h``, ``F u <= f`` (Gilbert & Tan,
+IEEE TAC 36, 1991)::
 
     O_0 = {x : G x <= g},  G = [H; F K_t],  g = [h; f]
-    O_{k+1} = O_k  intersected with  {x : G A_K^{k+1} x <= g}
+    O_k = O_{k-1}  intersected with  {x : G A_K^k x <= g}
 
-stopping at the first k where every new half-space is redundant (an LP each,
-HiGHS through ``scipy.optimize.linprog``).  The rows that survive are then pruned
-once more (each row checked against all others), so the QP gets no redundant rows.
-Positive invariance holds by construction: ``x in X_f`` implies ``A_K x in X_f``.
+stopping at the first k with ``O_k = O_{k-1}`` (then ``O_inf = O_{k-1}``).
+
+Method (what makes it terminate, and fast)
+------------------------------------------
+1. **Dead rows stay dead.**  If row i of step k, ``G_i A_K^k x <= g_i``, is implied by
+   ``O_{k-1}``, then row i of every later step j > k is implied by ``O_{j-1}``: for
+   ``x in O_{j-1}`` the point ``A_K^(j-k) x`` lies in ``O_{k-1}``.  So only the rows
+   whose previous shift was *not* redundant are tested again, and the recursion stops
+   when no such "live" row is left.  On the 26-state ROM typically 2-6 of the 16 rows
+   stay live for more than ten steps; the LP count is ~ the sum of live rows, a
+   few hundred instead of 16 x steps.
+2. **No artificial bounding box.**  Each redundancy test is the LP
+   ``max c.x s.t. x in O_{k-1}`` without variable bounds; "unbounded" means "not
+   redundant".  The earlier implementation boxed x to ``|x_i| <= 1e6`` and declared a
+   row non-redundant whenever the maximiser touched the box.  ``A_K`` of the ROM has
+   ~18 eigenvalues at round-off level (the fast fluid modes), so every ``O_k`` is
+   (nearly) a cylinder along directions the rows hardly see; simplex vertices then
+   sat on the box, every row looked non-redundant and the recursion could never
+   terminate.  (X_f itself reaches |x| ~ 1e8 along those directions.)
+3. Rows are scaled to unit norm; the LPs (HiGHS dual simplex through
+   ``scipy.optimize.linprog`` with primal/dual feasibility tolerances 1e-9, HiGHS'
+   defaults and then its interior point only if that fails) stay small because only
+   non-redundant rows are ever added, each tested against ``O_{k-1}`` alone (not the
+   other rows of its own step).  A row counts as redundant when its maximum over the
+   set is at most ``rhs + tol`` (``tol`` = 1e-10 by default, on unit rows).
+
+After termination the rows are pruned of redundancy (one LP per row against the rows
+still kept), and a **certificate** is computed by LP: the invariance slack
+``max_i [max_{x in X_f} G_f,i A_K x - g_f,i]`` and the admissibility slack
+``max_j [max_{x in X_f} G_j x - g_j]`` (both on unit rows; <= 0 up to LP accuracy
+means ``A_K X_f`` is inside ``X_f`` and ``X_f`` is inside the constraints).
+
+Cost, measured on the 26-state ROM (dt = 0.05 s, slowest pole of A_K at |z| = 0.991)
+with 60 % of the paper V bounds on this 2-core machine: O_51 = O_50, 198 recursion
+LPs (16 of them unbounded at k = 1; 6 rows live at k = 10, 2 from k = 20 to 50),
+198 pruning LPs (8 rows removed: 190 rows remain), 206 certificate LPs; about 1.2 s
++ 1.5 s + 1.6 s = 4.3 s in all, invariance slack 2e-10, admissibility slack 1e-11.
+The earlier version did not finish 60 steps in 17 s (every LP "hit the box").  With
+these numbers the LP pre-screening and warm-started HiGHS calls considered for speed
+were not needed; the recursion is no longer the expensive part.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linprog
 
+from offline.synthesis.gains import dlqr
+
 log = logging.getLogger(__name__)
+
+LP_TOL = 1e-9
+LP_OPTIONS = {"primal_feasibility_tolerance": LP_TOL, "dual_feasibility_tolerance": LP_TOL}
+# tight dual simplex first; HiGHS' defaults (1e-7) and its interior point only if that fails
+LP_ATTEMPTS = (("highs-ds", LP_OPTIONS), ("highs-ds", {}), ("highs-ipm", {}))
 
 
 class TerminalSetError(RuntimeError):
-    """The invariant-set recursion did not terminate."""
+    """The invariant-set recursion did not terminate, or an LP of it failed."""
 
 
 @dataclass
 class TerminalSet:
+    """``X_f = {x : G x <= g}`` (unit-norm rows) and how it was obtained."""
+
     G: np.ndarray  # rows of X_f = {x : G x <= g}
     g: np.ndarray
-    iterations: int
+    iterations: int  # k at which O_k = O_{k-1} was found
     rows_before_pruning: int
+    lp_count: int = 0
+    invariance_slack: float = np.nan  # max_i max_{x in X_f} (G A_K x - g)_i
+    admissibility_slack: float = np.nan  # max_j max_{x in X_f} (G_0 x - g_0)_j
 
     def contains(self, x: np.ndarray, tol: float = 1e-9) -> np.ndarray:
         """Membership of points x (n,) or (k, n)."""
@@ -42,80 +92,217 @@ class TerminalSet:
         return np.all(x @ self.G.T <= self.g + tol, axis=1)
 
 
-BOX = 1e6  # |x_i| <= BOX keeps every LP bounded (see _max_over)
+@dataclass
+class TerminalIngredients:
+    """LQR terminal cost ``||x||_P^2``, terminal law ``u = K_t x`` and ``X_f`` (eq. 14)."""
+
+    P: np.ndarray
+    K_t: np.ndarray
+    terminal_set: TerminalSet
+    seconds: float
+
+    @property
+    def certificate_slack(self) -> float:
+        """Worst invariance / admissibility slack of the final LP certificate."""
+        return max(self.terminal_set.invariance_slack, self.terminal_set.admissibility_slack)
 
 
-def _max_over(c: np.ndarray, a_ub: np.ndarray, b_ub: np.ndarray) -> float:
-    """max c.x subject to a_ub x <= b_ub, inf if unbounded.
-
-    The LP is solved inside the box ``|x_i| <= BOX``; a maximiser on the box means the
-    polytope is unbounded in that direction (for the row being tested, "not
-    redundant"), which HiGHS reports more robustly than an unbounded ray.
-    """
-    for method in ("highs-ds", "highs-ipm"):
-        res = linprog(-c, A_ub=a_ub, b_ub=b_ub, bounds=[(-BOX, BOX)] * c.size, method=method)
+def _max_over(c: np.ndarray, a_ub: np.ndarray, b_ub: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """``(max c.x s.t. a_ub x <= b_ub, maximiser)``; ``(inf, None)`` if unbounded."""
+    res = None
+    for method, options in LP_ATTEMPTS:
+        res = linprog(-c, A_ub=a_ub, b_ub=b_ub, bounds=(None, None), method=method, options=options)
         if res.status == 0:
-            if np.max(np.abs(res.x)) >= 0.999 * BOX:
-                return np.inf
-            return float(-res.fun)
+            return float(-res.fun), res.x
+        if res.status == 3:
+            return np.inf, None
+        if res.status == 2:
+            raise TerminalSetError("the constraint polytope is empty (LP infeasible)")
     raise TerminalSetError(
-        f"LP failed in the terminal-set recursion (status {res.status}): {res.message}"
+        f"LP failed in the terminal-set computation (status {res.status}): {res.message}"
     )
 
 
 def _normalise(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-norm rows; zero rows (``0 <= b`` with ``b > 0``) are dropped."""
     scale = np.linalg.norm(a, axis=1)
-    scale[scale == 0.0] = 1.0
-    return a / scale[:, None], b / scale
+    keep = scale > 0.0
+    return a[keep] / scale[keep, None], b[keep] / scale[keep]
 
 
 def maximal_invariant_set(
-    a_cl: np.ndarray, g_rows: np.ndarray, g_rhs: np.ndarray, max_iter: int = 400, tol: float = 1e-9
+    a_cl: np.ndarray,
+    g_rows: np.ndarray,
+    g_rhs: np.ndarray,
+    max_iter: int = 1000,
+    tol: float = 1e-10,
 ) -> TerminalSet:
-    """Maximal positively invariant subset of ``{G x <= g}`` under ``x+ = a_cl x``."""
+    """Maximal positively invariant subset of ``{G x <= g}`` under ``x+ = a_cl x``.
+
+    Gilbert-Tan recursion with dead-row elimination (module docstring); the result is
+    pruned and carries the LP certificate (``invariance_slack``, ``admissibility_slack``).
+    """
+    a_cl = np.asarray(a_cl, float)
+    g_rows = np.atleast_2d(np.asarray(g_rows, float))
+    g_rhs = np.asarray(g_rhs, float).ravel()
+    n = a_cl.shape[0]
+    if a_cl.shape != (n, n) or g_rows.shape != (g_rhs.size, n):
+        raise ValueError(
+            f"maximal_invariant_set: a_cl must be square (got {a_cl.shape}) and g_rows "
+            f"({g_rows.shape}) must be (len(g_rhs), {n}) = ({g_rhs.size}, {n})"
+        )
+    if not (np.all(np.isfinite(a_cl)) and np.all(np.isfinite(g_rows))):
+        raise ValueError("maximal_invariant_set: a_cl and g_rows must be finite")
     if np.max(np.abs(np.linalg.eigvals(a_cl))) >= 1.0:
         raise TerminalSetError("terminal closed loop A + B K_t is not Schur stable")
     if np.any(g_rhs <= 0.0):
         raise TerminalSetError("the constraint set must contain the origin in its interior")
-    base, rhs = _normalise(np.asarray(g_rows, float), np.asarray(g_rhs, float))
-    rows, bounds = [base], [rhs]
-    power = np.eye(a_cl.shape[0])
+    base, rhs = _normalise(g_rows, g_rhs)
+    # rows of O_{k-1} (only non-redundant ones are ever added)
+    set_rows, set_rhs = base.copy(), rhs.copy()
+    live = np.arange(base.shape[0])
+    power = np.eye(n)
+    lp_count = 0
     for k in range(1, max_iter + 1):
         power = power @ a_cl
-        new, new_rhs = _normalise(base @ power, rhs)
-        a_ub, b_ub = np.vstack(rows), np.concatenate(bounds)
-        redundant = np.array(
-            [_max_over(row, a_ub, b_ub) <= b + tol for row, b in zip(new, new_rhs, strict=True)]
-        )
+        new, new_rhs = base[live] @ power, rhs[live]
+        scale = np.linalg.norm(new, axis=1)
+        # a row that vanished (0 <= rhs) is redundant: the rows after it vanish too
+        redundant = scale == 0.0
+        for j in np.flatnonzero(~redundant):
+            new[j] /= scale[j]
+            new_rhs[j] /= scale[j]
+            value, _ = _max_over(new[j], set_rows, set_rhs)
+            lp_count += 1
+            redundant[j] = value <= new_rhs[j] + tol
         if redundant.all():
-            g_all, h_all = np.vstack(rows), np.concatenate(bounds)
-            g_min, h_min = prune_redundant(g_all, h_all, tol)
+            g_min, h_min, pruned_lps = _prune(set_rows, set_rhs, tol)
+            inv, adm, cert_lps = invariance_certificate(a_cl, g_min, h_min, base, rhs)
             log.info(
-                "terminal set: determined after %d steps, %d rows (%d before pruning)",
+                "terminal set: O_%d = O_%d after %d LPs, %d rows (%d before pruning), "
+                "invariance slack %.2e, admissibility slack %.2e",
                 k,
+                k - 1,
+                lp_count,
                 g_min.shape[0],
-                g_all.shape[0],
+                set_rows.shape[0],
+                inv,
+                adm,
             )
-            return TerminalSet(g_min, h_min, k, g_all.shape[0])
-        rows.append(new[~redundant])
-        bounds.append(new_rhs[~redundant])
-    raise TerminalSetError(f"terminal set not finitely determined within {max_iter} steps")
+            return TerminalSet(
+                g_min,
+                h_min,
+                k,
+                set_rows.shape[0],
+                lp_count=lp_count + pruned_lps + cert_lps,
+                invariance_slack=inv,
+                admissibility_slack=adm,
+            )
+        set_rows = np.vstack([set_rows, new[~redundant]])
+        set_rhs = np.concatenate([set_rhs, new_rhs[~redundant]])
+        live = live[~redundant]
+        if k % 50 == 0:
+            log.info("terminal set: step %d, %d live rows, %d rows", k, live.size, set_rhs.size)
+    raise TerminalSetError(
+        f"terminal set not finitely determined within max_iter = {max_iter} steps "
+        f"({live.size} rows still not redundant)"
+    )
+
+
+def _prune(a: np.ndarray, b: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Sequential redundancy removal: each row tested against the rows still kept."""
+    keep = np.ones(a.shape[0], dtype=bool)
+    lps = 0
+    for i in range(a.shape[0]):
+        keep[i] = False
+        if not keep.any():
+            keep[i] = True
+            continue
+        # the row itself, relaxed by 1, keeps the LP bounded where the others leave a
+        # direction open (a maximum of b_i + 1 then means "not implied")
+        a_ub = np.vstack([a[keep], a[i]])
+        b_ub = np.concatenate([b[keep], [b[i] + 1.0]])
+        value, _ = _max_over(a[i], a_ub, b_ub)
+        lps += 1
+        keep[i] = value > b[i] + tol
+    return a[keep], b[keep], lps
 
 
 def prune_redundant(
     a: np.ndarray, b: np.ndarray, tol: float = 1e-9
 ) -> tuple[np.ndarray, np.ndarray]:
     """Remove the rows of ``a x <= b`` implied by the others (one LP per row)."""
-    keep = np.ones(a.shape[0], dtype=bool)
-    for i in range(a.shape[0]):
-        keep[i] = False
-        others = keep.copy()
-        if not others.any():
-            keep[i] = True
-            continue
-        # a row implied by the others, with its own bound relaxed by 1 so that the LP
-        # stays bounded where the others alone leave a direction open
-        a_ub = np.vstack([a[others], a[i]])
-        b_ub = np.concatenate([b[others], [b[i] + 1.0]])
-        keep[i] = _max_over(a[i], a_ub, b_ub) > b[i] + tol
-    return a[keep], b[keep]
+    a_min, b_min, _ = _prune(np.asarray(a, float), np.asarray(b, float), tol)
+    return a_min, b_min
+
+
+def invariance_certificate(
+    a_cl: np.ndarray,
+    gf: np.ndarray,
+    gf_rhs: np.ndarray,
+    g_rows: np.ndarray | None = None,
+    g_rhs: np.ndarray | None = None,
+) -> tuple[float, float, int]:
+    """LP certificate of ``X_f = {gf x <= gf_rhs}``: ``(invariance, admissibility, #LPs)``.
+
+    invariance = ``max_i [max_{x in X_f} (gf A x)_i - gf_rhs_i]`` and admissibility =
+    ``max_j [max_{x in X_f} g_j x - g_rhs_j]`` (rows scaled to unit norm; ``-inf``
+    when no constraint rows are given).  Both <= 0 (to LP accuracy) certify that X_f
+    is positively invariant under ``a_cl`` and inside ``{g x <= g_rhs}``.
+    """
+    lps = 0
+    inv = -np.inf
+    rows, rhs = _normalise(gf @ a_cl, gf_rhs)
+    for c, d in zip(rows, rhs, strict=True):
+        value, _ = _max_over(c, gf, gf_rhs)
+        lps += 1
+        inv = max(inv, value - d)
+    adm = -np.inf
+    if g_rows is not None and g_rhs is not None:
+        for c, d in zip(*_normalise(g_rows, g_rhs), strict=True):
+            value, _ = _max_over(c, gf, gf_rhs)
+            lps += 1
+            adm = max(adm, value - d)
+    return float(inv), float(adm), lps
+
+
+def terminal_ingredients(
+    ad: np.ndarray,
+    bd: np.ndarray,
+    q: np.ndarray,
+    r: np.ndarray,
+    hx: np.ndarray,
+    hx_rhs: np.ndarray,
+    hu: np.ndarray,
+    hu_rhs: np.ndarray,
+    max_iter: int = 1000,
+    tol: float = 1e-10,
+) -> TerminalIngredients:
+    """P, K_t (discrete LQR) and X_f inside ``{hx x <= hx_rhs} and {hu K_t x <= hu_rhs}``.
+
+    ``x+ = ad x + bd u`` is the ZOH ROM (eq. 13); the terminal cost of eq. (14) is
+    ``||x_N||_P^2`` with the DARE solution P, so that ``||A_K x||_P^2 - ||x||_P^2 =
+    -(||x||_Q^2 + ||K_t x||_R^2)`` and the QP value decreases along the closed loop.
+    """
+    t0 = time.perf_counter()
+    ad, bd = np.asarray(ad, float), np.asarray(bd, float)
+    n, m = bd.shape
+    for name, value, shape in (
+        ("ad", ad, (n, n)),
+        ("q", q, (n, n)),
+        ("r", r, (m, m)),
+        ("hx", hx, (None, n)),
+        ("hu", hu, (None, m)),
+    ):
+        value = np.asarray(value)
+        if value.ndim != 2 or any(e is not None and e != s for e, s in zip(shape, value.shape)):
+            raise ValueError(
+                f"terminal_ingredients.{name} must have shape {shape}, got {value.shape}"
+            )
+    k_t, p = dlqr(ad, bd, np.asarray(q, float), np.asarray(r, float))
+    g_rows = np.vstack([np.asarray(hx, float), np.asarray(hu, float) @ k_t])
+    g_rhs = np.concatenate([np.ravel(hx_rhs), np.ravel(hu_rhs)]).astype(float)
+    ts = maximal_invariant_set(ad + bd @ k_t, g_rows, g_rhs, max_iter=max_iter, tol=tol)
+    return TerminalIngredients(
+        P=0.5 * (p + p.T), K_t=k_t, terminal_set=ts, seconds=time.perf_counter() - t0
+    )

@@ -1,0 +1,347 @@
+"""The ROMPC QP of eq. (14): exact against closed forms / SLSQP, robust, recursively feasible."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from offline.control.mpc import ROMPC, MPCData, MPCSolution
+from offline.synthesis.gains import dlqr
+from offline.synthesis.terminal_set import terminal_ingredients
+
+ROM26 = Path(__file__).parent / "data" / "rom26.npz"
+X_MAX = np.array([50.0, 10.0, np.deg2rad(10.0), 20.0, 5.0, np.deg2rad(10.0)])
+U_MAX = np.array([100.0, 50.0])
+FORMS = ("condensed", "sparse")
+
+
+def _box(bounds):
+    b = np.asarray(bounds, float)
+    return np.vstack([np.eye(b.size), -np.eye(b.size)]), np.concatenate([b, b])
+
+
+def _double_integrator(x_max, u_max, n_horizon, terminal=True):
+    dt = 0.1
+    a = np.array([[1.0, dt], [0.0, 1.0]])
+    b = np.array([[dt * dt / 2.0], [dt]])
+    q, r = np.eye(2), 0.1 * np.eye(1)
+    hx, hx_rhs = _box(x_max)
+    hu, hu_rhs = _box(u_max)
+    if terminal:
+        ti = terminal_ingredients(a, b, q, r, hx, hx_rhs, hu, hu_rhs)
+        p, k_t, gf, g = ti.P, ti.K_t, ti.terminal_set.G, ti.terminal_set.g
+    else:  # the terminal row far away: never active
+        k_t, p = dlqr(a, b, q, r)
+        gf, g = _box([1e3, 1e3])
+    return MPCData(
+        A=a, B=b, Q=q, R=r, P=p, N=n_horizon, hx=hx, hx_rhs=hx_rhs, hu=hu, hu_rhs=hu_rhs,
+        Gf=gf, gf=g, K_t=k_t,
+    )  # fmt: skip
+
+
+def _slsqp(d: MPCData, x0: np.ndarray) -> tuple[np.ndarray, float]:
+    """Eq. (14) by SLSQP on the inputs, with exact gradients (built here, independently)."""
+    n, m, N = d.n, d.m, d.N
+    phi = [np.linalg.matrix_power(d.A, i) for i in range(N + 1)]
+    gam = np.zeros((N + 1, n, N * m))  # x_i = phi_i x0 + gam_i U
+    for i in range(1, N + 1):
+        for j in range(i):
+            gam[i][:, j * m : (j + 1) * m] = phi[i - 1 - j] @ d.B
+    w = [d.Q] * N + [d.P]
+    h = sum(gam[i].T @ w[i] @ gam[i] for i in range(N + 1)) + np.kron(np.eye(N), d.R)
+    f = sum(gam[i].T @ w[i] @ phi[i] @ x0 for i in range(N + 1))
+    c0 = sum(x0 @ phi[i].T @ w[i] @ phi[i] @ x0 for i in range(N + 1))
+    rows = [d.hx @ gam[i] for i in range(1, N)] + [np.kron(np.eye(N), d.hu), d.Gf @ gam[N]]
+    rhs = [d.hx_rhs - d.hx @ phi[i] @ x0 for i in range(1, N)]
+    rhs += [np.tile(d.hu_rhs, N), d.gf - d.Gf @ phi[N] @ x0]
+    g_all, w_all = np.vstack(rows), np.concatenate(rhs)
+    res = minimize(
+        lambda u: u @ h @ u + 2 * f @ u + c0,
+        np.zeros(N * m),
+        jac=lambda u: 2 * h @ u + 2 * f,
+        constraints=[{"type": "ineq", "fun": lambda u: w_all - g_all @ u, "jac": lambda u: -g_all}],
+        method="SLSQP",
+        options={"ftol": 1e-15, "maxiter": 2000},
+    )
+    # status 8 ("positive directional derivative in the line search") at this ftol
+    # means no further progress is possible: accepted when the point is feasible
+    assert res.success or res.status == 8, res.message
+    assert np.max(g_all @ res.x - w_all) <= 1e-10
+    return res.x.reshape(N, m), float(res.fun)
+
+
+def _riccati(d: MPCData, x0: np.ndarray) -> tuple[np.ndarray, float]:
+    """Finite-horizon LQR (backward Riccati from P_N = P): optimal inputs and cost."""
+    p, gains = d.P, []
+    for _ in range(d.N):
+        k = -np.linalg.solve(d.R + d.B.T @ p @ d.B, d.B.T @ p @ d.A)
+        p = d.Q + d.A.T @ p @ (d.A + d.B @ k)
+        gains.append(k)
+    cost = float(x0 @ p @ x0)
+    x, u = x0.copy(), []
+    for k in reversed(gains):
+        u.append(k @ x)
+        x = d.A @ x + d.B @ u[-1]
+    return np.array(u), cost
+
+
+# --------------------------------------------------------------- small system
+
+
+@pytest.mark.parametrize("formulation", FORMS)
+def test_unconstrained_plan_equals_finite_horizon_riccati(formulation):
+    d = _double_integrator([100.0, 100.0], [100.0], 15, terminal=False)
+    x0 = np.array([1.0, -0.5])
+    sol = ROMPC(d, formulation=formulation).solve(x0)
+    u_ric, cost_ric = _riccati(d, x0)
+    assert sol.ok, sol.status
+    # the KKT step solves the (here unconstrained) QP exactly: round-off only
+    assert sol.cost == pytest.approx(cost_ric, rel=1e-10)
+    assert np.allclose(sol.u_plan, u_ric, rtol=0, atol=1e-9)
+    assert sol.max_violation == 0.0
+
+
+@pytest.mark.parametrize("formulation", FORMS)
+def test_active_input_state_and_terminal_rows_match_slsqp(formulation):
+    # |v| <= 0.3 and |u| <= 1 from p = 1: full braking, a cruise at the velocity bound and
+    # a terminal row active at once (21 active rows for 20 inputs: a degenerate vertex)
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    x0 = np.array([1.0, 0.0])
+    sol = ROMPC(d, formulation=formulation).solve(x0)
+    u_ref, cost_ref = _slsqp(d, x0)
+    assert sol.ok, sol.status
+    assert np.isclose(np.min(sol.u_plan), -1.0, atol=1e-12), "input bound not active"
+    assert np.isclose(np.min(sol.x_plan[1:-1, 1]), -0.3, atol=1e-12), "state bound not active"
+    assert np.max(d.Gf @ sol.x_plan[-1] - d.gf) > -1e-9, "terminal row not active"
+    # SLSQP with exact gradients at ftol 1e-15 lands on the same vertex (measured: cost
+    # 4e-16 relative, inputs 1e-14 apart); the margins allow for other BLAS builds
+    assert sol.cost == pytest.approx(cost_ref, rel=1e-11)
+    assert sol.cost <= cost_ref * (1 + 1e-12)
+    assert np.allclose(sol.u_plan, u_ref, atol=1e-8)
+    assert sol.max_violation <= 1e-12
+
+
+def test_active_input_bound_only_matches_slsqp():
+    d = _double_integrator([5.0, 1.0], [0.5], 10)
+    x0 = np.array([1.0, 0.0])
+    sol = ROMPC(d).solve(x0)
+    u_ref, cost_ref = _slsqp(d, x0)
+    assert sol.ok, sol.status
+    assert np.allclose(sol.u_plan, -0.5, atol=1e-12)  # saturated all the way
+    assert sol.cost == pytest.approx(cost_ref, rel=1e-11)  # as above
+    assert np.allclose(sol.u_plan, u_ref, atol=1e-8)
+
+
+def test_formulations_and_reference_agree_on_an_active_set():
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    x0 = np.array([1.0, 0.0])
+    mpc = ROMPC(d)
+    a, b = mpc.solve(x0), ROMPC(d, formulation="sparse").solve(x0)
+    ref = mpc.reference_solve(x0)
+    assert a.ok and b.ok and ref.ok, (a.status, b.status, ref.status)
+    # the reference is ADMM at eps 1e-10 (no active-set step), 1e-10 outside the rows
+    # and so ~2e-11 (relative) below the optimum: agreement to 1e-8 leaves margin
+    assert a.cost == pytest.approx(ref.cost, rel=1e-8)
+    assert b.cost == pytest.approx(a.cost, rel=1e-12)  # same KKT step, round-off
+    assert np.allclose(a.u_plan, ref.u_plan, atol=1e-6)
+    assert ref.max_violation <= 1e-7
+
+
+@pytest.mark.parametrize("formulation", FORMS)
+def test_infeasible_start_is_reported_not_ok_and_the_next_solve_recovers(formulation):
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    mpc = ROMPC(d, formulation=formulation)
+    bad = mpc.solve(np.array([4.9, 0.3]))  # cannot brake in time: p leaves the box
+    assert not bad.ok
+    assert "infeasible" in bad.status
+    assert not np.isfinite(bad.cost) and bad.max_violation == np.inf  # flagged, not silent
+    good = mpc.solve(np.array([1.0, 0.0]))
+    assert good.ok, good.status
+
+
+@pytest.mark.parametrize("formulation", FORMS)
+def test_warm_started_solves_equal_cold_solves(formulation):
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    mpc = ROMPC(d, formulation=formulation)
+    x = np.array([1.0, 0.0])
+    for _ in range(15):
+        warm = mpc.solve(x)
+        cold = ROMPC(d, formulation=formulation).solve(x)
+        assert warm.ok and cold.ok
+        assert warm.cost == pytest.approx(cold.cost, rel=1e-12)  # both exact (KKT step)
+        assert np.allclose(warm.u_plan, cold.u_plan, atol=1e-10)
+        x = d.A @ x + d.B @ warm.u0
+
+
+def test_shifted_plan_is_feasible_closes_with_terminal_law_and_lowers_the_cost():
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    mpc = ROMPC(d)
+    sol = mpc.solve(np.array([1.0, 0.0]))
+    shifted = mpc.shifted_plan(sol)
+    assert shifted.ok and shifted.status == "shifted"
+    assert np.array_equal(shifted.x_plan[0], sol.x_plan[1])
+    assert np.allclose(shifted.u_plan[:-1], sol.u_plan[1:])
+    assert np.allclose(shifted.u_plan[-1], d.K_t @ sol.x_plan[-1])
+    stage = sol.x_plan[0] @ d.Q @ sol.x_plan[0] + sol.u0 @ d.R @ sol.u0
+    # DARE terminal cost: the shift lowers the cost by exactly the first stage cost
+    assert shifted.cost == pytest.approx(sol.cost - stage, rel=1e-10)
+    assert mpc.solve(shifted.x_plan[0]).cost <= shifted.cost * (1 + 1e-12)
+
+
+def _failing_kkt_step(self, x0, u, y, max_rounds=30):
+    return u, {"ok": False, "active": 0, "reason": "forced by the test"}
+
+
+def test_failed_kkt_step_falls_back_to_a_tight_admm_pass_within_tolerance(monkeypatch):
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    x0 = np.array([1.0, 0.0])
+    exact = ROMPC(d).solve(x0)
+    monkeypatch.setattr(ROMPC, "_kkt_refine", _failing_kkt_step)
+    sol = ROMPC(d).solve(x0)
+    assert "KKT step failed" in sol.status and "tighter ADMM pass" in sol.status
+    # ADMM at eps 1e-9 (measured: 9e-10 outside a row) meets violation_tol = 1e-7
+    assert sol.ok and sol.max_violation <= 1e-7
+    assert sol.cost == pytest.approx(exact.cost, rel=1e-6)
+
+
+def test_unconverged_solver_without_kkt_certificate_is_not_ok(monkeypatch):
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    monkeypatch.setattr(ROMPC, "_kkt_refine", _failing_kkt_step)
+    sol = ROMPC(d, max_iter=1).solve(np.array([1.0, 0.0]))
+    assert not sol.ok
+    assert "maximum iterations" in sol.status
+
+
+def test_evaluate_measures_the_violation_of_a_plan():
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    mpc = ROMPC(d)
+    u = np.zeros((20, 1))
+    u[3] = 1.2  # input bound 1 exceeded by 0.2
+    ev = mpc.evaluate(np.zeros(2), u)
+    assert not ev.ok
+    assert ev.max_violation == pytest.approx(0.2, abs=1e-12)
+
+
+def _valid_fields():
+    d = _double_integrator([5.0, 0.3], [1.0], 5, terminal=False)
+    return {k: getattr(d, k) for k in MPCData.__dataclass_fields__}
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("A", np.ones((2, 3)), "MPCData.A must be a 2 x 2"),
+        ("B", np.ones((3, 1)), "MPCData.B must be a 2 x \\*"),
+        ("Q", np.array([[1.0, np.nan], [np.nan, 1.0]]), "MPCData.Q must be finite"),
+        ("Q", np.array([[1.0, 2.0], [0.0, 1.0]]), "MPCData.Q must be symmetric"),
+        ("R", np.zeros((1, 1)), "MPCData.R must be positive definite"),
+        ("N", 0, "MPCData.N must be a positive integer"),
+        ("hx", np.ones((4, 3)), "MPCData.hx must be a \\* x 2"),
+        ("hx_rhs", np.ones(3), "MPCData.hx_rhs must be a vector of length 4"),
+        ("gf", np.full(4, np.inf), "MPCData.gf must be finite"),
+        ("K_t", np.ones((2, 2)), "MPCData.K_t must be a 1 x 2"),
+    ],
+)
+def test_mpc_data_rejects_a_bad_field_by_name(field, value, message):
+    fields = _valid_fields()
+    fields[field] = value
+    with pytest.raises(ValueError, match=message):
+        MPCData(**fields)
+
+
+def test_rompc_rejects_unknown_solver_formulation_and_bad_x0():
+    d = _double_integrator([5.0, 0.3], [1.0], 5, terminal=False)
+    with pytest.raises(ValueError, match="formulation"):
+        ROMPC(d, formulation="dense")
+    with pytest.raises(ValueError, match="solver"):
+        ROMPC(d, solver="gurobi")
+    with pytest.raises(ValueError, match="x0 must be a finite vector of length 2"):
+        ROMPC(d).solve(np.array([np.nan, 0.0]))
+
+
+# ------------------------------------------------------------ the 26-state ROM
+
+
+def _rom26_data(u_share: float) -> MPCData:
+    """ROM26 with 60 % of the paper V state bounds and ``u_share`` of the input bounds."""
+    z = np.load(ROM26)
+    a, b, q, r = z["Ad"], z["Bd"], z["Q"], z["R"]
+    cx = np.hstack([np.eye(6), np.zeros((6, a.shape[0] - 6))])
+    hx, hx_rhs = _box(0.6 * X_MAX)
+    hu, hu_rhs = _box(u_share * U_MAX)
+    ti = terminal_ingredients(a, b, q, r, hx @ cx, hx_rhs, hu, hu_rhs)
+    ts = ti.terminal_set
+    return MPCData(
+        A=a, B=b, Q=q, R=r, P=ti.P, N=20, hx=hx @ cx, hx_rhs=hx_rhs, hu=hu, hu_rhs=hu_rhs,
+        Gf=ts.G, gf=ts.g, K_t=ti.K_t,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def rom26_tight_inputs():
+    # 30 % input bounds (|dT_c| <= 30 N, |dM_c| <= 15 N m): scenario A then saturates
+    return _rom26_data(0.3)
+
+
+def _scenario_a(n: int) -> np.ndarray:
+    x0 = np.zeros(n)
+    x0[:2] = [10.0, -5.0]  # dp_x = 10 m, dp_z = -5 m
+    return x0
+
+
+def test_rom26_scenario_a_is_feasible_with_n20_and_both_formulations_match_the_reference():
+    d = _rom26_data(0.6)
+    x0 = _scenario_a(d.n)
+    mpc = ROMPC(d)
+    ref = mpc.reference_solve(x0)
+    assert ref.ok, ref.status
+    for form in FORMS:
+        sol = ROMPC(d, formulation=form).solve(x0)
+        assert sol.ok, sol.status
+        # the benchmark's accuracy requirement
+        assert sol.max_violation <= 1e-7
+        assert sol.cost == pytest.approx(ref.cost, rel=1e-6)
+
+
+def test_rom26_closed_loop_is_recursively_feasible_with_decreasing_cost(rom26_tight_inputs):
+    # apply u0, re-solve from the next nominal state, 200 times (10 s of flight)
+    d = rom26_tight_inputs
+    mpc = ROMPC(d)
+    x = _scenario_a(d.n)
+    first = mpc.solve(x)
+    assert first.ok, first.status
+    assert "0 active rows" not in first.status  # the input bounds do bind
+    prev = first
+    for k in range(200):
+        x = d.A @ x + d.B @ prev.u0
+        sol = mpc.solve(x)
+        assert sol.ok, f"step {k}: {sol.status}"
+        assert sol.max_violation <= 1e-7
+        stage = prev.x_plan[0] @ d.Q @ prev.x_plan[0] + prev.u0 @ d.R @ prev.u0
+        # J(x+) <= J(x) - l(x, u0) (the shifted plan's cost), up to round-off of J_0
+        assert sol.cost <= prev.cost - stage + 1e-10 * first.cost, f"step {k}"
+        prev = sol
+    # slowest closed-loop pole -0.18 1/s: after 10 s the cost is ~exp(-3.6) = 3 % of J_0
+    assert prev.cost < 0.1 * first.cost
+
+
+def test_rom26_sparse_formulation_tracks_the_condensed_one(rom26_tight_inputs):
+    d = rom26_tight_inputs
+    cond, spar = ROMPC(d), ROMPC(d, formulation="sparse")
+    x = _scenario_a(d.n)
+    for _ in range(10):
+        a, b = cond.solve(x), spar.solve(x)
+        assert a.ok and b.ok, (a.status, b.status)
+        assert b.cost == pytest.approx(a.cost, rel=1e-9)  # same QP, both KKT-exact
+        assert np.allclose(a.u0, b.u0, atol=1e-6)
+        x = d.A @ x + d.B @ a.u0
+
+
+def test_rom26_shifted_plan_is_a_feasible_fallback(rom26_tight_inputs):
+    d = rom26_tight_inputs
+    mpc = ROMPC(d)
+    sol = mpc.solve(_scenario_a(d.n))
+    shifted = mpc.shifted_plan(sol)
+    assert isinstance(shifted, MPCSolution)
+    assert shifted.ok and shifted.max_violation <= 1e-9
