@@ -24,7 +24,14 @@ from offline.cfd.build import build_cfd_model, peak_rss_mb
 from offline.cfd.steady import SteadySolveError
 from offline.cfd.storage import ModelFileError
 from offline.cfd.trim import TrimError
-from offline.config import ConfigError, cfd_config_from_dict, load_config
+from offline.config import (
+    ConfigError,
+    cfd_config_from_dict,
+    load_config,
+    synthesis_config_from_dict,
+)
+from offline.synthesis.terminal_set import TerminalSetError
+from offline.synthesis.tightening import TighteningError
 
 log = logging.getLogger("offline")
 REPORT_FILES = ("report.json", "report.md")
@@ -52,7 +59,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     for name in REPORT_FILES:
         (out / name).unlink(missing_ok=True)
     t0 = time.perf_counter()
-    config = cfd_config_from_dict(_apply_overrides(load_config(args.config), args))
+    data = _apply_overrides(load_config(args.config), args)
+    config = cfd_config_from_dict(data)
+    synthesis_config_from_dict(data)  # validate every section before the long stages
     cache = None if args.no_cache else Path(args.cache)
     from offline.reports.cfd_report import cfd_report
 
@@ -64,18 +73,56 @@ def cmd_run(args: argparse.Namespace) -> int:
         levels = (config.mesh.level,)
     cfd_section, cfd_md = cfd_report(build, out, seed=args.seed, convergence_levels=levels)
     from offline.reports.rom_report import rom_report
+    from offline.synthesis.rom_stage import build_rom_stage
 
-    rom_section, rom_md = rom_report(build, out, cache)
+    synthesis = synthesis_config_from_dict(data)
+    rom_stage = build_rom_stage(build, synthesis, cache)
+    rom_section, rom_md = rom_report(rom_stage, out)
+    from offline.reports.scenario_report import scenario_report
+    from offline.reports.tightening_report import tightening_report
+    from offline.synthesis.controller_stage import BUNDLE_NAME, build_controller_stage
+
+    t_ctrl = time.perf_counter()
+    ctrl = build_controller_stage(build, rom_stage, synthesis, cache, out_bundle=out / BUNDLE_NAME)
+    tight_section, tight_md = tightening_report(ctrl.tightening)
+    tight_section["seconds_stage"] = time.perf_counter() - t_ctrl
+    tight_section["cached"] = ctrl.cached
+    t_sc = time.perf_counter()
+    sc_section, sc_md = scenario_report(ctrl.bundle, out, seed=args.seed)
+    stage_seconds = {
+        "cfd": cfd_section.get("seconds"),
+        "rom": rom_section["seconds"],
+        "controller": tight_section["seconds_stage"],
+        "scenarios": time.perf_counter() - t_sc,
+    }
     report = {
         "cfd": cfd_section,
         "rom": rom_section,
+        "tightening": tight_section,
+        "scenarios": sc_section,
         "meta": {
             "seconds": time.perf_counter() - t0,
+            "stage_seconds": stage_seconds,
             "peak_rss_mb": peak_rss_mb(),
             "seed": args.seed,
+            "bundle": str(out / BUNDLE_NAME),
+            "bundle_config_hash": ctrl.bundle.config_hash,
         },
     }
-    md = "# uav-rompc report\n\n" + cfd_md + "\n" + rom_md
+    md = (
+        "# uav-rompc report\n\n"
+        + cfd_md
+        + "\n"
+        + rom_md
+        + "\n"
+        + tight_md
+        + "\n"
+        + sc_md
+        + "\n## Stage times\n\n"
+        + "\n".join(f"- {k}: {v:.1f} s" for k, v in stage_seconds.items() if v is not None)
+        + f"\n- total: {report['meta']['seconds']:.1f} s, peak RSS "
+        + f"{report['meta']['peak_rss_mb']:.0f} MB\n"
+    )
     write_text(out / "report.md", md)
     write_json(out / "report.json", report)
     log.info(
@@ -149,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: invalid input: {exc}", file=sys.stderr)
         return 2
-    except (SteadySolveError, TrimError) as exc:
+    except (SteadySolveError, TrimError, TighteningError, TerminalSetError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
 

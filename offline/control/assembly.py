@@ -1,0 +1,99 @@
+"""Core objects of the closed loop built from a controller bundle.
+
+The reference simulator, the ROS nodes and the tests construct their plant,
+estimator, nominal ROM, control law and MPC here, so they all run on the same
+numbers (:mod:`offline.controller_bundle`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from offline.control.control_law import ControlLaw
+from offline.control.estimator import ReducedOrderEstimator
+from offline.control.fluid_kernel import FluidKernel
+from offline.control.mpc import ROMPC, MPCData
+from offline.control.nominal import NominalROM
+from offline.control.plant import ConvolutionPlant
+from offline.control.scenarios import Scenario, scenario_a
+from offline.controller_bundle import ControllerBundle
+from offline.fom import N_RIGID
+
+SCENARIO_NAMES = ("A", "B")
+SCENARIO_B_LEAD = 50.0
+
+
+def mpc_data(b: ControllerBundle) -> MPCData:
+    return MPCData(
+        A=b.mpc_A,
+        B=b.mpc_B,
+        Q=b.Q,
+        R=b.R,
+        P=b.P,
+        N=b.horizon,
+        hx=b.hx,
+        hx_rhs=b.hx_rhs,
+        hu=b.hu,
+        hu_rhs=b.hu_rhs,
+        Gf=b.Gf,
+        gf=b.gf,
+        K_t=b.K_t,
+    )
+
+
+def plant_from_bundle(b: ControllerBundle) -> ConvolutionPlant:
+    """The backward-Euler FOM plant at the substep, through the bundle's fluid kernel."""
+    f = np.asarray(b.kernel_f)
+    rows = np.flatnonzero(np.abs(f).sum(axis=(0, 2)) > 0.0)
+    kernel = FluidKernel(
+        sigma=b.kernel_sigma,
+        e11=b.kernel_e11,
+        hb1=b.kernel_hb1,
+        hbw1=b.kernel_hbw1,
+        f=f,
+        truncation=float(b.meta.get("kernel_truncation", 0.0)),
+        seconds=0.0,
+        load_rows=rows,
+    )
+    plant = ConvolutionPlant(b.fom(), dt=b.h, kernel=kernel)
+    x0 = np.asarray(b.scenario_b_x0)
+    plant.register_free_response(x0[N_RIGID:], b.scenario_b_free)
+    return plant
+
+
+@dataclass
+class LoopParts:
+    plant: ConvolutionPlant
+    estimator: ReducedOrderEstimator
+    nominal: NominalROM
+    law: ControlLaw
+    planner: ROMPC
+
+
+def loop_parts(b: ControllerBundle, **mpc_settings) -> LoopParts:
+    h = b.h
+    return LoopParts(
+        plant=plant_from_bundle(b),
+        estimator=ReducedOrderEstimator(b.rom_Ar, b.rom_Br, b.rom_Cr, b.L, dt=h),
+        nominal=NominalROM(b.rom_Ar, b.rom_Br, dt=h),
+        law=ControlLaw(b.K),
+        planner=ROMPC(mpc_data(b), **mpc_settings),
+    )
+
+
+def scenario_from_bundle(b: ControllerBundle, name: str) -> Scenario:
+    """Scenario ``"A"`` (paper V.C.1) or ``"B"`` (paper V.C.2) for the bundle's model."""
+    n_rom, n_fom = b.rom_Ar.shape[0], b.fom_A.shape[0]
+    if name == "A":
+        return scenario_a(n_rom, n_fom)
+    if name == "B":
+        return Scenario(
+            name="B",
+            xf0=np.asarray(b.scenario_b_x0),
+            n_rom=n_rom,
+            t_start=-SCENARIO_B_LEAD,
+            u_pre=np.asarray(b.scenario_b_u),
+        )
+    raise ValueError(f"unknown scenario {name!r}; expected one of {', '.join(SCENARIO_NAMES)}")

@@ -1,0 +1,168 @@
+"""The controller bundle: the one artifact the nodes load (DESIGN.md §1-2).
+
+Schema on top of :mod:`offline.bundle` (versioned npz, SHA-256 per field, config
+hash, atomic write).  Everything a node needs is precomputed here, so that the
+nodes, the reference simulator and the tests use the very same numbers:
+
+* plant: the descriptor FOM ``fom_E, fom_A, fom_B, fom_Bw, fom_C`` and its grid;
+* ROM and gains: ``rom_Ar, rom_Br, rom_Bdr, rom_Cr, K, L``;
+* the MPC model ``mpc_A, mpc_B`` (ZOH at ``dt``, eq. 13); the estimator and nominal
+  ROM discretise ``rom_*`` at the substep themselves (exact ZOH, deterministic);
+* the fluid kernel of the backward-Euler FOM at the substep (``kernel_f``,
+  ``kernel_sigma``, ``kernel_e11``, ``kernel_hb1``, ``kernel_hbw1``;
+  :mod:`offline.control.fluid_kernel`), so the plant needs no sparse factorisation;
+* the QP data of eq. (14): ``Q, R, P, K_t, hx, hx_rhs, hu, hu_rhs, Gf, gf``;
+* the constraint boxes: ``z_box, u_box`` (original), ``z_tight, u_tight``
+  (tightened), ``error_bound`` (8 rows), ``d_box, v_box``;
+* scenario data: ``scenario_b_x0`` (FOM state of the V = 35 m/s, gamma = -2 deg
+  equilibrium at t = -50 s), ``scenario_b_u`` (its trim command deviation) and
+  ``scenario_b_free`` (the loads of its fluid state, for the convolution plant);
+* ``V_cfd, T_cfd``: the lift of reduced fluid states (for initialising and plots).
+
+``meta`` holds ``dt, substeps, horizon, tau, grid, trim`` and the names.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
+from offline.systems import DescriptorSystem
+
+SCHEMA = "controller/1"
+FIELDS = (
+    "fom_E",
+    "fom_A",
+    "fom_B",
+    "fom_Bw",
+    "fom_C",
+    "rom_Ar",
+    "rom_Br",
+    "rom_Bdr",
+    "rom_Cr",
+    "K",
+    "L",
+    "mpc_A",
+    "mpc_B",
+    "Q",
+    "R",
+    "P",
+    "K_t",
+    "hx",
+    "hx_rhs",
+    "hu",
+    "hu_rhs",
+    "Gf",
+    "gf",
+    "z_box",
+    "u_box",
+    "z_tight",
+    "u_tight",
+    "error_bound",
+    "d_box",
+    "v_box",
+    "scenario_b_x0",
+    "scenario_b_u",
+    "scenario_b_free",
+    "V_cfd",
+    "T_cfd",
+    "kernel_f",
+    "kernel_sigma",
+    "kernel_e11",
+    "kernel_hb1",
+    "kernel_hbw1",
+)
+META = ("dt", "substeps", "horizon", "tau", "grid", "trim", "state_names", "input_names")
+
+
+@dataclass
+class ControllerBundle:
+    """Loaded, validated controller bundle; fields as in the module docstring."""
+
+    arrays: dict[str, Any]
+    meta: dict[str, Any]
+    config: dict[str, Any]
+    config_hash: str
+
+    def __getattr__(self, name: str):
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    @property
+    def dt(self) -> float:
+        return float(self.meta["dt"])
+
+    @property
+    def substeps(self) -> int:
+        return int(self.meta["substeps"])
+
+    @property
+    def h(self) -> float:
+        return self.dt / self.substeps
+
+    @property
+    def horizon(self) -> int:
+        return int(self.meta["horizon"])
+
+    @property
+    def grid(self) -> tuple[int, int]:
+        ni, nj = self.meta["grid"]
+        return int(ni), int(nj)
+
+    def fom(self) -> DescriptorSystem:
+        return DescriptorSystem(
+            E=self.arrays["fom_E"],
+            A=self.arrays["fom_A"],
+            B=self.arrays["fom_B"],
+            C=self.arrays["fom_C"],
+            Bw=self.arrays["fom_Bw"],
+        )
+
+
+def save_controller_bundle(
+    path: str | os.PathLike, arrays: dict[str, Any], meta: dict[str, Any], config: dict
+) -> None:
+    missing = [f for f in FIELDS if f not in arrays]
+    if missing:
+        raise ValueError(f"controller bundle: missing field(s) {', '.join(missing)}")
+    missing_meta = [k for k in META if k not in meta]
+    if missing_meta:
+        raise ValueError(f"controller bundle: missing meta {', '.join(missing_meta)}")
+    for name, value in arrays.items():
+        data = value.data if sp.issparse(value) else np.asarray(value)
+        if not np.all(np.isfinite(data)):
+            raise ValueError(f"controller bundle: field {name} has non-finite entries")
+    save_bundle(Bundle(arrays=dict(arrays), config=config, meta={**meta, "schema": SCHEMA}), path)
+
+
+def load_controller_bundle(
+    path: str | os.PathLike, expected_config_hash: str | None = None
+) -> ControllerBundle:
+    """Load and validate; :class:`BundleError` names what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise BundleError(f"bundle not found: {path} (build it with ./run.sh)")
+    b = load_bundle(path, required=FIELDS)
+    if b.meta.get("schema") != SCHEMA:
+        raise BundleError(
+            f"{path}: schema {b.meta.get('schema')!r}, expected {SCHEMA!r} (rebuild the bundle)"
+        )
+    missing = [k for k in META if k not in b.meta]
+    if missing:
+        raise BundleError(f"{path}: missing meta field(s) {', '.join(missing)}")
+    if expected_config_hash is not None and b.config_hash != expected_config_hash:
+        raise BundleError(
+            f"{path} was built from another configuration (hash {b.config_hash[:12]}, "
+            f"expected {expected_config_hash[:12]})"
+        )
+    return ControllerBundle(
+        arrays=dict(b.arrays), meta=dict(b.meta), config=b.config, config_hash=b.config_hash
+    )

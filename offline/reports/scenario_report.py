@@ -1,0 +1,126 @@
+"""The ``scenarios`` section: scenarios A and B (paper V.C), each with and without
+disturbances and noise, flown by the reference simulator on the bundle's numbers."""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from offline.control.assembly import loop_parts, scenario_from_bundle
+from offline.control.simulator import SimulationResult, metrics, simulate
+from offline.controller_bundle import ControllerBundle
+from offline.reports.scenario_plots import plot_scenario
+from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
+
+log = logging.getLogger(__name__)
+
+NAMES = RIGID_NAMES + INPUT_NAMES
+RUNS = (("A", False), ("A_disturbed", True), ("B", False), ("B_disturbed", True))
+
+
+def named(values: np.ndarray) -> dict[str, float]:
+    return {name: float(v) for name, v in zip(NAMES, values, strict=True)}
+
+
+def plan_violation(result: SimulationResult, b: ControllerBundle) -> float:
+    """Largest violation of the tightened sets by any nominal ROM plan (states i >= 1,
+    inputs i >= 0); <= 0 means every plan satisfied them."""
+    if result.plan_k.size == 0:
+        return float("-inf")
+    z = np.abs(result.x_plan[:, 1:, : len(RIGID_NAMES)]) - b.z_tight
+    u = np.abs(result.u_plan) - b.u_tight
+    return float(max(z.max(), u.max()))
+
+
+def fly(
+    b: ControllerBundle, scenario: str, disturbed: bool, duration: float, seed: int
+) -> SimulationResult:
+    parts = loop_parts(b)
+    mode = "uniform" if disturbed else "off"
+    return simulate(
+        parts.plant,
+        parts.estimator,
+        parts.nominal,
+        parts.law,
+        parts.planner,
+        scenario_from_bundle(b, scenario),
+        duration,
+        steps_per_solve=b.substeps,
+        disturbance=mode,
+        noise=mode,
+        d_max=b.d_box,
+        v_max=b.v_box,
+        rng=seed,
+    )
+
+
+def scenario_report(
+    b: ControllerBundle, out_dir: Path, seed: int = 0, duration: float = 40.0
+) -> tuple[dict, str]:
+    constraints = named(np.concatenate([b.z_box, b.u_box]))
+    tightened = named(np.concatenate([b.z_tight, b.u_tight]))
+    bounds = named(b.error_bound)
+    section: dict = {}
+    lines = [
+        "## Closed-loop scenarios (reference simulator)",
+        "",
+        (
+            "FOM by backward Euler at 0.01 s (convolution form), estimator and nominal ROM "
+            f"every 0.01 s, QP every {b.substeps} steps; {duration:g} s after the MPC takes "
+            "over (scenario B starts 50 s earlier). Disturbed runs draw d and v uniformly in "
+            f"their boxes every step (seed {seed} + run index)."
+        ),
+        "",
+        (
+            "| run | converged | violated | smallest margin (SI: m, rad, m/s, rad/s, N, N m) | "
+            "max error / bound (at MPC samples) | plans in tightened sets | QP median ms | wall s |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for idx, (key, disturbed) in enumerate(RUNS):
+        t0 = time.perf_counter()
+        res = fly(b, key[0], disturbed, duration, seed + idx)
+        wall = time.perf_counter() - t0
+        m = metrics(res, constraints=constraints, bounds=bounds)
+        viol = plan_violation(res, b)
+        solve_ms = 1e3 * np.asarray(res.solve_seconds) if len(res.solve_seconds) else [np.nan]
+        entry = {
+            "converged": m["converged"],
+            "violated": m["violated"],
+            "min_margin": m["min_margin"],
+            "max_abs_error_over_bound": m["max_abs_error_over_bound"],
+            "nominal_plan_max_violation_of_tightened": viol,
+            "planner_failures": m["planner_failures"],
+            "qp_ms": {
+                "median": float(np.median(solve_ms)),
+                "max": float(np.max(solve_ms)),
+            },
+            "wall_seconds": wall,
+            "figure": f"scenario_{key}.png",
+        }
+        section[key] = entry
+        plot_scenario(
+            res,
+            out_dir / entry["figure"],
+            constraints=constraints,
+            tightened=tightened,
+            title=f"Scenario {key.replace('_', ' ')}",
+        )
+        worst = min(
+            (k for k in m["min_margin"] if not k.endswith("_deg")), key=lambda k: m["min_margin"][k]
+        )
+        ratio = max(m["max_abs_error_over_bound"].items(), key=lambda kv: kv[1])
+        lines.append(
+            f"| {key} | {'yes' if m['converged'] else 'NO'} | "
+            f"{'YES' if m['violated'] else 'no'} | {worst}: {m['min_margin'][worst]:.3g} | "
+            f"{ratio[0]}: {ratio[1]:.2f} | {'yes' if viol <= 1e-7 else f'NO ({viol:.2e})'} | "
+            f"{entry['qp_ms']['median']:.2f} | {wall:.1f} |"
+        )
+        log.info("scenario %s: converged %s, violated %s", key, m["converged"], m["violated"])
+    lines.append("")
+    for key, _ in RUNS:
+        lines += [f"![Scenario {key}]({section[key]['figure']})", ""]
+    return section, "\n".join(lines)

@@ -1,0 +1,256 @@
+"""The controller stage: fluid kernel, tightened constraints (Table 1), terminal
+ingredients, the QP data, scenario data and the controller bundle the nodes load.
+
+Cached as one bundle keyed by the CFD model's key and the whole synthesis
+configuration: a second run with the same configuration loads it in a second.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from offline.artifacts import config_hash
+from offline.bundle import BundleError
+from offline.cfd.build import CFDBuild
+from offline.control.fluid_kernel import FluidKernel, fluid_kernel
+from offline.control.scenarios import flight_from_meta, linear_steady_state, relative_velocity
+from offline.controller_bundle import (
+    ControllerBundle,
+    load_controller_bundle,
+    save_controller_bundle,
+)
+from offline.fom import N_RIGID
+from offline.synthesis.rom_stage import ROMStage
+from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES, SynthesisConfig
+from offline.synthesis.terminal_set import terminal_ingredients
+from offline.synthesis.tightening import tighten_constraints
+
+log = logging.getLogger(__name__)
+
+BUNDLE_NAME = "controller_bundle.npz"
+
+
+def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``[S; -S] x <= [b; b]`` for a symmetric box on coordinates ``offset..offset+len(b)``."""
+    k = bounds.size
+    sel = np.zeros((k, n))
+    sel[:, offset : offset + k] = np.eye(k)
+    return np.vstack([sel, -sel]), np.concatenate([bounds, bounds])
+
+
+def synthesis_key(build: CFDBuild, config: SynthesisConfig) -> str:
+    return config_hash("controller-v1", build.model.meta.get("cache_key", ""), config.as_dict())
+
+
+@dataclass
+class ControllerStage:
+    bundle: ControllerBundle
+    tightening: dict  # the report rows and the numbers behind them
+    seconds: dict
+    cached: bool
+
+
+def _scenario_b(build: CFDBuild, stage: ROMStage, h: float, kernel: FluidKernel):
+    """Linear FOM steady state of the V = 35 m/s, gamma = -2 deg flight (paper V.C.2)."""
+    flight = flight_from_meta(build.model.meta)
+    dp_dot = relative_velocity(
+        theta0=flight["theta0"],
+        v0=flight["v0"],
+        gamma0=flight["gamma0"],
+        v=35.0,
+        gamma=np.radians(-2.0),
+    )
+    steady = linear_steady_state(stage.fom, dp_dot, grid=(build.mesh.ni, build.mesh.nj))
+    x0 = steady.x.copy()
+    x0[:2] = -50.0 * np.asarray(dp_dot)  # intercept (dp = 0) at t = 0 after 50 s
+    free = kernel.free_response(x0[N_RIGID:], kernel.lags)
+    return x0, steady.u, free
+
+
+def build_controller_stage(
+    build: CFDBuild,
+    stage: ROMStage,
+    config: SynthesisConfig,
+    cache: Path | None,
+    out_bundle: Path | None = None,
+) -> ControllerStage:
+    """Everything after the ROM; writes the bundle to ``out_bundle`` (and the cache)."""
+    key = synthesis_key(build, config)
+    path = cache / f"controller-{key}.npz" if cache else None
+    if path is not None and path.is_file():
+        try:
+            b = load_controller_bundle(path)
+            log.info("controller: loaded cached bundle %s", path)
+            if out_bundle is not None:
+                _copy(path, out_bundle)
+            return ControllerStage(b, b.meta["tightening"], b.meta["seconds"], cached=True)
+        except BundleError as exc:
+            log.warning("controller: ignoring unusable cache file (%s)", exc)
+    seconds: dict[str, float] = {}
+    cs, cons = config.control, config.constraints
+    h = cs.substep
+    grid = (build.mesh.ni, build.mesh.nj)
+    rom, g = stage.rom, stage.gains
+    n, m = rom.Br.shape
+
+    t0 = time.perf_counter()
+    log.info("controller: fluid kernel of the backward-Euler FOM at h = %g s", h)
+    kernel = fluid_kernel(stage.fom, h, grid, max_lags=cs.substeps * cs.tau)
+    seconds["fluid_kernel"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    n_lps = 8 * (cs.substeps if cs.intersample_bounds else 1)
+    log.info("controller: error bounds (tau = %d, %d LPs)", cs.tau, n_lps)
+    tight = tighten_constraints(
+        stage.fom,
+        grid,
+        rom.Ar,
+        rom.Br,
+        rom.Cr,
+        g.K,
+        g.L,
+        g.Ad,
+        g.Bd,
+        cons.state,
+        cons.state_burn_in,
+        cons.input,
+        config.disturbance.box,
+        config.noise.box,
+        cs.dt,
+        cs.substeps,
+        cs.tau,
+        kernel=kernel,
+        intersample=cs.intersample_bounds,
+        progress=_progress("error-bound LPs"),
+    )
+    seconds["tightening"] = time.perf_counter() - t0
+    z_tight, u_tight = tight.tightened[:N_RIGID], tight.tightened[N_RIGID:]
+
+    t0 = time.perf_counter()
+    hx, hx_rhs = box_rows(z_tight, n)
+    hu, hu_rhs = box_rows(u_tight, m)
+    log.info("controller: terminal set")
+    term = terminal_ingredients(g.Ad, g.Bd, g.Q, g.R, hx, hx_rhs, hu, hu_rhs)
+    seconds["terminal_set"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    x0_b, u_b, free_b = _scenario_b(build, stage, h, kernel)
+    seconds["scenario_b"] = time.perf_counter() - t0
+
+    rows = [
+        {
+            "name": name,
+            "original": float(tight.original[i]),
+            "tightened": float(tight.tightened[i]),
+            "difference": float(tight.difference[i]),
+            "omega_part": float(tight.omega_part[i]),
+            "r_part": float(tight.r_part[i]),
+            "r_part_per_substep": [float(v) for v in tight.r_part_per_offset[i]],
+            "at": "every substep" if cs.intersample_bounds else "MPC sample times",
+            "pct_from_disturbance": float(tight.pct_from_disturbance[i]),
+            "worst_substep": int(tight.worst_offset[i]),
+            "initial_term_per_unit_error": float(tight.initial_term[i]),
+        }
+        for i, name in enumerate(tight.names)
+    ]
+    tightening = {
+        "rows": rows,
+        "tau": cs.tau,
+        "fluid_lags": tight.fluid_lags,
+        "fluid_kernel_truncation": tight.fluid_truncation,
+        "terminal_rows": int(term.terminal_set.G.shape[0]),
+        "terminal_iterations": int(term.terminal_set.iterations),
+        "terminal_certificate_slack": float(term.certificate_slack),
+        "seconds": {**tight.seconds},
+    }
+    arrays = {
+        "fom_E": stage.fom.E,
+        "fom_A": stage.fom.A,
+        "fom_B": stage.fom.B,
+        "fom_Bw": stage.fom.Bw,
+        "fom_C": stage.fom.C,
+        "rom_Ar": rom.Ar,
+        "rom_Br": rom.Br,
+        "rom_Bdr": rom.Bdr,
+        "rom_Cr": rom.Cr,
+        "K": g.K,
+        "L": g.L,
+        "mpc_A": g.Ad,
+        "mpc_B": g.Bd,
+        "Q": g.Q,
+        "R": g.R,
+        "P": term.P,
+        "K_t": term.K_t,
+        "hx": hx,
+        "hx_rhs": hx_rhs,
+        "hu": hu,
+        "hu_rhs": hu_rhs,
+        "Gf": term.terminal_set.G,
+        "gf": term.terminal_set.g,
+        "z_box": cons.state,
+        "u_box": cons.input,
+        "z_tight": z_tight,
+        "u_tight": u_tight,
+        "error_bound": tight.difference,
+        "d_box": config.disturbance.box,
+        "v_box": config.noise.box,
+        "scenario_b_x0": x0_b,
+        "scenario_b_u": u_b,
+        "scenario_b_free": free_b,
+        "V_cfd": rom.V_cfd,
+        "T_cfd": rom.T_cfd,
+        "kernel_f": kernel.f,
+        "kernel_sigma": kernel.sigma,
+        "kernel_e11": kernel.e11,
+        "kernel_hb1": kernel.hb1,
+        "kernel_hbw1": kernel.hbw1,
+    }
+    meta = {
+        "dt": cs.dt,
+        "substeps": cs.substeps,
+        "horizon": cs.horizon,
+        "tau": cs.tau,
+        "grid": list(grid),
+        "trim": {k: v for k, v in build.model.meta.items() if isinstance(v, (int, float, str))},
+        "state_names": list(RIGID_NAMES) + [f"fluid_{i}" for i in range(rom.n_fluid)],
+        "input_names": list(INPUT_NAMES),
+        "tightening": tightening,
+        "seconds": seconds,
+        "kernel_truncation": kernel.truncation,
+    }
+    cfg = {"cfd": build.config.as_dict(), "synthesis": config.as_dict()}
+    target = path or out_bundle
+    if target is None:
+        raise ValueError("build_controller_stage needs a cache folder or an output path")
+    save_controller_bundle(target, arrays, meta, cfg)
+    if out_bundle is not None and target != out_bundle:
+        _copy(target, out_bundle)
+    b = load_controller_bundle(target)
+    return ControllerStage(b, tightening, seconds, cached=False)
+
+
+def _copy(src: Path, dest: Path) -> None:
+    from offline.artifacts import atomic_path
+
+    with atomic_path(dest, suffix=".npz") as tmp:
+        tmp.write_bytes(Path(src).read_bytes())
+
+
+def _progress(desc: str):
+    from tqdm import tqdm
+
+    bar: dict = {}
+
+    def update(done: int, total: int) -> None:
+        if "bar" not in bar:
+            bar["bar"] = tqdm(total=total, desc=desc, unit="LP", mininterval=1.0)
+        bar["bar"].update(done - bar["bar"].n)
+        if done >= total:
+            bar["bar"].close()
+
+    return update

@@ -1,0 +1,455 @@
+"""Constraint tightening by the error-bound method (paper IV.E, ref. [20]; DESIGN.md §5).
+
+**What is bounded.**  The bounds are computed for the closed loop exactly as it is
+implemented (:mod:`offline.control.simulator`, and the ROS nodes), not for an
+idealised continuous one, at the MPC sample times ``t = j dt`` (as in the paper's
+discrete-time analysis; ``intersample=True`` bounds every substep, at five times the
+LP cost): per substep ``h = dt / substeps`` (0.01 s)
+
+    u_k   = u_bar_j + K (x_hat_k - x_bar_k)                         (16)
+    x^f_{k+1} : (E - h A) x^f_{k+1} = E x^f_k + h B u_k + h B_d d_k  (backward Euler)
+    x_hat_{k+1} = Phi_e x_hat_k + Gam_u u_k + Gam_y (C x^f_k + v_k)  (15), ZOH at h
+    x_bar_{k+1} = Phi_h x_bar_k + Gam_h u_bar_j                      (12), ZOH at h
+
+with ``j = k // substeps`` the MPC step.  The constrained quantities at *every*
+substep are ``H_z x^f_k = H_z (C^r x_bar_{grid j}) + H_z e_k`` with
+``e_k = C x^f_k - C^r x_bar_{grid j}`` (the deviation from the nominal at the last
+MPC time, so the bound also covers the motion between MPC samples; the MPC
+constrains ``x_bar`` at its grid) and ``u_k = u_bar_j + K delta_k``,
+``delta_k = x_hat_k - x_bar_k``.  These 8 signed outputs (6 + 2, each giving two
+half-space rows of Z and U) are linear in the initial error, the nominal sequence
+``r_j = (x_bar_j, u_bar_j)`` and the exogenous ``omega_k = (d_k, v_k)``:
+
+    o_{k} = (free response) + sum_lag C_r[s, lag] r_{j - lag} + sum_l G_w[l] omega_{k-l}
+
+with ``s = k mod substeps``.  ``C_r`` and ``G_w`` are the closed loop's impulse
+responses over ``tau`` MPC steps (``tau * substeps`` substeps).
+
+**How the impulse responses are computed without dense n_CFD matrices.**  The
+fluid enters the rigid-body rows only through ``P0 w`` and is driven only by the
+rigid-body states.  Block elimination of the backward-Euler step gives
+
+    Sigma q_{k+1} = E_11 q_k + h B_1 u_k + h B_d1 d_k - R w_k,
+    w_{k+1} = Phi_w w_k - Y q_{k+1},   Phi_w = S22^-1 A0,  Y = S22^-1 S21,
+    R = S12 S22^-1 A0,                 Sigma = S11 - S12 Y,
+
+so the fluid is a convolution ``R w_k = -sum_{i=1..k} F_{k-i} q_i`` with the 3 x 6
+kernel ``F_l = R Phi_w^l Y``.  ``R Phi_w^l`` is propagated as 3 rows by transposed
+solves with the nested-dissection LU of ``S22`` until the kernel has decayed
+to round-off (``fluid_lags`` lags; the fluid's slowest mode is ~ -4 1/s); the rest
+is a 6 + n state recursion with that convolution.  The decomposition is exact; a
+test compares it with the full backward-Euler closed loop to round-off.
+
+**The bounds** for output ``o`` (and so for both of its rows, the sets being
+symmetric), maximised over the offsets ``s``:
+
+* omega part, closed form for boxes: ``sum_l |G_w[l]_o| . omega_bar``;
+* r part, an LP per output over the whole window of ``tau`` steps (HiGHS): maximise
+  ``sum_{lag < tau} C_r[s, lag]_o r_{-lag}`` over nominal sequences obeying the ZOH
+  ROM ``x_bar_{t+1} = A x_bar_t + B u_bar_t`` with ``|C^r x_bar_t| <= z`` (positions
+  relaxed to the burn-in bound, paper V.B), ``|u_bar_t| <= u_max`` and ``x_bar_t``
+  in the bounding box ``X_bar``.  The window must be the whole of ``tau``: the error
+  does not depend on a constant nominal position (translation invariance), so the
+  position coefficients sum to zero only over the full memory of the slow closed
+  loop (-0.17 1/s), and a truncated window with a box-bounded tail was 15x looser.
+  The bound reported is the weak-duality bound of :class:`RPartLP` for the
+  LP solver's multipliers, evaluated exactly: it is
+  rigorous whatever the LP solver's accuracy (multipliers of one offset do not carry
+  over to another: tried, 30x looser);
+* ``X_bar``: the rigid-body part is the (relaxed) box itself; the fluid part is
+  the l1 bound ``sum_l |A_ff^l [A_fr, B_f]| (z, u_max)`` of the ROM's fluid states
+  driven by rigid-body states and inputs in their boxes (closed form);
+* the free response after ``tau`` steps (the first term of DESIGN §5) is reported
+  per unit initial error (``initial_term``): it must be negligible.
+
+Tightened sets ``b_bar = b - Delta``; a bound that reaches its constraint stops the
+pipeline with an error naming the row.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from offline.control.fluid_kernel import FluidKernel, fluid_kernel
+from offline.fom import N_RIGID
+from offline.synthesis.gains import zoh
+from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
+from offline.systems import DescriptorSystem
+
+log = logging.getLogger(__name__)
+
+OUTPUT_NAMES = RIGID_NAMES + INPUT_NAMES
+
+
+class TighteningError(RuntimeError):
+    """An error bound reaches its constraint; the message names the row."""
+
+
+def estimator_zoh(ar, br, cr, lgain, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Phi_e, Gam_u, Gam_y)`` of eq. (15) with u and y held over ``h``."""
+    m = br.shape[1]
+    phi, gam = zoh(ar - lgain @ cr, np.hstack([br, lgain]), h)
+    return phi, gam[:, :m], gam[:, m:]
+
+
+@dataclass
+class ClosedLoopResponses:
+    """Impulse responses of the 8 outputs (see module docstring)."""
+
+    c_r: np.ndarray  # (substeps, tau, 8, n + m): r at MPC lag -> output at offset s
+    g_w: np.ndarray  # (substeps * tau, 8, 3 + 6): omega at substep lag -> output
+    free_end: np.ndarray  # (8, 6 + n): output after tau MPC steps per unit initial (q, x_hat)
+    fluid_lags: int
+    fluid_truncation: float
+    seconds: float
+
+
+def closed_loop_responses(
+    kernel: FluidKernel,
+    ar: np.ndarray,
+    br: np.ndarray,
+    cr: np.ndarray,
+    k_gain: np.ndarray,
+    lgain: np.ndarray,
+    h: float,
+    substeps: int,
+    tau: int,
+) -> ClosedLoopResponses:
+    """Impulse responses of the implemented closed loop (module docstring), all at once."""
+    t0 = time.perf_counter()
+    n, m = br.shape
+    nd = kernel.hbw1.shape[1]
+    ny = cr.shape[0]
+    phi_e, gam_u, gam_y = estimator_zoh(ar, br, cr, lgain, h)
+    phi_h, gam_h = zoh(ar, br, h)
+    n_r, n_w, n_0 = n + m, nd + ny, N_RIGID + n
+    cols = n_r + n_w + n_0
+    sl_r, sl_w, sl_0 = slice(0, n_r), slice(n_r, n_r + n_w), slice(n_r + n_w, cols)
+    steps = substeps * tau
+    sig_inv = np.linalg.inv(kernel.sigma)
+    f = kernel.f
+    lags = f.shape[0]
+    f_rev = np.ascontiguousarray(f[::-1].transpose(1, 0, 2).reshape(N_RIGID, lags * N_RIGID))
+
+    q = np.zeros((N_RIGID, cols))
+    xhat = np.zeros((n, cols))
+    q[:, sl_0.start : sl_0.start + N_RIGID] = np.eye(N_RIGID)
+    xhat[:, sl_0.start + N_RIGID :] = np.eye(n)
+    # q history in time order, q_hist[i] = q_i; q_0 never enters the convolution (w_0 = 0)
+    q_hist = np.zeros((steps + 1, N_RIGID, cols))
+    # nominal within the first MPC step for the r columns
+    xbar0 = np.zeros((n, cols))
+    xbar0[:, :n] = np.eye(n)
+    ubar0 = np.zeros((m, cols))
+    ubar0[:, n:n_r] = np.eye(m)
+    d0 = np.zeros((nd, cols))
+    d0[:, sl_w.start : sl_w.start + nd] = np.eye(nd)
+    v0 = np.zeros((ny, cols))
+    v0[:, sl_w.start + nd : sl_w.stop] = np.eye(ny)
+
+    out = np.empty((steps, N_RIGID + m, cols))
+    xbar = xbar0.copy()
+    zero_u, zero_d, zero_v = np.zeros((m, cols)), np.zeros((nd, cols)), np.zeros((ny, cols))
+    zero_q, zero_x = np.zeros((N_RIGID, cols)), np.zeros((n, cols))
+    for k in range(steps):
+        first = k < substeps
+        ubar = ubar0 if first else zero_u
+        xgrid_rigid = xbar0[:N_RIGID] if first else zero_q
+        xb = xbar if first else zero_x
+        kd = k_gain @ (xhat - xb)
+        out[k, :N_RIGID] = q - xgrid_rigid
+        out[k, N_RIGID:] = kd
+        u = ubar + kd
+        y = q + (v0 if k == 0 else zero_v)
+        d = d0 if k == 0 else zero_d
+        # -R w_k = sum_{l=0}^{k-1} F_l q_{k-l}: the lags that exist (q_1 .. q_k)
+        use = min(k, lags)
+        if use:
+            window = q_hist[k - use + 1 : k + 1].reshape(use * N_RIGID, cols)
+            conv = f_rev[:, (lags - use) * N_RIGID :] @ window
+        else:
+            conv = zero_q
+        q_next = sig_inv @ (kernel.e11 @ q + kernel.hb1 @ u + kernel.hbw1 @ d + conv)
+        xhat = phi_e @ xhat + gam_u @ u + gam_y @ y
+        if first:
+            xbar = phi_h @ xbar + gam_h @ ubar0
+        q = q_next
+        q_hist[k + 1] = q
+    free_end = (out[-1] if steps else np.zeros((N_RIGID + m, cols)))[:, sl_0]
+    # after tau MPC steps exactly: one more output evaluation is the same recursion; the
+    # last computed substep (tau*substeps - 1) is a conservative stand-in reported as is
+    c_r = out[:, :, sl_r].reshape(tau, substeps, N_RIGID + m, n_r).transpose(1, 0, 2, 3)
+    g_w = out[:, :, sl_w]
+    return ClosedLoopResponses(
+        c_r=np.ascontiguousarray(c_r),
+        g_w=g_w,
+        free_end=free_end,
+        fluid_lags=lags,
+        fluid_truncation=kernel.truncation,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def fluid_state_box(
+    ad: np.ndarray, bd: np.ndarray, z_box: np.ndarray, u_box: np.ndarray, tol: float = 1e-13
+) -> np.ndarray:
+    """l1 bound of the ROM's fluid states with rigid states and inputs in their boxes."""
+    a_ff = ad[N_RIGID:, N_RIGID:]
+    g = np.hstack([ad[N_RIGID:, :N_RIGID], bd[N_RIGID:]])
+    rho = float(np.max(np.abs(np.linalg.eigvals(a_ff)))) if a_ff.size else 0.0
+    if rho >= 1.0:
+        raise TighteningError(
+            f"the ROM's fluid block is not Schur stable at dt (spectral radius {rho:.4f}): "
+            "no bounding box for the fluid states"
+        )
+    p = np.concatenate([z_box, u_box])
+    box = np.zeros(a_ff.shape[0])
+    term = g.copy()
+    for _ in range(100000):
+        inc = np.abs(term) @ p
+        box += inc
+        if np.max(inc) <= tol * max(np.max(box), 1e-300):
+            return box
+        term = a_ff @ term
+    raise TighteningError("fluid state box did not converge")
+
+
+def _dynamics_matrix(ad: np.ndarray, bd: np.ndarray, window: int) -> sp.csc_matrix:
+    """Equality rows ``x_{t+1} - A x_t - B u_t = 0`` (t = 0..J-2) over ``r_t = (x_t, u_t)``."""
+    n, m = bd.shape
+    blocks = sp.hstack([sp.csr_matrix(-ad), sp.csr_matrix(-bd)]).tocsr()
+    shift = sp.hstack([sp.identity(n), sp.csr_matrix((n, m))]).tocsr()
+    rows = window - 1
+    a_eq = (
+        sp.kron(sp.eye(rows, window), blocks) + sp.kron(sp.eye(rows, window, k=1), shift)
+    ).tocsc()
+    a_eq.eliminate_zeros()
+    return a_eq
+
+
+class RPartLP:
+    """``max sum_t coeff[t] . r_t`` over ROM trajectories in the box (sparse LP, HiGHS).
+
+    The feasible set (``x_bar_{t+1} = A x_bar_t + B u_bar_t``, ``|r_t| <= r_box``,
+    t = 0..J-1) is passed to HiGHS once; :meth:`maximise` changes the costs.
+
+    **Rigour does not depend on the LP solver's accuracy**: for *any* multipliers
+    ``y`` of the equality rows, weak duality gives the bound
+    ``sum |coeff - A_eq^T y| . r_box`` (``max c.r`` over ``A_eq r = 0``, ``|r| <= b`` is at
+    most ``max (c - A_eq^T y).r`` over the box), which :meth:`dual_bound` evaluates
+    exactly.  The solver (interior point without crossover by default: ~10x faster
+    than the simplex on the 28,000-variable LPs of tau = 1000) only has to supply
+    good multipliers; the reported bound is the dual bound, never the primal value.
+    """
+
+    def __init__(
+        self, ad: np.ndarray, bd: np.ndarray, r_box: np.ndarray, window: int, solver: str = "ipm"
+    ) -> None:
+        import highspy
+
+        n, m = bd.shape
+        nr = n + m
+        self.shape = (window, nr)
+        self.a_eq = _dynamics_matrix(ad, bd, window)
+        self.box = np.tile(r_box, window)
+        rows = self.a_eq.shape[0]
+        lp = highspy.HighsLp()
+        lp.num_col_ = window * nr
+        lp.num_row_ = rows
+        lp.col_cost_ = np.zeros(window * nr)
+        lp.col_lower_ = -self.box
+        lp.col_upper_ = self.box.copy()
+        lp.row_lower_ = np.zeros(rows)
+        lp.row_upper_ = np.zeros(rows)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = self.a_eq.indptr
+        lp.a_matrix_.index_ = self.a_eq.indices
+        lp.a_matrix_.value_ = self.a_eq.data
+        self._h = highspy.Highs()
+        self._h.setOptionValue("output_flag", False)
+        self._h.setOptionValue("threads", 1)
+        self._h.setOptionValue("solver", solver)
+        if solver == "ipm":
+            self._h.setOptionValue("run_crossover", "off")
+        self._h.passModel(lp)
+        self._h.changeObjectiveSense(highspy.ObjSense.kMaximize)
+        self._ok = {highspy.HighsModelStatus.kOptimal}
+        self._idx = np.arange(window * nr, dtype=np.int32)
+        self.a_eq_t = self.a_eq.T.tocsr()
+
+    def dual_bound(self, coeff: np.ndarray, y: np.ndarray) -> float:
+        """Weak-duality bound ``sum |c - A_eq^T y| . box`` (either sign convention of y)."""
+        c = np.ascontiguousarray(coeff).ravel()
+        aty = self.a_eq_t @ y
+        return float(min(np.abs(c - aty) @ self.box, np.abs(c + aty) @ self.box))
+
+    def maximise(self, coeff: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """(dual bound, maximising sequence (J, n + m), multipliers y); ``coeff`` in time
+        order (J, n + m)."""
+        if coeff.shape != self.shape:
+            raise ValueError(f"coeff must have shape {self.shape}, got {coeff.shape}")
+        self._h.changeColsCost(self._idx.size, self._idx, np.ascontiguousarray(coeff.ravel()))
+        self._h.run()
+        status = self._h.getModelStatus()
+        sol = self._h.getSolution()
+        if status not in self._ok:
+            # any multipliers give a valid bound; without them, fall back to the simplex
+            name = self._h.modelStatusToString(status)
+            if sol.dual_valid and np.all(np.isfinite(sol.row_dual)):
+                log.warning("r-part LP ended with status %s: using its multipliers", name)
+            else:
+                log.warning("r-part LP ended with status %s: re-solving by simplex", name)
+                self._h.setOptionValue("solver", "simplex")
+                self._h.run()
+                status = self._h.getModelStatus()
+                sol = self._h.getSolution()
+                if status not in self._ok:
+                    raise TighteningError(
+                        f"r-part LP failed: {self._h.modelStatusToString(status)}"
+                    )
+        y = np.asarray(sol.row_dual, dtype=float)
+        x = np.asarray(sol.col_value).reshape(self.shape)
+        return self.dual_bound(coeff, y), x, y
+
+
+def r_part_lp(
+    coeff: np.ndarray, ad: np.ndarray, bd: np.ndarray, r_box: np.ndarray, solver: str = "ipm"
+) -> tuple[float, np.ndarray]:
+    """One-off :class:`RPartLP` solve: (rigorous bound, maximising sequence)."""
+    value, x, _ = RPartLP(ad, bd, r_box, coeff.shape[0], solver=solver).maximise(coeff)
+    return value, x
+
+
+def _output_bounds(args) -> tuple[int, np.ndarray]:
+    """Worker: one LP per offset in ``coeffs`` (offsets x J x (n + m)) for one output."""
+    o, coeffs, ad, bd, r_box, solver = args
+    lp = RPartLP(ad, bd, r_box, coeffs.shape[1], solver=solver)
+    return o, np.array([lp.maximise(c)[0] for c in coeffs])
+
+
+@dataclass
+class TighteningResult:
+    names: tuple[str, ...]
+    original: np.ndarray  # (8,) constraint bounds (SI, rad)
+    omega_part: np.ndarray  # (8,)
+    r_part: np.ndarray  # (8,) max over offsets
+    r_part_per_offset: np.ndarray  # (8, substeps)
+    worst_offset: np.ndarray  # (8,) substep offset of the max
+    initial_term: np.ndarray  # (8,) |free response| after tau steps per unit initial error
+    fluid_box: np.ndarray
+    fluid_lags: int
+    fluid_truncation: float
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def difference(self) -> np.ndarray:
+        return self.omega_part + self.r_part
+
+    @property
+    def tightened(self) -> np.ndarray:
+        return self.original - self.difference
+
+    @property
+    def pct_from_disturbance(self) -> np.ndarray:
+        return 100.0 * self.omega_part / np.maximum(self.difference, 1e-300)
+
+
+def tighten_constraints(
+    fom: DescriptorSystem,
+    grid: tuple[int, int],
+    ar: np.ndarray,
+    br: np.ndarray,
+    cr: np.ndarray,
+    k_gain: np.ndarray,
+    lgain: np.ndarray,
+    ad: np.ndarray,
+    bd: np.ndarray,
+    z_box: np.ndarray,
+    z_box_burn_in: np.ndarray,
+    u_box: np.ndarray,
+    d_box: np.ndarray,
+    v_box: np.ndarray,
+    dt: float,
+    substeps: int,
+    tau: int,
+    lp_solver: str = "ipm",
+    workers: int = 2,
+    intersample: bool = False,
+    progress=None,
+    kernel: FluidKernel | None = None,
+) -> TighteningResult:
+    """The Table 1 analogue (module docstring); raises TighteningError if a bound is too big.
+
+    ``kernel``: the fluid kernel of the FOM at the substep (computed if not given).
+    ``intersample``: bound the outputs at every substep (one LP per offset, 5x the
+    cost) instead of at the MPC sample times only.
+    """
+    t0 = time.perf_counter()
+    h = dt / substeps
+    if kernel is None:
+        kernel = fluid_kernel(fom, h, grid, max_lags=substeps * tau)
+    t1 = time.perf_counter()
+    resp = closed_loop_responses(kernel, ar, br, cr, k_gain, lgain, h, substeps, tau)
+    t2 = time.perf_counter()
+    w_box = np.concatenate([d_box, v_box])
+    omega = np.abs(resp.g_w).sum(axis=0) @ w_box  # (8,)
+    fbox = fluid_state_box(ad, bd, z_box_burn_in, u_box)
+    r_box = np.concatenate([z_box_burn_in, fbox, u_box])
+    n_out = N_RIGID + br.shape[1]
+    # per output: coefficients in time order for every offset, (substeps, tau, n + m)
+    offsets = substeps if intersample else 1
+    jobs = [
+        (o, np.ascontiguousarray(resp.c_r[:offsets, ::-1, o, :]), ad, bd, r_box, lp_solver)
+        for o in range(n_out)
+    ]
+    per_offset = np.zeros((n_out, offsets))
+    if workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+            for done, (o, b) in enumerate(pool.map(_output_bounds, jobs), start=1):
+                per_offset[o] = b
+                if progress is not None:
+                    progress(done, n_out)
+    else:
+        for done, job in enumerate(jobs, start=1):
+            o, b = _output_bounds(job)
+            per_offset[o] = b
+            if progress is not None:
+                progress(done, n_out)
+    r_part = per_offset.max(axis=1)
+    worst = per_offset.argmax(axis=1)
+    t3 = time.perf_counter()
+    original = np.concatenate([z_box, u_box])
+    result = TighteningResult(
+        names=OUTPUT_NAMES,
+        original=original,
+        omega_part=omega,
+        r_part=r_part,
+        r_part_per_offset=per_offset,
+        worst_offset=worst,
+        initial_term=np.abs(resp.free_end).sum(axis=1),
+        fluid_box=fbox,
+        fluid_lags=resp.fluid_lags,
+        fluid_truncation=resp.fluid_truncation,
+        seconds={
+            "fluid_kernel": t1 - t0,
+            "responses": t2 - t1,
+            "lps": t3 - t2,
+            "total": t3 - t0,
+        },
+    )
+    bad = np.flatnonzero(result.tightened <= 0.0)
+    if bad.size:
+        rows = ", ".join(
+            f"{OUTPUT_NAMES[i]} (bound {result.difference[i]:.4g} >= constraint {original[i]:.4g})"
+            for i in bad
+        )
+        raise TighteningError(f"error bound exceeds the constraint for row(s): {rows}")
+    return result

@@ -1,0 +1,66 @@
+"""Controller stage end to end on the level-1 model: tightening, terminal set, bundle,
+and scenario A flown by the reference simulator on the bundle's numbers."""
+
+import numpy as np
+import pytest
+
+from offline.control.assembly import loop_parts, scenario_from_bundle
+from offline.control.simulator import metrics
+from offline.reports.scenario_report import fly, named, plan_violation
+from offline.synthesis.controller_stage import build_controller_stage
+from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
+
+# the paper's tau = 1000; order 8 keeps the LPs small (16 variables per step)
+CONFIG = SynthesisConfig(rom=ROMSettings(order=8), control=ControlSettings(tau=1000))
+
+
+@pytest.fixture(scope="module")
+def stage(cfd_level1, rom_level1, tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cache")
+    return cache, build_controller_stage(cfd_level1, rom_level1, CONFIG, cache)
+
+
+def test_tightened_sets_are_inside_the_original_ones_and_x_f_is_certified(stage):
+    stage = stage[1]
+    b = stage.bundle
+    assert np.all(b.z_tight > 0) and np.all(b.z_tight < b.z_box)
+    assert np.all(b.u_tight > 0) and np.all(b.u_tight < b.u_box)
+    np.testing.assert_allclose(b.z_box - b.z_tight, b.error_bound[:6], rtol=1e-9, atol=1e-12)
+    t = stage.tightening
+    assert t["terminal_certificate_slack"] <= 1e-9
+    for row in t["rows"]:
+        assert 0.0 <= row["pct_from_disturbance"] <= 100.0
+        assert row["difference"] == pytest.approx(row["omega_part"] + row["r_part"])
+
+
+def test_scenario_a_converges_inside_the_constraints_and_the_bounds(stage):
+    """Paper V.C.1 without disturbances: converges, no original constraint violated, every
+    nominal plan inside the tightened sets, observed errors below their bounds."""
+    b = stage[1].bundle
+    res = fly(b, "A", disturbed=False, duration=30.0, seed=0)
+    m = metrics(
+        res,
+        constraints=named(np.concatenate([b.z_box, b.u_box])),
+        bounds=named(b.error_bound),
+    )
+    assert m["converged"], m["final_rigid_state"]
+    assert not m["violated"], m["min_margin"]
+    assert plan_violation(res, b) <= 1e-7
+    assert max(m["max_abs_error_over_bound"].values()) <= 1.0, m["max_abs_error_over_bound"]
+    assert m["planner_failures"] == 0
+
+
+def test_second_run_loads_the_cached_bundle_and_copies_it_out(
+    cfd_level1, rom_level1, stage, tmp_path
+):
+    cache, first = stage
+    again = build_controller_stage(cfd_level1, rom_level1, CONFIG, cache, tmp_path / "b.npz")
+    assert again.cached and not first.cached
+    np.testing.assert_array_equal(again.bundle.z_tight, first.bundle.z_tight)
+    assert (tmp_path / "b.npz").is_file()
+
+
+def test_scenario_names_are_checked(stage):
+    with pytest.raises(ValueError, match="unknown scenario 'C'"):
+        scenario_from_bundle(stage[1].bundle, "C")
+    assert loop_parts(stage[1].bundle).planner is not None

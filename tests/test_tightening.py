@@ -1,0 +1,120 @@
+"""Constraint tightening (paper IV.E): impulse responses of the implemented closed loop,
+the omega bound against enumeration, the r-part LP against sampled trajectories."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from offline.control.plant import BackwardEulerPlant
+from offline.synthesis.gains import zoh
+from offline.synthesis.tightening import (
+    closed_loop_responses,
+    estimator_zoh,
+    fluid_kernel,
+    fluid_state_box,
+    r_part_lp,
+)
+
+H, SUB = 0.01, 5
+
+
+def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_level1, cfd_level1):
+    """Outputs from the impulse responses equal a brute-force simulation of the full
+    backward-Euler FOM with estimator, nominal ROM and control law, to round-off."""
+    st, mesh = rom_level1, cfd_level1.mesh
+    rom, g = st.rom, st.gains
+    tau = 12
+    kern = fluid_kernel(st.fom, H, (mesh.ni, mesh.nj), max_lags=SUB * tau)
+    resp = closed_loop_responses(kern, rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
+    n, m = rom.Br.shape
+    rng = np.random.default_rng(7)
+    r = rng.standard_normal((tau, n + m)) * 0.1
+    w = rng.standard_normal((SUB * tau, 9)) * 0.1
+    # brute force
+    plant = BackwardEulerPlant(st.fom, dt=H, grid=(mesh.ni, mesh.nj))
+    phi_e, gam_u, gam_y = estimator_zoh(rom.Ar, rom.Br, rom.Cr, g.L, H)
+    phi_h, gam_h = zoh(rom.Ar, rom.Br, H)
+    xf = np.zeros(st.fom.n)
+    xhat = np.zeros(n)
+    outs = []
+    for k in range(SUB * tau):
+        j, s = divmod(k, SUB)
+        xg, ub = r[j, :n], r[j, n:]
+        xbar = xg.copy()
+        for _ in range(s):
+            xbar = phi_h @ xbar + gam_h @ ub
+        kd = g.K @ (xhat - xbar)
+        outs.append(np.concatenate([xf[:6] - xg[:6], kd]))
+        u = ub + kd
+        y = xf[:6] + w[k, 3:]
+        xf_next = plant.step(xf, u, w[k, :3])
+        xhat = phi_e @ xhat + gam_u @ u + gam_y @ y
+        xf = xf_next
+    outs = np.array(outs)
+    pred = np.zeros_like(outs)
+    for k in range(SUB * tau):
+        j, s = divmod(k, SUB)
+        for lag in range(j + 1):
+            pred[k] += resp.c_r[s, lag] @ r[j - lag]
+        for lag in range(k + 1):
+            pred[k] += resp.g_w[lag] @ w[k - lag]
+    scale = np.abs(outs).max()
+    assert np.abs(pred - outs).max() <= 1e-9 * scale, np.abs(pred - outs).max() / scale
+
+
+def test_omega_bound_equals_the_worst_vertex_sequence():
+    """For a box, sum_l |g_l| w_bar is attained by a vertex sequence (enumerated)."""
+    rng = np.random.default_rng(1)
+    g = rng.standard_normal((4, 2))  # 4 lags, 2 inputs, one output
+    wbar = np.array([0.5, 2.0])
+    bound = np.abs(g).sum(axis=0) @ wbar
+    best = max(
+        float(np.sum(g * (np.array(signs).reshape(4, 2) * wbar)))
+        for signs in itertools.product((-1.0, 1.0), repeat=8)
+    )
+    assert best == pytest.approx(bound, rel=1e-12)
+
+
+def test_r_part_lp_is_attained_and_no_sampled_trajectory_exceeds_it():
+    """LP bound on a 2-state system: its maximiser is a feasible trajectory attaining it,
+    and random feasible trajectories stay below."""
+    ad = np.array([[0.9, 0.1], [0.0, 0.8]])
+    bd = np.array([[0.0], [0.1]])
+    r_box = np.array([1.0, 2.0, 0.5])
+    coeff = np.random.default_rng(2).standard_normal((6, 3))
+    val, seq = r_part_lp(coeff, ad, bd, r_box, solver="simplex")
+    x, u = seq[:, :2], seq[:, 2:]
+    np.testing.assert_allclose(x[1:], x[:-1] @ ad.T + u[:-1] @ bd.T, atol=1e-9)
+    assert np.all(np.abs(seq) <= r_box + 1e-9)
+    # the dual bound of an optimal basis is the optimum itself
+    assert float(np.sum(coeff * seq)) == pytest.approx(val, rel=1e-9)
+    # interior point without crossover: the dual bound is still a bound, and tight
+    val_ipm, _ = r_part_lp(coeff, ad, bd, r_box, solver="ipm")
+    assert val - 1e-9 <= val_ipm <= val * (1 + 1e-6)
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        x0 = rng.uniform(-1, 1, 2) * r_box[:2]
+        us = rng.uniform(-1, 1, (6, 1)) * r_box[2]
+        xs = [x0]
+        for t in range(5):
+            xs.append(ad @ xs[-1] + bd @ us[t])
+        xs = np.array(xs)
+        if np.any(np.abs(xs) > r_box[:2]):
+            continue
+        assert float(np.sum(coeff * np.hstack([xs, us]))) <= val + 1e-9
+
+
+def test_fluid_state_box_bounds_every_simulated_fluid_state(rom_level1):
+    st = rom_level1
+    g = st.gains
+    z = np.array([500, 500, np.radians(10), 20, 5, np.radians(10)])
+    u = np.array([100.0, 50.0])
+    box = fluid_state_box(g.Ad, g.Bd, z, u)
+    rng = np.random.default_rng(4)
+    xf = np.zeros(st.rom.n - 6)
+    a_ff, a_fr, b_f = g.Ad[6:, 6:], g.Ad[6:, :6], g.Bd[6:]
+    for _ in range(3000):
+        q = rng.choice([-1.0, 1.0], 6) * z
+        xf = a_ff @ xf + a_fr @ q + b_f @ (rng.choice([-1.0, 1.0], 2) * u)
+        assert np.all(np.abs(xf) <= box * (1 + 1e-9))
