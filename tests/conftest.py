@@ -26,3 +26,17 @@ def rom_level1(cfd_level1):
     from offline.synthesis.settings import ROMSettings, SynthesisConfig
 
     return build_rom_stage(cfd_level1, SynthesisConfig(rom=ROMSettings(order=8)), None)
+
+
+@pytest.fixture(scope="session")
+def bundle_level1(cfd_level1, rom_level1, tmp_path_factory):
+    """Controller bundle of the level-1 model (ROM order 8, the paper's tau = 1000)."""
+    from offline.controller_bundle import load_controller_bundle
+    from offline.synthesis.controller_stage import build_controller_stage
+    from offline.synthesis.settings import ROMSettings, SynthesisConfig
+
+    path = tmp_path_factory.mktemp("bundle") / "controller_bundle.npz"
+    build_controller_stage(
+        cfd_level1, rom_level1, SynthesisConfig(rom=ROMSettings(order=8)), None, path
+    )
+    return load_controller_bundle(path)

@@ -10,7 +10,8 @@ from offline.reports.scenario_report import fly, named, plan_violation
 from offline.synthesis.controller_stage import build_controller_stage
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 
-# the paper's tau = 1000; order 8 keeps the LPs small (16 variables per step)
+# the paper's tau = 1000; order 8 keeps the LPs small (16 variables per step); the same
+# configuration as the session fixture bundle_level1
 CONFIG = SynthesisConfig(rom=ROMSettings(order=8), control=ControlSettings(tau=1000))
 
 
@@ -27,7 +28,8 @@ def test_tightened_sets_are_inside_the_original_ones_and_x_f_is_certified(stage)
     assert np.all(b.u_tight > 0) and np.all(b.u_tight < b.u_box)
     np.testing.assert_allclose(b.z_box - b.z_tight, b.error_bound[:6], rtol=1e-9, atol=1e-12)
     t = stage.tightening
-    assert t["terminal_certificate_slack"] <= 1e-9
+    # LP certificate of invariance, to the LP solver's feasibility tolerance (1e-7)
+    assert t["terminal_certificate_slack"] <= 1e-6
     for row in t["rows"]:
         assert 0.0 <= row["pct_from_disturbance"] <= 100.0
         assert row["difference"] == pytest.approx(row["omega_part"] + row["r_part"])
