@@ -118,3 +118,31 @@ def test_fluid_state_box_bounds_every_simulated_fluid_state(rom_level1):
         q = rng.choice([-1.0, 1.0], 6) * z
         xf = a_ff @ xf + a_fr @ q + b_f @ (rng.choice([-1.0, 1.0], 2) * u)
         assert np.all(np.abs(xf) <= box * (1 + 1e-9))
+
+
+def test_a_bound_that_reaches_its_constraint_stops_with_the_row_named():
+    from offline.synthesis.tightening import (
+        OUTPUT_NAMES,
+        TighteningError,
+        TighteningResult,
+        check_bounds,
+    )
+
+    def result(omega):
+        return TighteningResult(
+            names=OUTPUT_NAMES,
+            original=np.ones(8),
+            omega_part=np.asarray(omega, float),
+            r_part=np.full(8, 0.1),
+            r_part_per_offset=np.full((8, 1), 0.1),
+            worst_offset=np.zeros(8, int),
+            initial_term=np.zeros(8),
+            fluid_box=np.zeros(1),
+            fluid_lags=1,
+            fluid_truncation=0.0,
+        )
+
+    check_bounds(result(np.full(8, 0.5)))  # 0.6 < 1: fine
+    with pytest.raises(TighteningError, match=r"dp_z \(bound 1\.1 >= constraint 1\)") as err:
+        check_bounds(result([0.5, 1.0, 0.5, 0.5, 0.5, 0.5, 0.5, 2.0]))
+    assert "dM_c" in str(err.value) and "dp_x " not in str(err.value)

@@ -332,6 +332,18 @@ def _output_bounds(args) -> tuple[int, np.ndarray]:
     return o, np.array([lp.maximise(c)[0] for c in coeffs])
 
 
+def check_bounds(result: TighteningResult) -> None:
+    """Raise :class:`TighteningError` naming every row whose bound reaches its constraint."""
+    bad = np.flatnonzero(result.tightened <= 0.0)
+    if bad.size:
+        rows = ", ".join(
+            f"{result.names[i]} (bound {result.difference[i]:.4g} >= constraint "
+            f"{result.original[i]:.4g})"
+            for i in bad
+        )
+        raise TighteningError(f"error bound exceeds the constraint for row(s): {rows}")
+
+
 @dataclass
 class TighteningResult:
     names: tuple[str, ...]
@@ -445,11 +457,5 @@ def tighten_constraints(
             "total": t3 - t0,
         },
     )
-    bad = np.flatnonzero(result.tightened <= 0.0)
-    if bad.size:
-        rows = ", ".join(
-            f"{OUTPUT_NAMES[i]} (bound {result.difference[i]:.4g} >= constraint {original[i]:.4g})"
-            for i in bad
-        )
-        raise TighteningError(f"error bound exceeds the constraint for row(s): {rows}")
+    check_bounds(result)
     return result
