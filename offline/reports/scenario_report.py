@@ -107,7 +107,8 @@ def scenario_report(
             out_dir / entry["figure"],
             constraints=constraints,
             tightened=tightened,
-            title=f"Scenario {key.replace('_', ' ')}",
+            title=f"Scenario {key.replace('_', ' ')} (thin lines: QP plans every 2 s)",
+            plan_every=40,
         )
         worst = min(
             (k for k in m["min_margin"] if not k.endswith("_deg")), key=lambda k: m["min_margin"][k]
