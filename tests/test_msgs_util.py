@@ -21,6 +21,7 @@ _EXPECTED = {
     "ESTIMATE",
     "PLAN",
     "NOMINAL_INPUT",
+    "NOMINAL_STATE",
     "DIAGNOSTICS",
     "CLOCK",
 }
@@ -30,6 +31,15 @@ def test_every_graph_topic_of_the_design_has_a_constant():
     missing = {name for name in _EXPECTED if not isinstance(getattr(topics, name, None), str)}
     assert not missing, f"msgs_util.topics lacks {sorted(missing)}"
     assert set(topics.ALL_TOPICS) == {getattr(topics, name) for name in _EXPECTED}
+
+
+def test_every_topic_has_a_standard_message_type():
+    # The recorder writes these as rosbag2 type names; common_interfaces packages only.
+    assert set(topics.TOPIC_TYPES) == set(topics.ALL_TOPICS)
+    standard = {"nav_msgs", "geometry_msgs", "std_msgs", "diagnostic_msgs", "rosgraph_msgs"}
+    for name, type_name in topics.TOPIC_TYPES.items():
+        package, kind, _ = type_name.split("/")
+        assert package in standard and kind == "msg", f"{name}: {type_name}"
 
 
 def test_topic_names_are_unique():
@@ -152,3 +162,22 @@ def test_unknown_mode_is_rejected_by_name():
         qos.stream_qos("replay")
     with pytest.raises(ValueError, match="mode"):
         qos.recorder_qos("replay")
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_every_topic_has_a_profile_that_the_recorder_can_read(mode):
+    from rclpy.qos import QoSCompatibility, ReliabilityPolicy, qos_check_compatible
+
+    from msgs_util import qos
+
+    for name in topics.ALL_TOPICS:
+        writer = qos.topic_qos(name, mode)
+        compatibility, reason = qos_check_compatible(writer, qos.recorder_qos(mode))
+        assert compatibility != QoSCompatibility.ERROR, f"{mode} {name}: {reason}"
+    # the MPC's plans are solved ahead and published back to back: never lost
+    for name in (topics.PLAN, topics.NOMINAL_INPUT):
+        assert qos.topic_qos(name, mode).reliability == ReliabilityPolicy.RELIABLE
+        assert qos.topic_qos(name, mode).depth >= 2
+    with pytest.raises(ValueError, match="unknown topic"):
+        qos.topic_qos("no_such_topic", mode)

@@ -26,11 +26,19 @@ PLAN               mpc -> controller, recorder      20 Hz   nominal state x_bar_
                                                             horizon's predicted inputs and
                                                             states from the QP (eq. 14)
 NOMINAL_INPUT      mpc -> controller, recorder      20 Hz   u_bar*_{k|k}, first input of the
-                                                            optimal sequence
+                                                            optimal sequence, with the nominal
+                                                            state x_bar_k it was planned from
+NOMINAL_STATE      controller -> mpc, recorder      100 Hz  nominal ROM state x_bar at every
+                                                            substep (eq. 12); the MPC takes its
+                                                            initial x_bar from it at t = 0
 DIAGNOSTICS        every node -> recorder           ~1 Hz   status, QP solve time, deadline
                                                             misses (diagnostic_msgs)
 CLOCK              plant -> every node (lockstep)   100 Hz  simulation time (rosgraph_msgs)
 =================  ==============================  ======  ==================================
+
+``TOPIC_TYPES`` maps every name to its ROS 2 message type ("package/msg/Type"), for the
+recorder's schemas and for readers of the MCAP files; ``msgs_util.convert`` documents
+how each vector is laid out in its message.
 """
 
 MEASUREMENT = "measurement"
@@ -40,6 +48,7 @@ APPLIED_COMMAND = "applied_command"
 ESTIMATE = "estimate"
 PLAN = "plan"
 NOMINAL_INPUT = "nominal_input"
+NOMINAL_STATE = "nominal_state"
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 
@@ -52,6 +61,21 @@ ALL_TOPICS = (
     ESTIMATE,
     PLAN,
     NOMINAL_INPUT,
+    NOMINAL_STATE,
     DIAGNOSTICS,
     CLOCK,
 )
+
+#: ROS 2 message type of every topic ("package/msg/Type", as in rosbag2 metadata).
+TOPIC_TYPES: dict[str, str] = {
+    MEASUREMENT: "nav_msgs/msg/Odometry",
+    GROUND_TRUTH: "nav_msgs/msg/Odometry",
+    COMMAND: "geometry_msgs/msg/WrenchStamped",
+    APPLIED_COMMAND: "geometry_msgs/msg/WrenchStamped",
+    ESTIMATE: "std_msgs/msg/Float64MultiArray",
+    PLAN: "std_msgs/msg/Float64MultiArray",
+    NOMINAL_INPUT: "std_msgs/msg/Float64MultiArray",
+    NOMINAL_STATE: "std_msgs/msg/Float64MultiArray",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}

@@ -1,0 +1,450 @@
+"""numpy <-> message conversion for the uav-rompc node graph, defined once.
+
+Every conversion is exact for float64: encoding a vector and decoding the message
+gives back the very same bits (the pitch quaternion included, see below), so a
+graph of nodes computes what the offline simulator computes. Decoders validate
+what they read and raise :class:`ConversionError` (a ``ValueError``) naming the
+field and what was expected; encoders refuse non-finite input the same way, so a
+node never publishes NaN. Topics and types: :mod:`msgs_util.topics`.
+
+Frames (docs/conventions.md)
+----------------------------
+``glideslope`` (:data:`FRAME_GLIDESLOPE`) is the relative frame R: inertial, moving
+along the glideslope at V0, x aft along the trim chord line, z up, y to starboard.
+``base_link`` (:data:`FRAME_BODY`) is the body frame B: R rotated by dtheta about
+y (nose-up positive), origin at the centre of mass.
+
+Rigid-body state -> ``nav_msgs/Odometry`` (measurement, ground truth)
+    ``xi = [dp_x, dp_z, dtheta, dp_x_dot, dp_z_dot, dtheta_dot]`` (m, rad, m/s, rad/s),
+    ``header.frame_id = "glideslope"``, ``child_frame_id = "base_link"``:
+    ``pose.pose.position = (dp_x, 0, dp_z)``,
+    ``pose.pose.orientation`` = rotation by dtheta about +y
+    ``(x, y, z, w) = (0, sin(dtheta/2), 0, cos(dtheta/2))``,
+    ``twist.twist.linear = (dp_x_dot, 0, dp_z_dot)``, ``twist.twist.angular =
+    (0, dtheta_dot, 0)``. The twist is in R components (the linear model's state),
+    not in the child frame as nav_msgs recommends; the two differ by the rotation
+    dtheta, a second-order effect in the linearised model. Covariances are zero.
+    Lateral components are written as 0 and ignored when read; an orientation
+    that is not a unit rotation about y (|q_x|, |q_z| > 1e-9 or | |q| - 1 | > 1e-9)
+    is rejected.
+
+    Exactness of the angle: ``2 atan2(q_y, q_w)`` of the rounded ``sin``/``cos`` misses
+    dtheta by an ulp about one time in five. The encoder then picks, among the unit
+    quaternions within a few ulps of the rounded one, one whose decoded angle is
+    dtheta exactly (a search over neighbouring floats; it always succeeded on
+    10^5 random angles in (-pi, pi)). Decoding is the plain formula, so any
+    reader gets the angle right; bit-exactness assumes the same libm as the
+    writer (true within one machine), otherwise it is within an ulp.
+
+Command -> ``geometry_msgs/WrenchStamped`` (command, applied command)
+    The absolute command ``tau = [T_c, M_c]`` (N, N m; trim plus the deviation of
+    eq. 16) as the wrench the propulsion and controls apply, in the body frame:
+    ``frame_id = "base_link"``, ``force = (-T_c, 0, 0)`` (thrust along the nose,
+    which points to -x), ``torque = (0, M_c, 0)`` (nose-up positive). Any other
+    component that is not exactly 0 is rejected.
+
+Reduced states and plans -> ``std_msgs/Float64MultiArray``, labelled layout
+    ``layout.data_offset = 1`` and ``data[0]`` is the stamp in integer nanoseconds
+    (exact in float64 up to 2^53 ns, about 104 days). The named blocks follow, in the
+    order of ``layout.dim``: ``dim[i].label`` is the block's name, ``dim[i].size`` its
+    number of rows and ``dim[i].stride`` its number of entries (rows x columns,
+    row-major; a vector is ``size == stride``). Decoders check names, shapes and the
+    total length. The blocks of each topic:
+
+    ===============  ==========================================================
+    estimate         ``x_hat`` (n)
+    nominal_state    ``x_bar`` (n)
+    nominal_input    ``u_bar`` (m), ``x_bar`` (n): the first input of the plan of
+                     MPC step j and the nominal state at that grid time
+    plan             ``x_bar`` (n), ``u_plan`` (N x m), ``x_plan`` (N+1 x n)
+    ===============  ==========================================================
+
+Time -> ``builtin_interfaces/Time`` and ``rosgraph_msgs/Clock``
+    Stamps are integer nanoseconds ``>= 0``. In the graph they are *run time*, the
+    substep counter times h (:class:`StepTimes`), in both modes; see the nodes.
+
+Health -> ``diagnostic_msgs/DiagnosticArray``
+    One :class:`Status` per node; values are written with ``repr`` (floats round
+    trip exactly) and read back as strings (:meth:`Status.number`).
+"""
+
+from __future__ import annotations
+
+import array
+import importlib
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+FRAME_GLIDESLOPE = "glideslope"
+FRAME_BODY = "base_link"
+N_RIGID = 6  # [dp_x, dp_z, dtheta, dp_x_dot, dp_z_dot, dtheta_dot]
+N_INPUT = 2  # [T_c, M_c]
+MAX_STAMP_NS = 2**31 * 1_000_000_000  # builtin_interfaces/Time has int32 seconds
+MAX_ARRAY_STAMP_NS = 2**53  # float64 holds every integer below this exactly
+ORIENTATION_TOL = 1e-9
+
+# diagnostic_msgs/DiagnosticStatus levels
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+class ConversionError(ValueError):
+    """A message (or a vector to encode) does not have the expected content."""
+
+
+# --------------------------------------------------------------------------- time
+def stamp_msg(ns: int) -> Time:
+    """``builtin_interfaces/Time`` of ``ns`` nanoseconds (an integer >= 0)."""
+    if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_STAMP_NS:
+        raise ConversionError(f"stamp must be an integer number of ns >= 0, got {ns!r}")
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_ns(msg: Time) -> int:
+    """Nanoseconds of a ``builtin_interfaces/Time``; rejects negative or unnormalised ones."""
+    if msg.sec < 0 or not 0 <= msg.nanosec < 1_000_000_000:
+        raise ConversionError(
+            f"stamp must have sec >= 0 and 0 <= nanosec < 1e9, got {msg.sec} s {msg.nanosec} ns"
+        )
+    return msg.sec * 1_000_000_000 + msg.nanosec
+
+
+@dataclass(frozen=True)
+class StepTimes:
+    """Stamps of the substeps ``k = 0, 1, ...`` of step ``h``: ``ns(k) = k * h_ns``."""
+
+    h: float
+
+    def __post_init__(self) -> None:
+        h_ns = self.h * 1e9
+        if not math.isfinite(h_ns) or h_ns < 1.0 or abs(h_ns - round(h_ns)) > 1e-6:
+            raise ConversionError(f"step h must be a whole number of ns, got {self.h} s")
+
+    @property
+    def h_ns(self) -> int:
+        return round(self.h * 1e9)
+
+    def ns(self, k: int) -> int:
+        if k < 0:
+            raise ConversionError(f"step index must be >= 0, got {k}")
+        return int(k) * self.h_ns
+
+    def step(self, ns: int) -> int:
+        """Index of the substep stamped ``ns``; rejects a stamp off the grid."""
+        k, rest = divmod(int(ns), self.h_ns)
+        if rest:
+            raise ConversionError(f"stamp {ns} ns is not a multiple of the step {self.h_ns} ns")
+        return k
+
+
+def clock_msg(ns: int) -> Clock:
+    return Clock(clock=stamp_msg(ns))
+
+
+def clock_ns(msg: Clock) -> int:
+    return stamp_ns(msg.clock)
+
+
+# ------------------------------------------------------------------- validation
+def _finite_vector(name: str, x, size: int) -> np.ndarray:
+    out = np.asarray(x, dtype=np.float64)
+    if out.shape != (size,):
+        raise ConversionError(f"{name} must be a vector of {size} entries, got shape {out.shape}")
+    if not np.all(np.isfinite(out)):
+        raise ConversionError(f"{name} has non-finite entries: {out}")
+    return out
+
+
+def _finite(name: str, value: float) -> float:
+    if not math.isfinite(value):
+        raise ConversionError(f"{name} is not finite ({value})")
+    return value
+
+
+# ---------------------------------------------------------------- pitch angle
+def _pitch(qy: float, qw: float) -> float:
+    return 2.0 * math.atan2(qy, qw)
+
+
+def _neighbours(x: float, count: int) -> list[float]:
+    out, up, down = [x], x, x
+    for _ in range(count):
+        up, down = math.nextafter(up, math.inf), math.nextafter(down, -math.inf)
+        out += [up, down]
+    return out
+
+
+def pitch_quaternion(theta: float) -> tuple[float, float]:
+    """``(q_y, q_w)`` of the rotation by ``theta`` about +y, decoding to ``theta`` exactly.
+
+    ``|theta| < pi`` (the quaternion with ``q_w > 0``); module docstring for the search.
+    """
+    theta = float(theta)
+    if not math.isfinite(theta) or abs(theta) >= math.pi:
+        raise ConversionError(f"pitch angle must be finite with |dtheta| < pi, got {theta}")
+    qy, qw = math.sin(0.5 * theta), math.cos(0.5 * theta)
+    if _pitch(qy, qw) == theta:
+        return qy, qw
+    for w in _neighbours(qw, 16):
+        for y in _neighbours(qy, 4):
+            if _pitch(y, w) == theta:
+                return y, w
+    return qy, qw  # not met in testing; then within an ulp
+
+
+def _pitch_of(q, name: str) -> float:
+    x, y, z, w = (_finite(f"{name}.{c}", getattr(q, c)) for c in "xyzw")
+    if abs(x) > ORIENTATION_TOL or abs(z) > ORIENTATION_TOL:
+        raise ConversionError(
+            f"{name} must be a rotation about the pitch axis y, got x = {x}, z = {z}"
+        )
+    if abs(math.hypot(w, y) - 1.0) > ORIENTATION_TOL:
+        raise ConversionError(f"{name} must be a unit quaternion, |q| = {math.hypot(w, y)}")
+    if w < 0.0:  # q and -q are the same rotation
+        y, w = -y, -w
+    return _pitch(y, w)
+
+
+# ------------------------------------------------------------------ odometry
+def odometry_msg(
+    xi, ns: int, frame_id: str = FRAME_GLIDESLOPE, child_frame_id: str = FRAME_BODY
+) -> Odometry:
+    """``nav_msgs/Odometry`` of the rigid-body state ``xi`` (6) stamped ``ns``."""
+    xi = _finite_vector("rigid-body state", xi, N_RIGID)
+    msg = Odometry()
+    msg.header.stamp = stamp_msg(ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    pose, twist = msg.pose.pose, msg.twist.twist
+    pose.position.x, pose.position.z = float(xi[0]), float(xi[1])
+    pose.orientation.y, pose.orientation.w = pitch_quaternion(xi[2])
+    twist.linear.x, twist.linear.z = float(xi[3]), float(xi[4])
+    twist.angular.y = float(xi[5])
+    return msg
+
+
+def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
+    """``(stamp_ns, xi)`` of an Odometry written by :func:`odometry_msg`."""
+    if not isinstance(msg, Odometry):
+        raise ConversionError(f"expected nav_msgs/Odometry, got {type(msg).__name__}")
+    pose, twist = msg.pose.pose, msg.twist.twist
+    xi = np.array(
+        [
+            _finite("pose.position.x", pose.position.x),
+            _finite("pose.position.z", pose.position.z),
+            _pitch_of(pose.orientation, "pose.orientation"),
+            _finite("twist.linear.x", twist.linear.x),
+            _finite("twist.linear.z", twist.linear.z),
+            _finite("twist.angular.y", twist.angular.y),
+        ]
+    )
+    return stamp_ns(msg.header.stamp), xi
+
+
+# -------------------------------------------------------------------- wrench
+def wrench_msg(tau, ns: int, frame_id: str = FRAME_BODY) -> WrenchStamped:
+    """``geometry_msgs/WrenchStamped`` of the absolute command ``tau = [T_c, M_c]``."""
+    tau = _finite_vector("command [T_c, M_c]", tau, N_INPUT)
+    msg = WrenchStamped()
+    msg.header.stamp = stamp_msg(ns)
+    msg.header.frame_id = frame_id
+    msg.wrench.force.x = -float(tau[0])
+    msg.wrench.torque.y = float(tau[1])
+    return msg
+
+
+def wrench_command(msg: WrenchStamped) -> tuple[int, np.ndarray]:
+    """``(stamp_ns, [T_c, M_c])`` of a WrenchStamped written by :func:`wrench_msg`."""
+    if not isinstance(msg, WrenchStamped):
+        raise ConversionError(f"expected geometry_msgs/WrenchStamped, got {type(msg).__name__}")
+    force, torque = msg.wrench.force, msg.wrench.torque
+    for name, value in (
+        ("force.y", force.y),
+        ("force.z", force.z),
+        ("torque.x", torque.x),
+        ("torque.z", torque.z),
+    ):
+        if value != 0.0:
+            raise ConversionError(
+                f"wrench.{name} must be 0 (longitudinal command: force.x = -T_c, torque.y = "
+                f"M_c), got {value}"
+            )
+    tau = np.array([-_finite("wrench.force.x", force.x), _finite("wrench.torque.y", torque.y)])
+    return stamp_ns(msg.header.stamp), tau
+
+
+# --------------------------------------------------------- labelled arrays
+def blocks_msg(ns: int, blocks: Sequence[tuple[str, np.ndarray]]) -> Float64MultiArray:
+    """Float64MultiArray in the labelled layout (module docstring) of ``blocks``."""
+    if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_ARRAY_STAMP_NS:
+        raise ConversionError(
+            f"array stamp must be an integer number of ns in [0, 2^53), got {ns!r}"
+        )
+    msg = Float64MultiArray()
+    parts = [np.array([float(ns)])]
+    for label, value in blocks:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.ndim not in (1, 2) or arr.size == 0:
+            raise ConversionError(f"block {label!r} must be a non-empty vector or matrix")
+        if not np.all(np.isfinite(arr)):
+            raise ConversionError(f"block {label!r} has non-finite entries")
+        msg.layout.dim.append(MultiArrayDimension(label=label, size=arr.shape[0], stride=arr.size))
+        parts.append(arr.ravel())
+    msg.layout.data_offset = 1
+    msg.data = array.array("d", np.concatenate(parts).tobytes())
+    return msg
+
+
+def blocks_of(
+    msg: Float64MultiArray, spec: Sequence[tuple[str, tuple[int, ...]]]
+) -> tuple[int, list[np.ndarray]]:
+    """``(stamp_ns, [block, ...])`` of a labelled Float64MultiArray.
+
+    ``spec`` lists the expected ``(label, shape)`` in order; anything else is a
+    :class:`ConversionError` that says what differs.
+    """
+    if not isinstance(msg, Float64MultiArray):
+        raise ConversionError(f"expected std_msgs/Float64MultiArray, got {type(msg).__name__}")
+    dims = msg.layout.dim
+    want = [label for label, _ in spec]
+    got = [d.label for d in dims]
+    if got != want:
+        raise ConversionError(f"layout blocks must be {want}, got {got}")
+    if msg.layout.data_offset != 1:
+        raise ConversionError(
+            f"layout.data_offset must be 1 (data[0] is the stamp), got {msg.layout.data_offset}"
+        )
+    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
+    total = 1 + sum(math.prod(shape) for _, shape in spec)
+    if data.size != total:
+        raise ConversionError(f"data must have {total} entries for blocks {want}, got {data.size}")
+    if not np.all(np.isfinite(data)):
+        raise ConversionError(f"data of blocks {want} has non-finite entries")
+    stamp = data[0]
+    if stamp != math.floor(stamp) or not 0 <= stamp < MAX_ARRAY_STAMP_NS:
+        raise ConversionError(f"data[0] must be the stamp in integer ns >= 0, got {stamp!r}")
+    out, pos = [], 1
+    for d, (label, shape) in zip(dims, spec, strict=True):
+        size = math.prod(shape)
+        if d.size != shape[0] or d.stride != size:
+            raise ConversionError(
+                f"block {label!r} must have size {shape[0]} and stride {size}, "
+                f"got size {d.size} and stride {d.stride}"
+            )
+        out.append(data[pos : pos + size].reshape(shape).copy())
+        pos += size
+    return int(stamp), out
+
+
+def estimate_msg(ns: int, xhat) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_hat", xhat)])
+
+
+def estimate_of(msg: Float64MultiArray, n: int) -> tuple[int, np.ndarray]:
+    ns, (xhat,) = blocks_of(msg, [("x_hat", (n,))])
+    return ns, xhat
+
+
+def nominal_state_msg(ns: int, xbar) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_bar", xbar)])
+
+
+def nominal_state_of(msg: Float64MultiArray, n: int) -> tuple[int, np.ndarray]:
+    ns, (xbar,) = blocks_of(msg, [("x_bar", (n,))])
+    return ns, xbar
+
+
+def nominal_input_msg(ns: int, ubar, xbar) -> Float64MultiArray:
+    return blocks_msg(ns, [("u_bar", ubar), ("x_bar", xbar)])
+
+
+def nominal_input_of(msg: Float64MultiArray, m: int, n: int) -> tuple[int, np.ndarray, np.ndarray]:
+    ns, (ubar, xbar) = blocks_of(msg, [("u_bar", (m,)), ("x_bar", (n,))])
+    return ns, ubar, xbar
+
+
+def plan_msg(ns: int, xbar, u_plan, x_plan) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_bar", xbar), ("u_plan", u_plan), ("x_plan", x_plan)])
+
+
+def plan_of(
+    msg: Float64MultiArray, n: int, m: int, horizon: int
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """``(stamp_ns, x_bar, u_plan (N, m), x_plan (N+1, n))``."""
+    spec = [("x_bar", (n,)), ("u_plan", (horizon, m)), ("x_plan", (horizon + 1, n))]
+    ns, (xbar, u_plan, x_plan) = blocks_of(msg, spec)
+    return ns, xbar, u_plan, x_plan
+
+
+# --------------------------------------------------------------- diagnostics
+@dataclass
+class Status:
+    """One ``diagnostic_msgs/DiagnosticStatus``; ``values`` as strings once decoded."""
+
+    name: str
+    level: int = OK
+    message: str = ""
+    values: Mapping[str, object] = field(default_factory=dict)
+    hardware_id: str = ""
+
+    def number(self, key: str) -> float:
+        """The value ``key`` as a float (KeyError when absent)."""
+        return float(self.values[key])
+
+
+def _text(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float | np.floating):
+        return repr(float(value))
+    return str(value)
+
+
+def diagnostics_msg(ns: int, statuses: Sequence[Status]) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_msg(ns)
+    for st in statuses:
+        if st.level not in (OK, WARN, ERROR, STALE):
+            raise ConversionError(f"diagnostic level must be 0..3, got {st.level!r}")
+        msg.status.append(
+            DiagnosticStatus(
+                level=bytes([st.level]),
+                name=st.name,
+                message=st.message,
+                hardware_id=st.hardware_id,
+                values=[KeyValue(key=k, value=_text(v)) for k, v in st.values.items()],
+            )
+        )
+    return msg
+
+
+def diagnostics_of(msg: DiagnosticArray) -> tuple[int, list[Status]]:
+    if not isinstance(msg, DiagnosticArray):
+        raise ConversionError(f"expected diagnostic_msgs/DiagnosticArray, got {type(msg).__name__}")
+    out = []
+    for st in msg.status:
+        level = st.level[0] if isinstance(st.level, bytes | bytearray) else int(st.level)
+        values = {kv.key: kv.value for kv in st.values}
+        out.append(Status(st.name, level, st.message, values, st.hardware_id))
+    return stamp_ns(msg.header.stamp), out
+
+
+# -------------------------------------------------------------- type lookup
+def message_class(type_name: str) -> type:
+    """The Python class of ``"package/msg/Type"`` (e.g. ``topics.TOPIC_TYPES[name]``)."""
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ConversionError(f"message type must look like 'package/msg/Type', got {type_name!r}")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise ConversionError(f"unknown message type {type_name!r} ({exc})") from None

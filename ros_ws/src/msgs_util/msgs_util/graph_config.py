@@ -1,0 +1,171 @@
+"""What every node of the graph reads the same way: bundle, scenario and run mode.
+
+Each node declares the parameters of :data:`GRAPH_PARAMETERS` (graph.yaml gives them
+to all nodes at once under ``/**``) and builds a :class:`GraphConfig` from them with
+:func:`graph_config`; so plant, estimator, MPC and controller agree on the numbers
+(one bundle), on the initial conditions (one scenario) and on the timing. Bad values
+raise :class:`GraphConfigError` naming the parameter; a node's ``main`` turns that
+(and :class:`offline.bundle.BundleError`) into a one-line message and exit code 2
+(:func:`msgs_util.node_main.run_node`).
+
+Scenarios: ``"A"`` and ``"B"`` of paper V.C (``offline.control.assembly.
+scenario_from_bundle``), and ``"state"``: the plant starts at ``initial_state`` (the
+six rigid-body states, fluid at rest) at ``t = 0``, and the estimator and the
+nominal ROM start from the first measurement, as in scenario B.
+
+Time: the substep ``k`` runs from 0 at the start of the run; the scenario time is
+``t = t_start + k h`` (``t_start = -50 s`` in scenario B), and the MPC takes over at
+``k = n_pre = -t_start / h``. Stamps are ``k h`` in integer nanoseconds
+(:class:`msgs_util.convert.StepTimes`), because ROS time cannot be negative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from msgs_util.convert import StepTimes
+from msgs_util.qos import MODES
+
+SCENARIOS = ("A", "B", "state")
+
+#: name -> (default, description) of the parameters every node declares.
+GRAPH_PARAMETERS: dict[str, tuple[Any, str]] = {
+    "bundle_path": ("", "controller bundle (npz) of the offline pipeline; required"),
+    "expected_config_hash": ("", "config hash the bundle must have ('' accepts any)"),
+    "scenario": ("A", f"initial conditions: one of {', '.join(SCENARIOS)}"),
+    "initial_state": (
+        [0.0] * 6,
+        "scenario 'state': dp_x, dp_z, dtheta, dp_x_dot, dp_z_dot, dtheta_dot (SI, rad)",
+    ),
+    "mode": ("lockstep", f"run mode: one of {', '.join(MODES)}"),
+    "diagnostics_period": (1.0, "seconds (wall clock) between /diagnostics statuses"),
+}
+
+
+class GraphConfigError(ValueError):
+    """A graph parameter has a value the nodes cannot run with."""
+
+
+@dataclass
+class GraphConfig:
+    """The run every node of one graph shares."""
+
+    bundle: Any  # offline.controller_bundle.ControllerBundle
+    scenario: Any  # offline.control.scenarios.Scenario
+    mode: str
+    times: StepTimes  # stamps of the substeps, h = bundle.h
+    n_pre: int  # substeps before t = 0 (scenario B: 5000)
+    steps_per_solve: int  # substeps per MPC step (bundle.substeps)
+    diagnostics_period: float
+    trim: np.ndarray  # absolute [T_c0, M_c0] of the glideslope trim (N, N m)
+
+    @property
+    def realtime(self) -> bool:
+        return self.mode == "realtime"
+
+    def scenario_time(self, k: int) -> float:
+        """Scenario time ``t = t_start + k h`` of substep ``k`` (s)."""
+        return float(self.scenario.t_start + k * self.bundle.h)
+
+
+def declare_parameters(node, spec: dict[str, tuple[Any, str]]) -> None:
+    """Declare ``name -> (default, description)`` on an ``rclpy`` node.
+
+    A parameter with a float default also takes an integer (``-p duration:=20``):
+    it is declared with dynamic typing and checked by :func:`parameter_values`.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    for name, (default, text) in spec.items():
+        dynamic = isinstance(default, float)
+        node.declare_parameter(
+            name, default, ParameterDescriptor(description=text, dynamic_typing=dynamic)
+        )
+
+
+def parameter_values(node, spec: dict[str, tuple[Any, str]]) -> dict[str, Any]:
+    """The values of the parameters of ``spec``; a float one as float (else GraphConfigError)."""
+    out = {}
+    for name, (default, _) in spec.items():
+        value = node.get_parameter(name).value
+        if isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise GraphConfigError(f"parameter {name!r} must be a number, got {value!r}")
+            value = float(value)
+        out[name] = value
+    return out
+
+
+def declare_graph_parameters(node) -> None:
+    """Declare :data:`GRAPH_PARAMETERS` on an ``rclpy`` node."""
+    declare_parameters(node, GRAPH_PARAMETERS)
+
+
+def graph_config(node) -> GraphConfig:
+    """Read the declared graph parameters of ``node``, load the bundle, build the scenario."""
+    return make_graph_config(**parameter_values(node, GRAPH_PARAMETERS))
+
+
+def make_graph_config(
+    bundle_path: str,
+    expected_config_hash: str = "",
+    scenario: str = "A",
+    initial_state=(0.0,) * 6,
+    mode: str = "lockstep",
+    diagnostics_period: float = 1.0,
+) -> GraphConfig:
+    """:class:`GraphConfig` from parameter values (see :data:`GRAPH_PARAMETERS`)."""
+    from offline.control.assembly import scenario_from_bundle
+    from offline.control.scenarios import Scenario
+    from offline.controller_bundle import load_controller_bundle
+
+    if mode not in MODES:
+        raise GraphConfigError(f"parameter 'mode' must be one of {MODES}, got {mode!r}")
+    if scenario not in SCENARIOS:
+        raise GraphConfigError(
+            f"parameter 'scenario': unknown scenario {scenario!r}; expected one of "
+            f"{', '.join(SCENARIOS)}"
+        )
+    if not np.isfinite(diagnostics_period) or diagnostics_period <= 0.0:
+        raise GraphConfigError(
+            f"parameter 'diagnostics_period' must be a positive number of seconds, got "
+            f"{diagnostics_period}"
+        )
+    if not bundle_path:
+        raise GraphConfigError(
+            "parameter 'bundle_path' is required: the controller bundle written by ./run.sh "
+            "(out/controller_bundle.npz)"
+        )
+    bundle = load_controller_bundle(bundle_path, expected_config_hash or None)
+    if scenario == "state":
+        x0 = np.asarray(initial_state, dtype=float)
+        if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+            raise GraphConfigError(
+                f"parameter 'initial_state' must be 6 finite numbers (dp_x, dp_z, dtheta, "
+                f"dp_x_dot, dp_z_dot, dtheta_dot), got {list(np.ravel(x0))}"
+            )
+        xf0 = np.zeros(bundle.fom_A.shape[0])
+        xf0[:6] = x0
+        sc = Scenario(name="state", xf0=xf0, n_rom=bundle.rom_Ar.shape[0])
+    else:
+        sc = scenario_from_bundle(bundle, scenario)
+    h, s = bundle.h, bundle.substeps
+    n_pre = round(-sc.t_start / h)
+    if abs(n_pre * h + sc.t_start) > 1e-9 * max(1.0, abs(sc.t_start)) or n_pre % s:
+        raise GraphConfigError(
+            f"scenario {scenario}: t_start = {sc.t_start} s is not a whole number of MPC steps"
+        )
+    trim = bundle.meta["trim"]
+    return GraphConfig(
+        bundle=bundle,
+        scenario=sc,
+        mode=mode,
+        times=StepTimes(h),
+        n_pre=n_pre,
+        steps_per_solve=s,
+        diagnostics_period=float(diagnostics_period),
+        trim=np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])]),
+    )

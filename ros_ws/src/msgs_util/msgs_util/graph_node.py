@@ -1,0 +1,154 @@
+"""What the four nodes of the graph share: start-up, health reporting, ``main``.
+
+:class:`GraphNode` is an ``rclpy`` node that declares the graph parameters
+(:mod:`msgs_util.graph_config`), loads the bundle, counts rejected messages and
+refused publications, and publishes its :meth:`GraphNode.status` on
+``/diagnostics`` every ``diagnostics_period`` wall-clock seconds (a steady-clock
+timer, so it runs in lockstep at any speed), stamped with the run time of the
+substep the node is at, like every other message of the graph. A subscription callback decodes its
+message inside ``try`` and hands a :class:`~msgs_util.convert.ConversionError` to
+:meth:`GraphNode.reject`, so a malformed message is counted and logged (throttled)
+and never stops the node; :meth:`GraphNode.publish` refuses to send what does not
+encode (a non-finite vector), so a node never publishes NaN.
+
+:func:`run_node` is the body of each node's ``main``: exit code 0 after Ctrl-C
+(SIGINT), an external shutdown or a node that says it is finished; 2 when the node
+cannot start (bad parameter, missing bundle, bundle of another configuration: one
+line on stderr naming the problem); 3 when it stops on a fatal error at run time.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from msgs_util import qos, topics
+from msgs_util.convert import ConversionError, Status, diagnostics_msg
+from msgs_util.graph_config import GraphConfig, declare_graph_parameters, graph_config
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED = 0, 2, 3
+# Seconds a finished node keeps spinning, so that reliable readers (the recorder)
+# still get its last messages (the final ground truth and status) before it goes.
+FINISH_GRACE = 0.5
+
+
+class NodeFailure(RuntimeError):
+    """A node cannot go on (its ``main`` exits with code 3)."""
+
+
+def summary(values_s: list[float], prefix: str) -> dict[str, float]:
+    """``{prefix}_median, _p99, _max`` in ms of durations in seconds (empty: nothing)."""
+    if not values_s:
+        return {}
+    ms = 1e3 * np.asarray(values_s)
+    return {
+        f"{prefix}_median": float(np.median(ms)),
+        f"{prefix}_p99": float(np.percentile(ms, 99)),
+        f"{prefix}_max": float(np.max(ms)),
+    }
+
+
+class GraphNode(Node):
+    """Base of the graph's nodes (module docstring)."""
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        declare_graph_parameters(self)
+        self.cfg: GraphConfig = graph_config(self)
+        self.rejected = 0
+        self.refused = 0
+        self.finished = False
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diagnostics = self.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS
+        )
+        self.create_timer(self.cfg.diagnostics_period, self.publish_status, clock=self.steady)
+
+    def qos(self, topic: str) -> QoSProfile:
+        return qos.topic_qos(topic, self.cfg.mode)
+
+    def status(self) -> Status:
+        """This node's health; subclasses add their figures."""
+        return Status(name=self.get_fully_qualified_name(), values=self.counters())
+
+    def counters(self) -> dict[str, object]:
+        return {
+            "mode": self.cfg.mode,
+            "scenario": self.cfg.scenario.name,
+            "rejected_messages": self.rejected,
+            "refused_publications": self.refused,
+        }
+
+    def current_step(self) -> int:
+        """The substep this node is at (the stamp of its statuses); subclasses know it."""
+        return 0
+
+    def publish_status(self) -> None:
+        """Publish :meth:`status`, stamped like the data: run time of :meth:`current_step`."""
+        stamp = self.cfg.times.ns(max(self.current_step(), 0))
+        self._diagnostics.publish(diagnostics_msg(stamp, [self.status()]))
+
+    def reject(self, topic: str, exc: Exception) -> None:
+        """Count and log (throttled) a message that could not be used."""
+        self.rejected += 1
+        self.get_logger().warning(
+            f"rejected a message on '{topic}' ({self.rejected} so far): {exc}",
+            throttle_duration_sec=5.0,
+        )
+
+    def publish(self, publisher, encode: Callable[..., Any], *args: Any) -> bool:
+        """Publish ``encode(*args)``; refuse (count, log) when it does not encode."""
+        try:
+            msg = encode(*args)
+        except ConversionError as exc:
+            self.refused += 1
+            self.get_logger().error(
+                f"not publishing on '{publisher.topic_name}': {exc}", throttle_duration_sec=5.0
+            )
+            return False
+        publisher.publish(msg)
+        return True
+
+
+def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None = None) -> int:
+    """Init rclpy, build the node, spin it until it is done; the exit code (docstring)."""
+    rclpy.init(args=args)
+    try:
+        try:
+            node = factory()
+        except (ValueError, ParameterException) as exc:  # BundleError, GraphConfigError, ...
+            print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_BAD_INPUT
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        code = EXIT_OK
+        try:
+            while rclpy.ok() and not node.finished:
+                executor.spin_once(timeout_sec=0.1)
+            linger = time.monotonic() + FINISH_GRACE
+            while rclpy.ok() and time.monotonic() < linger:  # deliver the last messages
+                executor.spin_once(timeout_sec=0.05)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except NodeFailure as exc:
+            print(f"{name}: fatal: {exc}", file=sys.stderr, flush=True)
+            code = EXIT_FAILED
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+        return code
+    except KeyboardInterrupt:
+        return EXIT_OK
+    finally:
+        rclpy.try_shutdown()
