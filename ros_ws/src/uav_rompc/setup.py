@@ -11,6 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", ["config/graph.yaml", "config/realtime.yaml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -20,6 +21,11 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "estimator = uav_rompc.estimator_node:main",
+            "mpc = uav_rompc.mpc_node:main",
+            "controller = uav_rompc.controller_node:main",
+            "recorder = uav_rompc.recorder:main",
+        ],
     },
 )

@@ -1,0 +1,94 @@
+"""The plant's part of the closed loop, substep by substep (plain Python, no rclpy).
+
+:func:`offline.control.simulator.simulate` runs plant, estimator, nominal ROM,
+control law and planner in one loop. :class:`PlantLoop` is its plant side, with
+the same objects, the same order of operations and the same random draws, so the
+plant node reproduces that simulation bit for bit when the other nodes do their
+part:
+
+* the disturbance ``d`` and the sensor noise ``v`` are drawn once, up front, for
+  all ``n_steps`` substeps, from ``numpy.random.default_rng(seed).spawn(2)`` with
+  :func:`offline.control.simulator.draw_box` (``d`` from the first stream, ``v``
+  from the second), exactly like ``simulate(..., rng=seed)``;
+* at substep ``k``: ``truth()`` is the true rigid-body state ``C x^f_k``,
+  ``measurement()`` is ``y_k = C x^f_k + v_k`` (noise ``"off"`` adds zeros), and
+  ``advance(u)`` integrates the FOM over ``[t_k, t_k+1]`` by backward Euler with
+  ``u`` and ``d_k`` held (``d`` is not passed at all when disturbances are off).
+
+``n_steps = n_pre + duration / h`` substeps: ``n_pre = -t_start / h`` of
+pre-intercept flight (scenario B) and ``duration`` seconds after ``t = 0``; after
+the last one, ``truth()`` is still the final state and ``measurement()`` is None.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from offline.control.simulator import DRAW_MODES, draw_box
+
+
+def whole_steps(name: str, seconds: float, h: float, multiple: int) -> int:
+    """``seconds / h`` as an int that is a multiple of ``multiple``; else ValueError."""
+    n = round(seconds / h) if np.isfinite(seconds) else -1
+    if n < 0 or abs(n * h - seconds) > 1e-9 * max(1.0, abs(seconds)) or n % multiple:
+        raise ValueError(
+            f"{name} = {seconds} s must be a non-negative whole number of MPC steps "
+            f"({multiple} x {h} s)"
+        )
+    return n
+
+
+class PlantLoop:
+    """FOM, disturbance and noise of one run (module docstring)."""
+
+    def __init__(
+        self,
+        plant,
+        scenario,
+        duration: float,
+        *,
+        steps_per_solve: int = 5,
+        disturbance: str = "off",
+        noise: str = "off",
+        d_max: np.ndarray,
+        v_max: np.ndarray,
+        seed: int = 0,
+    ) -> None:
+        h = plant.dt
+        for name, mode in (("disturbance", disturbance), ("noise", noise)):
+            if mode not in DRAW_MODES:
+                raise ValueError(f"{name} must be one of {DRAW_MODES}, got {mode!r}")
+        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        if not np.isfinite(duration) or duration <= 0.0:
+            raise ValueError(f"duration must be a positive number of seconds, got {duration}")
+        self.n_pre = whole_steps("-t_start", -scenario.t_start, h, steps_per_solve)
+        self.n_steps = self.n_pre + whole_steps("duration", duration, h, steps_per_solve)
+        rng_d, rng_v = np.random.default_rng(int(seed)).spawn(2)
+        self.d = draw_box(rng_d, d_max, self.n_steps, disturbance)
+        self.v = draw_box(rng_v, v_max, self.n_steps, noise)
+        self.use_d = disturbance != "off"
+        self.plant = plant
+        plant.reset(np.array(scenario.xf0, dtype=float))
+        self.k = 0
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.n_steps
+
+    def truth(self) -> np.ndarray:
+        """True rigid-body state at substep ``k``."""
+        return self.plant.measure()
+
+    def measurement(self) -> np.ndarray | None:
+        """Noisy measurement ``y_k`` (None after the last substep)."""
+        if self.done:
+            return None
+        return self.plant.measure() + self.v[self.k]
+
+    def advance(self, u: np.ndarray) -> None:
+        """Integrate substep ``k`` with the command deviation ``u`` held; ``k += 1``."""
+        if self.done:
+            raise RuntimeError(f"plant: the run is complete ({self.n_steps} substeps)")
+        self.plant.advance(u, self.d[self.k] if self.use_d else None)
+        self.k += 1

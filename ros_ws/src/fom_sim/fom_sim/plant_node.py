@@ -1,0 +1,278 @@
+"""The plant node: the full-order model of the UAV, with disturbances and sensor noise.
+
+A thin shell around :class:`fom_sim.plant_loop.PlantLoop` (the FOM of the bundle
+integrated by backward Euler at h = 0.01 s through its fluid kernel,
+``offline.control.assembly.plant_from_bundle``).
+
+Topics (names and types: :mod:`msgs_util.topics`, layouts: :mod:`msgs_util.convert`)
+    publishes ``measurement`` (Odometry, ``y_k`` with noise), ``ground_truth``
+    (Odometry, the true rigid-body state), ``applied_command`` (WrenchStamped, the
+    absolute command integrated over substep k, stamped k), ``/clock`` (lockstep
+    only) and ``/diagnostics``; subscribes to ``command`` (WrenchStamped, absolute
+    ``[T_c, M_c]``; the plant subtracts the bundle's trim).
+
+Parameters
+    the graph's (``bundle_path``, ``expected_config_hash``, ``scenario``,
+    ``initial_state``, ``mode``, ``diagnostics_period``) and ``duration``, ``seed``,
+    ``disturbance``, ``noise``, ``min_subscribers``, ``shutdown_when_done``,
+    ``step_timeout`` (fom_sim/config/plant.yaml says what each one does).
+
+Lockstep: at substep k the plant publishes ``/clock`` = k h, ``ground_truth`` and
+``measurement`` stamped k h, then waits for the ``command`` stamped k h; with it,
+it publishes ``applied_command`` (the same command, stamped k h), integrates, and
+goes on with k + 1. Commands for other substeps are ignored (old ones, a repeat)
+or rejected (future ones). Step 0 goes out once ``min_subscribers`` listen to the
+measurement and a controller publishes commands; if no command comes within
+``step_timeout`` wall seconds, the plant re-publishes the current step (the other
+nodes answer a repeat with their latest output, ``uav_rompc.loops``).
+
+Realtime: a 100 Hz steady-clock timer. At tick k + 1 the plant integrates substep
+k with the newest command received so far: the one stamped k if it arrived in time,
+otherwise the previous one is held (a deadline miss). Then it publishes as above,
+without ``/clock``. Without misses this is exactly the lockstep loop.
+
+Both modes measure the latency from publishing ``measurement`` k to receiving
+``command`` k (wall clock) and publish median, p99 and max on ``/diagnostics``
+(keys ``latency_ms_*``) with ``deadline_misses``; the last status before the node
+finishes has ``done = true``. After ``n_pre + duration / h`` substeps the plant
+publishes the final ground truth and stops (and exits with ``shutdown_when_done``).
+"""
+
+from __future__ import annotations
+
+import time
+
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+
+from fom_sim.plant_loop import PlantLoop
+from msgs_util import convert, topics
+from msgs_util.convert import ConversionError, Status
+from msgs_util.graph_config import declare_parameters, parameter_values
+from msgs_util.graph_node import GraphNode, run_node, summary
+
+PARAMETERS = {
+    "duration": (60.0, "seconds to fly after t = 0 (a whole number of MPC steps)"),
+    "seed": (0, "seed of the disturbance and noise draws (numpy default_rng)"),
+    "disturbance": ("off", "disturbance d: off, uniform or vertices"),
+    "noise": ("off", "measurement noise v: off, uniform or vertices"),
+    "min_subscribers": (1, "start once this many nodes subscribe to the measurement"),
+    "shutdown_when_done": (False, "exit once the run is complete"),
+    "step_timeout": (1.0, "lockstep: re-publish the current step after this many seconds"),
+}
+
+
+# Realtime: a command later than this many substeps is no longer timed.
+LATENCY_WINDOW = 100
+
+
+class PlantNode(GraphNode):
+    """FOM integration in lockstep or realtime (module docstring)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("plant", **kwargs)
+        declare_parameters(self, PARAMETERS)
+        self.params = parameter_values(self, PARAMETERS)
+        self.loop = self._make_loop()
+        self.lockstep = not self.cfg.realtime
+        self.started = False
+        self.deadline_misses = 0
+        self.retransmissions = 0
+        self.ignored = 0
+        self.latencies: list[float] = []
+        self._sent: dict[int, float] = {}  # substep -> wall time its measurement went out
+        self._command = (-1, self.cfg.trim.copy())  # realtime: newest (substep, command)
+        self._applied = self.cfg.trim.copy()  # absolute command of the last substep
+        self._last_progress = time.monotonic()
+        self._wall0 = 0.0
+        self._wall_seconds = 0.0
+
+        self.measurement_pub = self.create_publisher(
+            Odometry, topics.MEASUREMENT, self.qos(topics.MEASUREMENT)
+        )
+        self.truth_pub = self.create_publisher(
+            Odometry, topics.GROUND_TRUTH, self.qos(topics.GROUND_TRUTH)
+        )
+        self.applied_pub = self.create_publisher(
+            WrenchStamped, topics.APPLIED_COMMAND, self.qos(topics.APPLIED_COMMAND)
+        )
+        self.clock_pub = (
+            self.create_publisher(Clock, topics.CLOCK, self.qos(topics.CLOCK))
+            if self.lockstep
+            else None
+        )
+        self.create_subscription(
+            WrenchStamped, topics.COMMAND, self._on_command, self.qos(topics.COMMAND)
+        )
+        self.create_timer(0.05, self._watchdog, clock=self.steady)
+        self._tick_timer = None
+
+    def _make_loop(self) -> PlantLoop:
+        from offline.control.assembly import plant_from_bundle
+
+        p = self.params
+        if p["min_subscribers"] < 0 or p["step_timeout"] <= 0.0:
+            raise ValueError(
+                "parameters 'min_subscribers' must be >= 0 and 'step_timeout' > 0, got "
+                f"{p['min_subscribers']} and {p['step_timeout']}"
+            )
+        b = self.cfg.bundle
+        try:
+            return PlantLoop(
+                plant_from_bundle(b),
+                self.cfg.scenario,
+                p["duration"],
+                steps_per_solve=self.cfg.steps_per_solve,
+                disturbance=p["disturbance"],
+                noise=p["noise"],
+                d_max=b.d_box,
+                v_max=b.v_box,
+                seed=p["seed"],
+            )
+        except ValueError as exc:
+            raise ValueError(f"plant parameters: {exc}") from None
+
+    # ------------------------------------------------------------- callbacks
+    def _on_command(self, msg: WrenchStamped) -> None:
+        try:
+            ns, tau = convert.wrench_command(msg)
+            k = self.cfg.times.step(ns)
+        except ConversionError as exc:
+            return self.reject(topics.COMMAND, exc)
+        if k in self._sent:
+            self.latencies.append(time.monotonic() - self._sent.pop(k))
+        if self.lockstep:
+            if k == self.loop.k and self.started and not self.loop.done:
+                self._step(tau)
+            elif k < self.loop.k or self.loop.done:
+                self.ignored += 1
+            else:
+                self.reject(topics.COMMAND, ConversionError(f"command for future substep {k}"))
+        elif k > self._command[0]:
+            self._command = (k, tau)
+
+    def _tick(self) -> None:
+        """Realtime: integrate the current substep with the newest command (held if late)."""
+        k_cmd, tau = self._command
+        if k_cmd != self.loop.k:
+            self.deadline_misses += 1
+        for k in [k for k in self._sent if k < self.loop.k - LATENCY_WINDOW]:
+            del self._sent[k]  # its command never came: a miss, not a latency sample
+        self._step(tau)
+
+    def _watchdog(self) -> None:
+        if not self.started:
+            if self._ready():
+                self._start()
+        elif self.lockstep and not self.loop.done and self._stalled():
+            self.retransmissions += 1
+            self.get_logger().warning(
+                f"no command for substep {self.loop.k}; re-publishing it",
+                throttle_duration_sec=5.0,
+            )
+            self._publish_step(repeat=True)
+
+    def _stalled(self) -> bool:
+        return time.monotonic() - self._last_progress > self.params["step_timeout"]
+
+    # ------------------------------------------------------------------ steps
+    def _ready(self) -> bool:
+        wanted = self.params["min_subscribers"]
+        listeners = self.count_subscribers(topics.MEASUREMENT)
+        controllers = self.count_publishers(topics.COMMAND)
+        if listeners >= wanted and (wanted == 0 or controllers >= 1):
+            return True
+        self.get_logger().info(
+            f"waiting for {wanted} subscriber(s) of '{topics.MEASUREMENT}' (have {listeners}) "
+            f"and a publisher of '{topics.COMMAND}' (have {controllers})",
+            throttle_duration_sec=5.0,
+        )
+        return False
+
+    def _start(self) -> None:
+        self.started = True
+        self._wall0 = time.monotonic()
+        self.get_logger().info(
+            f"{self.cfg.mode} run of scenario {self.cfg.scenario.name}: "
+            f"{self.loop.n_steps} substeps of {self.cfg.bundle.h} s"
+        )
+        self._publish_step()
+        if not self.lockstep:
+            self._tick_timer = self.create_timer(self.cfg.bundle.h, self._tick, clock=self.steady)
+
+    def _step(self, tau) -> None:
+        k = self.loop.k
+        self._applied = tau
+        self.publish(self.applied_pub, convert.wrench_msg, tau, self.cfg.times.ns(k))
+        self.loop.advance(tau - self.cfg.trim)
+        self._publish_step()
+
+    def _publish_step(self, repeat: bool = False) -> None:
+        k, ns = self.loop.k, self.cfg.times.ns(self.loop.k)
+        self._last_progress = time.monotonic()
+        if repeat and k > 0:
+            previous = ns - self.cfg.times.h_ns
+            self.publish(self.applied_pub, convert.wrench_msg, self._applied, previous)
+        y = self.loop.measurement()  # first: the estimator waits for it
+        sent = y is not None and self.publish(self.measurement_pub, convert.odometry_msg, y, ns)
+        if sent and not repeat:
+            self._sent[k] = time.monotonic()
+        if not repeat:
+            self.publish(self.truth_pub, convert.odometry_msg, self.loop.truth(), ns)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(convert.clock_msg(ns))
+        if self.loop.done and not repeat:
+            self._finish()
+
+    def _finish(self) -> None:
+        self._wall_seconds = time.monotonic() - self._wall0
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+        sim = self.loop.n_steps * self.cfg.bundle.h
+        lat = summary(self.latencies, "ms")
+        latency = ", ".join(f"{key[3:]} {value:.2f}" for key, value in lat.items())
+        self.get_logger().info(
+            f"run complete: {sim:g} s simulated in {self._wall_seconds:.2f} s wall, "
+            f"{self.deadline_misses} deadline misses, measurement-to-command latency ms: "
+            f"{latency or 'none'}"
+        )
+        self.publish_status()
+        self.finished = bool(self.params["shutdown_when_done"])
+
+    # ----------------------------------------------------------------- status
+    def current_step(self) -> int:
+        return self.loop.k
+
+    def status(self) -> Status:
+        st = super().status()
+        h = self.cfg.bundle.h
+        wall = self._wall_seconds or (time.monotonic() - self._wall0 if self.started else 0.0)
+        values = dict(st.values)
+        values.update(
+            step=self.loop.k,
+            steps_total=self.loop.n_steps,
+            done=self.loop.done,
+            sim_seconds=self.loop.k * h,
+            wall_seconds=wall,
+            realtime_factor=(self.loop.k * h / wall) if wall > 0 else 0.0,
+            deadline_misses=self.deadline_misses,
+            retransmissions=self.retransmissions,
+            ignored_commands=self.ignored,
+            latency_samples=len(self.latencies),
+        )
+        values.update(summary(self.latencies, "latency_ms"))
+        st.values = values
+        st.message = (
+            "run complete" if self.loop.done else ("running" if self.started else "waiting")
+        )
+        st.level = convert.WARN if self.deadline_misses or self.rejected else convert.OK
+        return st
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, "plant", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,8 @@
+# Realtime mode: give it after graph.yaml (--params-file graph.yaml --params-file
+# realtime.yaml). Wall-clock timers drive the plant (100 Hz, holds the last command)
+# and the MPC (20 Hz); no /clock, so no node uses sim time. The plant counts deadline
+# misses and the measurement-to-command latency and publishes them on /diagnostics.
+/**:
+  ros__parameters:
+    mode: "realtime"
+    use_sim_time: false

@@ -1,0 +1,97 @@
+"""The estimator node: the reduced order state estimate of paper eq. (15) every 0.01 s.
+
+A thin shell around :class:`uav_rompc.loops.EstimatorLoop` (with the bundle's
+``offline.control.estimator.ReducedOrderEstimator``, exact ZOH at h).
+
+Topics
+    subscribes to ``measurement`` (Odometry, ``y_k``) and ``applied_command``
+    (WrenchStamped, the absolute command the plant integrated over substep k; the
+    bundle's trim is subtracted); publishes ``estimate`` (Float64MultiArray, block
+    ``x_hat``, stamped k h) and ``/diagnostics``.
+
+``x_hat_0`` (the scenario's, or ``[y_0; 0]``) goes out when ``y_0`` arrives;
+``x_hat_{k+1} = estimator.step(x_hat_k, u_k, y_k)`` as soon as both ``y_k`` and ``u_k``
+are in, in either order. Event-driven in both modes: its rate is the plant's.
+
+Parameters: the graph's (msgs_util.graph_config).
+"""
+
+from __future__ import annotations
+
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from std_msgs.msg import Float64MultiArray
+
+from msgs_util import convert, topics
+from msgs_util.convert import ConversionError, Status
+from msgs_util.graph_node import GraphNode, run_node
+from uav_rompc.loops import EstimatorLoop
+
+
+class EstimatorNode(GraphNode):
+    """Eq. (15) on the plant's measurements (module docstring)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("estimator", **kwargs)
+        self.loop = self._make_loop()
+        self.estimate_pub = self.create_publisher(
+            Float64MultiArray, topics.ESTIMATE, self.qos(topics.ESTIMATE)
+        )
+        self.create_subscription(
+            Odometry, topics.MEASUREMENT, self._on_measurement, self.qos(topics.MEASUREMENT)
+        )
+        self.create_subscription(
+            WrenchStamped,
+            topics.APPLIED_COMMAND,
+            self._on_applied,
+            self.qos(topics.APPLIED_COMMAND),
+        )
+
+    def _make_loop(self) -> EstimatorLoop:
+        from offline.control.assembly import loop_parts
+
+        b, sc = self.cfg.bundle, self.cfg.scenario
+        return EstimatorLoop(loop_parts(b).estimator, sc.xhat0, b.rom_Cr, self.cfg.realtime)
+
+    def _on_measurement(self, msg: Odometry) -> None:
+        try:
+            ns, y = convert.odometry_state(msg)
+            k = self.cfg.times.step(ns)
+        except ConversionError as exc:
+            return self.reject(topics.MEASUREMENT, exc)
+        self._publish(self.loop.add_measurement(k, y))
+
+    def _on_applied(self, msg: WrenchStamped) -> None:
+        try:
+            ns, tau = convert.wrench_command(msg)
+            k = self.cfg.times.step(ns)
+        except ConversionError as exc:
+            return self.reject(topics.APPLIED_COMMAND, exc)
+        self._publish(self.loop.add_applied(k, tau - self.cfg.trim))
+
+    def _publish(self, estimates) -> None:
+        for k, xhat in estimates:
+            self.publish(self.estimate_pub, convert.estimate_msg, self.cfg.times.ns(k), xhat)
+
+    def current_step(self) -> int:
+        return self.loop.k
+
+    def status(self) -> Status:
+        st = super().status()
+        st.values = {
+            **st.values,
+            "step": self.loop.k,
+            "filled_samples": self.loop.filled,
+            "repeats": self.loop.repeats,
+        }
+        st.message = "running" if self.loop.started else "waiting for the first measurement"
+        st.level = convert.WARN if self.loop.filled or self.rejected else convert.OK
+        return st
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(EstimatorNode, "estimator", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

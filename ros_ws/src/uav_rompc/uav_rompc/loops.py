@@ -1,0 +1,339 @@
+"""The estimator's, controller's and MPC's parts of the closed loop (plain Python, no rclpy).
+
+:func:`offline.control.simulator.simulate` is the reference: one loop over the
+substeps ``k`` (``h = 0.01 s``) that, in this order, (1) solves the QP on ``x_bar_k``
+when ``k`` is on the MPC grid, (2) measures ``y_k``, (3) commands
+``u_k = u_bar_j + K (x_hat_k - x_bar_k)``, (4) advances the plant, (5) updates
+``x_hat_{k+1} = estimator.step(x_hat_k, u_k, y_k)`` and (6) ``x_bar_{k+1} =
+nominal.step(x_bar_k, u_bar_j)``. The classes here split that loop over the nodes
+with the very same core objects and the very same floating-point operations, so
+a graph in lockstep reproduces ``simulate`` bit for bit (the plant's part is
+``fom_sim.plant_loop.PlantLoop``). They are driven by messages, keyed by the substep
+of their stamp, and hold what arrived early until it is needed; they return what
+the node has to publish.
+
+Who owns what
+-------------
+* :class:`EstimatorLoop` owns ``x_hat``. It publishes ``x_hat_0`` when the first
+  measurement arrives (from that measurement, ``[y_0; 0]``, when the scenario says
+  so), and ``x_hat_{k+1}`` as soon as both ``y_k`` and the applied ``u_k`` are in.
+* :class:`MPCLoop` owns ``x_bar`` on the MPC grid ``k_j = n_pre + 5 j``. It takes
+  ``x_bar_{n_pre}`` once, from the controller's nominal state at the hand-over
+  ``t = 0`` (after scenario B's pre-intercept flight it depends on the estimates),
+  and from then on propagates its own copy: ``x_bar_{k_j+1..k_j+5}`` by five
+  ``nominal.step(., u_bar_j)``, the same five substeps of the same ``NominalROM``
+  as the controller and ``simulate`` (not the 0.05 s matrix ``mpc_A``, which is equal
+  in exact arithmetic only). The nominal trajectory does not depend on the
+  measurements, so plan ``j`` can be solved early: it is solved as soon as the
+  graph is at most ``lookahead`` MPC steps before ``k_j``, which takes the QP off
+  the critical path (in realtime mode, plan latency does not add to the loop).
+  A failed QP is replaced by the previous plan shifted by one step
+  (``planner.shifted_plan``), as ``simulate(on_failure="shift")`` does; a failure of
+  the very first QP is fatal (:class:`PlannerFailure`).
+* :class:`ControllerLoop` owns ``x_bar`` at the substeps. Before ``t = 0`` it flies
+  ``u_pre`` and drives the nominal ROM with ``u_bar = u - K (x_hat - x_bar)``; from
+  ``t = 0`` on it applies eq. (16) with the plan of the current MPC step, adopting
+  that plan's ``x_bar_{k_j}`` at the grid time (in lockstep the very bits it computed
+  itself). It publishes ``x_bar_k`` as soon as it is known (the MPC's hand-over).
+
+Lockstep and realtime
+---------------------
+In lockstep (``realtime=False``) the loops wait for what they need, so nothing is
+ever skipped. In realtime mode nothing waits: a lost measurement is replaced by
+the prediction ``C^r x_hat`` and a lost applied command by the last one (counted in
+``EstimatorLoop.filled``); the controller steps over a lost estimate and, when the
+plan of the current MPC step is late, keeps the previous one and adopts the new
+one when it arrives, propagated to the current substep (``late_plans``,
+``skipped``).
+
+Repeats: a message for a substep that was already handled makes a loop return its
+latest output again, so a node re-publishes it; this is how a lockstep graph
+recovers when the plant re-sends the current step after a time-out (a message
+lost at start-up, before discovery had finished).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from offline.control.estimator import check_vector
+
+
+class PlannerFailure(RuntimeError):
+    """The QP failed with no earlier plan to fall back on."""
+
+
+# ------------------------------------------------------------------ estimator
+class EstimatorLoop:
+    """Eq. (15) substep by substep from the plant's measurements and applied commands.
+
+    ``xhat0`` None: initialise from the first measurement, ``x_hat = [y; 0]``.
+    ``cr``: the ROM's output matrix (the prediction that replaces a lost measurement).
+    """
+
+    def __init__(self, estimator, xhat0: np.ndarray | None, cr: np.ndarray, realtime: bool):
+        self.estimator = estimator
+        self.cr = np.asarray(cr, dtype=float)
+        self.realtime = realtime
+        self.k = 0  # substep of self.xhat
+        self.xhat = None if xhat0 is None else np.array(xhat0, dtype=float)
+        self.started = False
+        self.filled = 0
+        self.repeats = 0
+        self._y: dict[int, np.ndarray | None] = {}
+        self._u: dict[int, np.ndarray | None] = {}
+        self._last_u = np.zeros(estimator.m)
+
+    def add_measurement(self, k: int, y: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """``y_k`` arrived; returns the estimates ``(substep, x_hat)`` to publish."""
+        if self.xhat is None:
+            self.k = k
+            self.xhat = np.zeros(self.estimator.n)
+            self.xhat[: y.size] = y
+        if k < self.k or (self.started and self._y.get(k) is not None):
+            return self._repeat()
+        self._y[k] = y
+        if self.realtime:  # everything older than the previous tick is lost
+            self._fill(k - 2, k - 2)
+        return self._run()
+
+    def add_applied(self, k: int, u: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """The command the plant integrated over substep ``k`` arrived."""
+        if self.xhat is None:
+            return []
+        if k < self.k or self._u.get(k) is not None:
+            return self._repeat()
+        self._u[k] = u
+        if self.realtime:  # y_k was published a tick before u_k
+            self._fill(k, k - 1)
+        return self._run()
+
+    def _repeat(self) -> list[tuple[int, np.ndarray]]:
+        self.repeats += 1
+        return [(self.k, self.xhat)] if self.started else []
+
+    def _fill(self, y_upto: int, u_upto: int) -> None:
+        for j in range(self.k, y_upto + 1):
+            if j not in self._y:
+                self._y[j] = None
+                self.filled += 1
+        for j in range(self.k, u_upto + 1):
+            if j not in self._u:
+                self._u[j] = None
+                self.filled += 1
+
+    def _run(self) -> list[tuple[int, np.ndarray]]:
+        out = []
+        if not self.started:
+            self.started = True
+            out.append((self.k, self.xhat))
+        while self.k in self._y and self.k in self._u:
+            y, u = self._y.pop(self.k), self._u.pop(self.k)
+            if y is None:
+                y = self.cr @ self.xhat
+            if u is None:
+                u = self._last_u
+            self._last_u = u
+            self.xhat = self.estimator.step(self.xhat, u, y)
+            self.k += 1
+            out.append((self.k, self.xhat))
+        return out
+
+
+# ------------------------------------------------------------------------ MPC
+@dataclass
+class Plan:
+    """One MPC step: ``u_bar`` planned from ``x_bar`` at substep ``step`` (= k_j)."""
+
+    step: int
+    u_bar: np.ndarray
+    x_bar: np.ndarray
+    u_plan: np.ndarray
+    x_plan: np.ndarray
+    ok: bool  # the solver's verdict (False: a shifted earlier plan is used)
+    status: str
+    solve_seconds: float
+
+
+class MPCLoop:
+    """The ROMPC (eq. 14) on its own nominal state on the grid ``k_j = n_pre + s j``."""
+
+    def __init__(self, planner, nominal, n_pre: int, steps_per_solve: int, lookahead: int = 1):
+        self.planner = planner
+        self.nominal = nominal
+        self.n_pre = n_pre
+        self.s = steps_per_solve
+        self.lookahead = lookahead
+        self.step = n_pre  # grid substep of the next plan
+        self.xbar: np.ndarray | None = None  # nominal state at self.step
+        self.solves = 0
+        self.failures = 0
+        self._last_ok = None
+
+    @property
+    def started(self) -> bool:
+        return self.xbar is not None
+
+    def add_nominal_state(self, k: int, xbar: np.ndarray, realtime: bool = False) -> None:
+        """The controller's ``x_bar_k``: taken once, at the hand-over ``k = n_pre``.
+
+        In realtime mode a later grid substep is accepted when that one was lost.
+        """
+        if self.xbar is None and (
+            k == self.n_pre or (realtime and k > self.n_pre and (k - self.n_pre) % self.s == 0)
+        ):
+            self.step = k
+            self.xbar = np.array(xbar, dtype=float)
+
+    def due(self, k_now: int) -> bool:
+        """Whether the next plan is to be solved when the graph is at substep ``k_now``."""
+        return self.xbar is not None and self.step <= k_now + self.lookahead * self.s
+
+    def solve(self) -> Plan:
+        """Solve the next plan, then propagate ``x_bar`` to the next grid substep."""
+        xbar, k = self.xbar, self.step
+        sol = self.planner.solve(xbar)
+        self.solves += 1
+        ok, status = bool(getattr(sol, "ok", True)), str(getattr(sol, "status", ""))
+        seconds = float(getattr(sol, "solve_seconds", 0.0))
+        if ok:
+            self._last_ok = sol
+        else:
+            self.failures += 1
+            if self._last_ok is None:
+                raise PlannerFailure(f"mpc: the QP failed at substep {k} ({status}), no plan yet")
+            sol = self._last_ok = self.planner.shifted_plan(self._last_ok)
+            status = f"failed ({status}); using {sol.status}"
+        ubar = check_vector(f"planner.solve(...).u0 at substep {k}", sol.u0, self.nominal.m)
+        plan = Plan(
+            k,
+            ubar.copy(),
+            xbar.copy(),
+            np.asarray(sol.u_plan, dtype=float),
+            np.asarray(sol.x_plan, dtype=float),
+            ok,
+            status,
+            seconds,
+        )
+        for _ in range(self.s):
+            xbar = self.nominal.step(xbar, ubar)
+        self.xbar, self.step = xbar, k + self.s
+        return plan
+
+
+# ----------------------------------------------------------------- controller
+class ControllerLoop:
+    """Eq. (16) every substep, with ``x_bar`` propagated between plans (module docstring).
+
+    Outputs are ``("nominal_state", k, x_bar_k)`` and ``("command", k, u_k)`` (the
+    deviation from trim; the node adds the trim).
+    """
+
+    def __init__(self, nominal, law, scenario, n_pre: int, steps_per_solve: int, realtime: bool):
+        self.nominal = nominal
+        self.law = law
+        self.n_pre = n_pre
+        self.s = steps_per_solve
+        self.realtime = realtime
+        self.u_pre = None if scenario.u_pre is None else np.array(scenario.u_pre, dtype=float)
+        self.k = 0  # next substep to command; self.xbar is x_bar_k
+        self.xbar = None if scenario.init_from_measurement else np.array(scenario.xbar0, float)
+        self.plan_step: int | None = None  # grid substep of the plan in use
+        self.ubar: np.ndarray | None = None  # u_bar in use (plan's, or the last pre-phase one)
+        self.late_plans = 0
+        self.skipped = 0
+        self.repeats = 0
+        self._xhat: dict[int, np.ndarray] = {}
+        self._plans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._sent = -1  # last substep whose x_bar was output
+        self._last: list = []
+
+    # inputs
+    def add_estimate(self, k: int, xhat: np.ndarray) -> list[tuple[str, int, np.ndarray]]:
+        if k < self.k:
+            self.repeats += 1
+            return list(self._last)
+        if k in self._xhat:  # the pending substep again: re-send its nominal state
+            self.repeats += 1
+            return [("nominal_state", k, self.xbar)] if self._sent >= k else []
+        self._xhat[k] = xhat
+        return self._run()
+
+    def add_plan(self, step: int, ubar: np.ndarray, xbar: np.ndarray) -> list:
+        if (self.plan_step is not None and step <= self.plan_step) or step < self.n_pre:
+            return []
+        self._plans[step] = (ubar, xbar)
+        return self._run()
+
+    # the loop
+    def _run(self) -> list[tuple[str, int, np.ndarray]]:
+        out: list = []
+        while True:
+            k = self.k
+            if k not in self._xhat:
+                if not (self.realtime and any(j > k for j in self._xhat)):
+                    break
+                self._skip()
+                continue
+            if self.xbar is None:  # initialised from the first measurement
+                self.xbar = self._xhat[k].copy()  # x_bar_0 = x_hat_0 = [y_0; 0]
+            self._emit_nominal(out)
+            if k >= self.n_pre and not self._take_plan(k):
+                if self.realtime and any(j > k for j in self._xhat):
+                    self._skip()
+                    continue
+                break
+            xhat = self._xhat.pop(k)
+            if k < self.n_pre:
+                u = self.u_pre
+                self.ubar = u - self.law.feedback(xhat, self.xbar)
+            else:
+                u = self.law.compute(self.ubar, xhat, self.xbar)
+            step_out = [("command", k, u)]
+            self.xbar = self.nominal.step(self.xbar, self.ubar)
+            self.k = k + 1
+            self._emit_nominal(step_out)
+            out += step_out
+            self._last = step_out
+        return out
+
+    def _emit_nominal(self, out: list) -> None:
+        if self.xbar is not None and self._sent < self.k:
+            out.append(("nominal_state", self.k, self.xbar))
+            self._sent = self.k
+
+    def _take_plan(self, k: int) -> bool:
+        """Make the plan for substep ``k`` current; False if there is none (yet)."""
+        if self.realtime:
+            ready = [g for g in self._plans if g <= k]
+            if not ready:
+                if self.plan_step is None or k - self.plan_step >= self.s:
+                    self.late_plans += 1
+                return self.plan_step is not None
+            g = max(ready)
+        else:
+            g = self.n_pre + self.s * ((k - self.n_pre) // self.s)
+            if g == self.plan_step:
+                return True
+            if g not in self._plans:
+                return False
+        ubar, xbar = self._plans.pop(g)
+        for old in [j for j in self._plans if j < g]:
+            del self._plans[old]
+        xbar = np.array(xbar, dtype=float)
+        for _ in range(k - g):  # realtime: a late plan, propagated to now
+            xbar = self.nominal.step(xbar, ubar)
+        self.plan_step, self.ubar, self.xbar = g, ubar, xbar
+        return True
+
+    def _skip(self) -> None:
+        """Realtime: substep ``k`` had no estimate (or no plan); step the nominal ROM over it."""
+        self.skipped += 1
+        self._xhat.pop(self.k, None)
+        if self.xbar is not None and self.ubar is not None:
+            self.xbar = self.nominal.step(self.xbar, self.ubar)
+        elif self.xbar is not None and self.k < self.n_pre:
+            self.xbar = self.nominal.step(self.xbar, self.u_pre)
+        self.k += 1
