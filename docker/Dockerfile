@@ -27,8 +27,11 @@ RUN apt-get update \
         python3-pytest-timeout \
     && rm -rf /var/lib/apt/lists/*
 
-# The MCAP libraries have no Ubuntu package: pinned from PyPI, next to the system Python.
-RUN pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0
+# The MCAP libraries, the QP solver and the HiGHS LP solver have no Ubuntu package (or
+# not at our versions): pinned from PyPI, next to the system Python (their numpy/scipy
+# requirements are met by Ubuntu's, so pip leaves those alone).
+RUN pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0 \
+        osqp==1.1.3 highspy==1.16.0
 
 # The offline package (core algorithms the nodes import). --no-deps keeps the apt
 # numpy/scipy/matplotlib instead of the versions pinned in pyproject.toml.
@@ -37,6 +40,8 @@ COPY pyproject.toml README.md ./
 COPY offline ./offline
 COPY tests ./tests
 RUN pip3 install --break-system-packages --no-deps .
+# The run script of the node graph; on this image it starts each node with `ros2 run`.
+COPY scripts/run_graph.sh ./scripts/run_graph.sh
 
 # The three ament_python packages, built with colcon.
 WORKDIR /ws
@@ -46,7 +51,12 @@ RUN source /opt/ros/jazzy/setup.bash \
     && rosdep update --rosdistro jazzy \
     && rosdep install --from-paths src --ignore-src --rosdistro jazzy -y \
     && rm -rf /var/lib/apt/lists/* \
-    && colcon build --symlink-install --packages-select msgs_util fom_sim uav_rompc
+    && colcon build --symlink-install --packages-select msgs_util fom_sim uav_rompc \
+    && for exe in fom_sim/lib/fom_sim/plant uav_rompc/lib/uav_rompc/estimator \
+        uav_rompc/lib/uav_rompc/mpc uav_rompc/lib/uav_rompc/controller \
+        uav_rompc/lib/uav_rompc/recorder; do \
+        test -x "install/$exe" || { echo "missing install/$exe (setup.cfg script_dir?)" >&2; exit 1; }; \
+    done
 
 ENV RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 COPY docker/entrypoint.sh /uav_rompc_entrypoint.sh

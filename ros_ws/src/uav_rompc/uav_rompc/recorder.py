@@ -1,0 +1,273 @@
+"""Recorder node: every topic of the graph into a ROS 2 bag (rosbag2 MCAP storage).
+
+A thin shell around :class:`uav_rompc.mcap_bag.BagWriter`: one ``raw=True`` subscription
+per topic hands the serialized CDR bytes, untouched, to the writer. The bag layout
+(``<output_dir>/<name>_0.mcap`` plus ``metadata.yaml``, ros2msg schemas, cdr channels with
+the publishers' offered QoS) is described in :mod:`uav_rompc.mcap_bag`.
+
+Times of a message
+    ``log_time`` is the receive time on this node's clock (wall clock, or ``/clock``
+    when ``use_sim_time`` is true, as ``ros2 bag record --use-sim-time``).
+    ``publish_time`` is the message's own stamp where its type starts with one
+    (``header.stamp`` of Odometry, WrenchStamped and DiagnosticArray, ``clock`` of
+    ``/clock``), else the DDS source timestamp of the sample, else the receive time.
+    ``sequence`` is the publisher's sequence number.
+
+Channels are created at a topic's first message, when its publishers are known, so the
+offered QoS stored is theirs; a topic that never delivered a message gets its channel at
+the end (with the QoS of the publishers seen then, possibly none) and a count of 0.
+
+On SIGINT or SIGTERM (rclpy shuts the context down) the node finishes the file: summary,
+indexes and footer, then ``metadata.yaml``. Further signals are ignored while it does.
+
+Parameters
+----------
+output_dir : str
+    Bag directory to create (``out/bag``).
+topics : string array
+    Topics to record, relative names resolved in the node's namespace
+    (default ``msgs_util.topics.ALL_TOPICS``).
+types : string array
+    Extra or overriding ``topic=pkg/msg/Type`` entries on top of
+    ``msgs_util.topics.TOPIC_TYPES``.
+mode : str
+    ``lockstep`` or ``realtime``: subscription QoS ``msgs_util.qos.recorder_qos(mode)``.
+compression : str
+    Chunk compression: ``zstd`` (default), ``lz4`` or ``none``.
+overwrite : bool
+    Replace an earlier bag in ``output_dir`` (default false: refuse a non-empty directory).
+custom_data : string array
+    ``key=value`` entries stored as the bag's ``custom_data`` (scenario, seed, ...).
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+from collections.abc import Mapping
+from typing import Any
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from msgs_util import topics as graph_topics
+from msgs_util.qos import MODES, recorder_qos
+from uav_rompc.mcap_bag import (
+    INFINITE_DURATION,
+    BagError,
+    BagWriter,
+    cdr_leading_stamp_ns,
+    qos_dict,
+    stamp_is_first,
+    type_description_hash,
+)
+
+#: rmw's largest duration (RMW_DURATION_INFINITE) in ns; rclpy reports "infinite" as it.
+_INFINITE_NS = INFINITE_DURATION["sec"] * 1_000_000_000 + INFINITE_DURATION["nsec"]
+
+
+def message_class(type_name: str) -> type:
+    """Return the Python class of ``pkg/msg/Type`` (imported from ``pkg.msg``)."""
+    try:
+        package, namespace, name = type_name.split("/")
+        return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+    except (ValueError, ImportError, AttributeError) as exc:
+        raise ValueError(f"message type {type_name!r} cannot be imported: {exc}") from exc
+
+
+def _duration(value: Duration) -> dict[str, int]:
+    ns = value.nanoseconds
+    if ns >= _INFINITE_NS or ns < 0:
+        return dict(INFINITE_DURATION)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def offered_qos(profile: QoSProfile) -> dict[str, Any]:
+    """Convert a publisher's QoS (graph information) into the bag's QoS layout."""
+    return qos_dict(
+        history=profile.history.name.lower(),
+        depth=profile.depth,
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        liveliness=profile.liveliness.name.lower(),
+        deadline=_duration(profile.deadline),
+        lifespan=_duration(profile.lifespan),
+        liveliness_lease_duration=_duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
+    )
+
+
+def _key_values(entries: list[str], what: str) -> dict[str, str]:
+    result = {}
+    for entry in entries:
+        key, sep, value = entry.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise ValueError(f"parameter {what}: entry {entry!r} is not 'key=value'")
+        result[key.strip()] = value.strip()
+    return result
+
+
+def default_topic_types() -> dict[str, str]:
+    """Return ``msgs_util.topics.TOPIC_TYPES`` (empty if that module does not define it)."""
+    return dict(getattr(graph_topics, "TOPIC_TYPES", {}))
+
+
+class RecorderNode(Node):
+    """Subscribe raw to the graph's topics and write them to a bag.
+
+    Parameters
+    ----------
+    topic_types : mapping of str to str, optional
+        Topic -> ``pkg/msg/Type`` to use instead of ``msgs_util.topics.TOPIC_TYPES`` (for
+        in-process tests); the ``types`` parameter still applies on top.
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``, ...).
+    """
+
+    def __init__(self, topic_types: Mapping[str, str] | None = None, **kwargs: Any) -> None:
+        super().__init__("recorder", **kwargs)
+        self.declare_parameter("output_dir", "out/bag")
+        self.declare_parameter("topics", list(graph_topics.ALL_TOPICS))
+        self.declare_parameter("types", [""])
+        self.declare_parameter("mode", "lockstep")
+        self.declare_parameter("compression", "zstd")
+        self.declare_parameter("overwrite", False)
+        self.declare_parameter("custom_data", [""])
+
+        mode = self.get_parameter("mode").value
+        if mode not in MODES:
+            raise ValueError(f"parameter mode must be one of {MODES}, got {mode!r}")
+        types = dict(topic_types) if topic_types is not None else default_topic_types()
+        types.update(_key_values([t for t in self.get_parameter("types").value if t], "types"))
+        custom = _key_values(
+            [c for c in self.get_parameter("custom_data").value if c], "custom_data"
+        )
+        custom.setdefault("mode", mode)
+
+        names = [t for t in self.get_parameter("topics").value if t]
+        missing = [t for t in names if t not in types]
+        if missing:
+            raise ValueError(
+                f"no message type for topic(s) {missing}: add them to msgs_util.topics."
+                "TOPIC_TYPES or to the parameter types as 'topic=pkg/msg/Type'"
+            )
+
+        self.bag = BagWriter(
+            self.get_parameter("output_dir").value,
+            compression=self.get_parameter("compression").value,
+            overwrite=self.get_parameter("overwrite").value,
+            custom_data=custom,
+        )
+        self._types: dict[str, str] = {}
+        self._stamped: dict[str, bool] = {}
+        qos = recorder_qos(mode)
+        for name in names:
+            resolved = self.resolve_topic_name(name)
+            type_name = types[name]
+            self._types[resolved] = type_name
+            self._stamped[resolved] = stamp_is_first(type_name)
+            self.create_subscription(
+                message_class(type_name),
+                name,
+                self._callback(resolved),
+                qos,
+                raw=True,
+            )
+        self.get_logger().info(
+            f"recording {len(names)} topics ({mode}) to {self.bag.path}: "
+            + ", ".join(sorted(self._types))
+        )
+
+    def _callback(self, topic: str):
+        def on_message(data: bytes, info: dict) -> None:
+            self.record(topic, data, info)
+
+        return on_message
+
+    def record(self, topic: str, data: bytes, info: Mapping[str, Any] | None = None) -> None:
+        """Write one serialized message of ``topic`` (the subscription callback)."""
+        log_time = self.get_clock().now().nanoseconds
+        info = info or {}
+        publish_time = cdr_leading_stamp_ns(data) if self._stamped[topic] else None
+        if publish_time is None:
+            publish_time = info.get("source_timestamp") or log_time
+        if not self.bag.has_topic(topic):
+            self._add_topic(topic)
+        self.bag.write(
+            topic,
+            data,
+            log_time=log_time,
+            publish_time=publish_time,
+            sequence=info.get("publication_sequence_number") or 0,
+        )
+
+    def _add_topic(self, topic: str) -> None:
+        type_name = self._types[topic]
+        try:
+            publishers = self.get_publishers_info_by_topic(topic)
+        except Exception:  # noqa: BLE001 - the context may already be shut down at the end
+            publishers = []
+        hashes = {str(p.topic_type_hash) for p in publishers} - {"INVALID"}
+        type_hash = type_description_hash(type_name) or (hashes.pop() if len(hashes) == 1 else "")
+        self.bag.add_topic(
+            topic,
+            type_name,
+            [offered_qos(p.qos_profile) for p in publishers],
+            type_hash=type_hash,
+        )
+
+    def finish(self, log: bool = True) -> str:
+        """Add the channels of topics that stayed silent, then close the bag (idempotent).
+
+        Returns the one-line summary (``wrote N messages to DIR: topic count, ...``),
+        logged here unless ``log`` is false (after a shut-down the node's logger cannot
+        reach /rosout any more).
+        """
+        if not self.bag.closed:
+            for topic in self._types:
+                if not self.bag.has_topic(topic):
+                    self._add_topic(topic)
+            self.bag.close()
+        counts = self.bag.message_counts
+        summary = f"wrote {sum(counts.values())} messages to {self.bag.bag_dir}: " + ", ".join(
+            f"{t} {n}" for t, n in counts.items()
+        )
+        if log:
+            self.get_logger().info(summary)
+        return summary
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the recorder until SIGINT/SIGTERM, then finish the bag.
+
+    Exits with status 2 and a one-line error when a parameter is wrong (unknown mode or
+    topic type, output directory not empty, ...).
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, BagError) as exc:
+        print(f"recorder: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    finally:
+        # The bag must be finished even if a second signal arrives while it is written.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            summary = node.finish(log=False)
+            node.destroy_node()
+            rclpy.logging.get_logger("recorder").info(summary)
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

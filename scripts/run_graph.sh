@@ -1,0 +1,424 @@
+#!/usr/bin/env bash
+# Fly one scenario on the ROS 2 node graph (plant, estimator, mpc, controller) and record
+# every topic with the recorder node into a ROS 2 bag (rosbag2 MCAP storage).
+#
+#   scripts/run_graph.sh [--bundle PATH] [--scenario A|B] [--mode lockstep|realtime]
+#                        [--duration S] [--out DIR] [--seed N] [--disturbances on|off]
+#                        [--noise on|off] [--config-hash HASH] [--timeout S]
+#
+#   --bundle PATH         controller bundle (default out/controller_bundle.npz)
+#   --scenario A|B        initial condition of paper V.C (default A)
+#   --mode M              lockstep (sim time, deterministic) or realtime (default lockstep)
+#   --duration S          seconds flown after t = 0 (default 60; B flies 50 s before t = 0)
+#   --out DIR             output folder (default out/); the run goes to DIR/graph_<scenario>_<mode>/
+#   --seed N              seed of the disturbance and noise draws (default 0)
+#   --disturbances on|off disturbance d, uniform in its box (default off)
+#   --noise on|off        sensor noise v, uniform in its box (default: as --disturbances)
+#   --config-hash HASH    require a bundle built from this configuration (SHA-256, as in
+#                         report.json meta.bundle_config_hash); the nodes check it
+#   --timeout S           give up when the plant has not finished after S wall-clock
+#                         seconds (default 3 x the simulated time + 60)
+#
+# Each node runs as `ros2 run <pkg> <exe>` when a ROS 2 installation provides `ros2`,
+# else as the same console entry point from the project's virtual environment
+# (.venv/bin, installed by scripts/setup_env.sh). UAV_ROMPC_BIN_DIR=DIR runs DIR/<exe>
+# instead, in the environment as it is, also where `ros2` exists. Parameters:
+# uav_rompc/config/graph.yaml (+ realtime.yaml in realtime mode), fom_sim/config/plant.yaml
+# for the plant, then DIR/graph_<scenario>_<mode>/params.yaml with this run's values.
+#
+# Output in DIR/graph_<scenario>_<mode>/ (a rosbag2 bag directory):
+#   graph_<scenario>_<mode>_0.mcap, metadata.yaml   the recording
+#   params.yaml                                      parameters given on top of the configs
+#   logs/<node>.log                                  each node's output
+#
+# The run ends when the plant exits with status 0 (it flies `duration` and quits). Then
+# the other nodes get SIGINT, the recorder last so that it finishes the file. Any node
+# exiting before that, a time-out, or Ctrl-C stops every node this script started (their
+# whole process groups: SIGINT, then SIGTERM, then SIGKILL) before the script exits.
+#
+# Exit status: 0 run complete and recorded; 1 a node failed or the run timed out;
+# 2 bad arguments or input (nothing was started); 130/143 interrupted.
+
+set -uo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PROG="run_graph"
+
+# Timing of the shut-down (whole seconds): SIGINT first, SIGTERM after STOP_GRACE, SIGKILL
+# KILL_GRACE later. The recorder gets RECORDER_GRACE to finish writing. The environment
+# may set UAV_ROMPC_STOP_GRACE (the tests shorten it).
+STOP_GRACE="${UAV_ROMPC_STOP_GRACE:-10}"
+KILL_GRACE=3
+RECORDER_GRACE=30
+READY_TIMEOUT=30
+
+die() { # bad input: nothing started yet
+    echo "$PROG: error: $*" >&2
+    exit 2
+}
+note() { echo "$PROG: $*" >&2; }
+
+usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
+
+# ---------------------------------------------------------------------------------------
+# Arguments
+# ---------------------------------------------------------------------------------------
+BUNDLE="$ROOT/out/controller_bundle.npz"
+SCENARIO="A"
+MODE="lockstep"
+DURATION="60"
+OUT="$ROOT/out"
+SEED="0"
+DISTURBANCES="off"
+NOISE=""
+CONFIG_HASH=""
+TIMEOUT=""
+
+while [ $# -gt 0 ]; do
+    case "$1" in
+        -h | --help)
+            usage
+            exit 0
+            ;;
+        --bundle | --scenario | --mode | --duration | --out | --seed | --disturbances | \
+            --noise | --config-hash | --timeout)
+            [ $# -ge 2 ] || die "$1 needs a value"
+            case "$1" in
+                --bundle) BUNDLE="$2" ;;
+                --scenario) SCENARIO="$2" ;;
+                --mode) MODE="$2" ;;
+                --duration) DURATION="$2" ;;
+                --out) OUT="$2" ;;
+                --seed) SEED="$2" ;;
+                --disturbances) DISTURBANCES="$2" ;;
+                --noise) NOISE="$2" ;;
+                --config-hash) CONFIG_HASH="$2" ;;
+                --timeout) TIMEOUT="$2" ;;
+            esac
+            shift 2
+            ;;
+        --*=*) # --key=value
+            key="${1%%=*}"
+            value="${1#*=}"
+            shift
+            set -- "$key" "$value" "$@"
+            ;;
+        *) die "unknown argument '$1' (see --help)" ;;
+    esac
+done
+
+# ---------------------------------------------------------------------------------------
+# Validation: everything that can be checked before a node starts
+# ---------------------------------------------------------------------------------------
+is_number() { [[ "$1" =~ ^[0-9]+([.][0-9]+)?$ ]]; }
+as_float() { if [[ "$1" == *.* ]]; then echo "$1"; else echo "$1.0"; fi; }
+on_off() {
+    case "$2" in
+        on) echo true ;;
+        off) echo false ;;
+        *) die "$1 must be 'on' or 'off', got '$2'" ;;
+    esac
+}
+
+case "$SCENARIO" in
+    A | B) ;;
+    *) die "unknown scenario '$SCENARIO' (expected A or B)" ;;
+esac
+case "$MODE" in
+    lockstep | realtime) ;;
+    *) die "unknown mode '$MODE' (expected lockstep or realtime)" ;;
+esac
+if ! is_number "$DURATION" || ! awk -v d="$DURATION" 'BEGIN { exit !(d > 0) }'; then
+    die "--duration must be a positive number of seconds, got '$DURATION'"
+fi
+[[ "$SEED" =~ ^[0-9]+$ ]] || die "--seed must be a non-negative integer, got '$SEED'"
+DIST_ON="$(on_off --disturbances "$DISTURBANCES")" || exit 2
+[ -n "$NOISE" ] || NOISE="$DISTURBANCES"
+NOISE_ON="$(on_off --noise "$NOISE")" || exit 2
+[ -z "$CONFIG_HASH" ] || [[ "$CONFIG_HASH" =~ ^[0-9a-f]{64}$ ]] ||
+    die "--config-hash must be 64 lowercase hex digits (SHA-256), got '$CONFIG_HASH'"
+if [ -n "$TIMEOUT" ]; then
+    is_number "$TIMEOUT" || die "--timeout must be a number of seconds, got '$TIMEOUT'"
+else # simulated time (scenario B adds 50 s before t = 0) x 3 + 60 s start-up
+    TIMEOUT="$(awk -v d="$DURATION" -v s="$SCENARIO" 'BEGIN { printf "%d", 3 * (d + (s == "B" ? 50 : 0)) + 60 }')"
+fi
+
+[ -e "$BUNDLE" ] || die "bundle not found: $BUNDLE (build it with ./run.sh)"
+[ -f "$BUNDLE" ] || die "bundle is not a file: $BUNDLE"
+[ -r "$BUNDLE" ] || die "bundle is not readable: $BUNDLE"
+BUNDLE="$(cd "$(dirname "$BUNDLE")" && pwd)/$(basename "$BUNDLE")"
+
+command -v setsid >/dev/null || die "setsid (util-linux) is needed to run each node in its own process group"
+
+# ---------------------------------------------------------------------------------------
+# How to start a node: `ros2 run` on a ROS installation, else the venv's entry points
+# ---------------------------------------------------------------------------------------
+NODES=(recorder controller mpc estimator plant) # start order; the plant last
+declare -A PKG=([plant]=fom_sim [estimator]=uav_rompc [mpc]=uav_rompc [controller]=uav_rompc [recorder]=uav_rompc)
+
+if [ -z "${UAV_ROMPC_BIN_DIR:-}" ] && command -v ros2 >/dev/null; then
+    LAUNCHER="ros2"
+    available="$(ros2 pkg executables 2>/dev/null)" || die "'ros2 pkg executables' failed; is the workspace sourced (source install/setup.bash)?"
+    for exe in "${NODES[@]}"; do
+        grep -qx "${PKG[$exe]} $exe" <<<"$available" ||
+            die "'ros2 run ${PKG[$exe]} $exe' is not available; build and source the workspace (colcon build; source install/setup.bash)"
+    done
+else
+    LAUNCHER="venv"
+    if [ -z "${UAV_ROMPC_BIN_DIR:-}" ]; then
+        # shellcheck source=scripts/setup_env.sh disable=SC1091
+        source "$ROOT/scripts/setup_env.sh" || die "setting up the Python environment failed (scripts/setup_env.sh)"
+    fi
+    BIN_DIR="${UAV_ROMPC_BIN_DIR:-$ROOT/.venv/bin}"
+    for exe in "${NODES[@]}"; do
+        [ -x "$BIN_DIR/$exe" ] ||
+            die "node executable $BIN_DIR/$exe not found (console script '$exe' of ${PKG[$exe]}; run scripts/setup_env.sh)"
+    done
+fi
+
+# Parameter files of a package: its share/<pkg>/config on a ROS installation, else the
+# source tree (where `pip install -e` leaves them).
+config_file() { # config_file PKG NAME -> path or nothing
+    local pkg="$1" name="$2" dir
+    if [ "$LAUNCHER" = ros2 ]; then
+        dir="$(ros2 pkg prefix --share "$pkg" 2>/dev/null)/config"
+        if [ -f "$dir/$name" ]; then
+            echo "$dir/$name"
+            return
+        fi
+    fi
+    for dir in "$ROOT/ros_ws/src/$pkg/config" "${VIRTUAL_ENV:-/nonexistent}/share/$pkg/config"; do
+        if [ -f "$dir/$name" ]; then
+            echo "$dir/$name"
+            return
+        fi
+    done
+}
+GRAPH_YAML="$(config_file uav_rompc graph.yaml)"
+[ -n "$GRAPH_YAML" ] || die "uav_rompc/config/graph.yaml not found"
+REALTIME_YAML="$(config_file uav_rompc realtime.yaml)"
+[ "$MODE" != realtime ] || [ -n "$REALTIME_YAML" ] || die "uav_rompc/config/realtime.yaml not found"
+PLANT_YAML="$(config_file fom_sim plant.yaml)"
+[ -n "$PLANT_YAML" ] || die "fom_sim/config/plant.yaml not found"
+
+# ---------------------------------------------------------------------------------------
+# Run folder and this run's parameters
+# ---------------------------------------------------------------------------------------
+RUN_NAME="graph_${SCENARIO}_${MODE}"
+mkdir -p "$OUT" || die "cannot create output folder $OUT"
+OUT="$(cd "$OUT" && pwd)"
+RUN_DIR="$OUT/$RUN_NAME"
+LOG_DIR="$RUN_DIR/logs"
+mkdir -p "$LOG_DIR" || die "cannot create $LOG_DIR"
+rm -f "$LOG_DIR"/*.log
+PARAMS="$RUN_DIR/params.yaml"
+if [ "$MODE" = lockstep ]; then SIM_TIME=true; else SIM_TIME=false; fi
+if [ "$DIST_ON" = true ]; then DIST_KIND=uniform; else DIST_KIND=off; fi
+if [ "$NOISE_ON" = true ]; then NOISE_KIND=uniform; else NOISE_KIND=off; fi
+yaml_str() { # a double-quoted YAML string
+    local v="${1//\\/\\\\}"
+    printf '"%s"' "${v//\"/\\\"}"
+}
+# Keys as in the package configs: a later file overrides an earlier one per key, and a
+# `-p` would not override the plant's `/**/plant` section, hence a file.
+cat >"$PARAMS" <<EOF
+# Written by scripts/run_graph.sh: this run's values, given after the package configs.
+/**:
+  ros__parameters:
+    bundle_path: $(yaml_str "$BUNDLE")
+    expected_config_hash: "$CONFIG_HASH"
+    scenario: "$SCENARIO"
+    mode: "$MODE"
+    use_sim_time: $SIM_TIME
+/**/plant:
+  ros__parameters:
+    duration: $(as_float "$DURATION")
+    seed: $SEED
+    disturbance: "$DIST_KIND"
+    noise: "$NOISE_KIND"
+    # the estimator and the recorder listen to the measurement
+    min_subscribers: 2
+    shutdown_when_done: true
+/**/recorder:
+  ros__parameters:
+    output_dir: $(yaml_str "$RUN_DIR")
+    overwrite: true
+    custom_data: ["scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", $(yaml_str "bundle=$BUNDLE")]
+EOF
+
+# ---------------------------------------------------------------------------------------
+# Starting and stopping
+# ---------------------------------------------------------------------------------------
+declare -A PID=()
+declare -A EXIT_STATUS=()
+STARTED=() # in start order
+STOPPING=0
+export PYTHONUNBUFFERED=1 # node output reaches the logs as it happens
+
+start_node() { # start_node EXE
+    local exe="$1" pkg="${PKG[$1]}"
+    local args=(--ros-args --params-file "$GRAPH_YAML")
+    [ "$MODE" != realtime ] || args+=(--params-file "$REALTIME_YAML")
+    [ "$exe" != plant ] || args+=(--params-file "$PLANT_YAML")
+    args+=(--params-file "$PARAMS")
+    local cmd
+    if [ "$LAUNCHER" = ros2 ]; then cmd=(ros2 run "$pkg" "$exe"); else cmd=("$BIN_DIR/$exe"); fi
+    # setsid: own session and process group (pgid = pid), so the node and any children
+    # (ros2 run starts the executable as a child) are stopped together, and Ctrl-C in
+    # the terminal reaches this script only, which then stops the nodes in order.
+    # `trap - INT QUIT`: bash starts background commands with SIGINT and SIGQUIT ignored,
+    # which a Python node would inherit (no KeyboardInterrupt, no clean shut-down).
+    echo "+ ${cmd[*]} ${args[*]}" >"$LOG_DIR/$exe.log"
+    (
+        trap - INT QUIT
+        exec setsid "${cmd[@]}" "${args[@]}" </dev/null >>"$LOG_DIR/$exe.log" 2>&1
+    ) &
+    PID[$exe]=$!
+    STARTED+=("$exe")
+}
+
+group_alive() { kill -0 -- "-$1" 2>/dev/null; }
+
+# stop_nodes GRACE EXE...: SIGINT to each group, SIGTERM after GRACE s, SIGKILL KILL_GRACE
+# s later; returns when every group is gone.
+stop_nodes() {
+    local grace="$1" exe pid _
+    shift
+    local pids=()
+    for exe in "$@"; do pids+=("${PID[$exe]}"); done
+    for pid in "${pids[@]}"; do kill -INT -- "-$pid" 2>/dev/null; done
+    for _ in $(seq 1 $((grace * 10))); do
+        local alive=0
+        for pid in "${pids[@]}"; do group_alive "$pid" && alive=1; done
+        [ $alive = 1 ] || return 0
+        sleep 0.1
+    done
+    for pid in "${pids[@]}"; do
+        if group_alive "$pid"; then
+            note "process group $pid did not stop on SIGINT within ${grace} s; sending SIGTERM"
+            kill -TERM -- "-$pid" 2>/dev/null
+        fi
+    done
+    for _ in $(seq 1 $((KILL_GRACE * 10))); do
+        local alive=0
+        for pid in "${pids[@]}"; do group_alive "$pid" && alive=1; done
+        [ $alive = 1 ] || return 0
+        sleep 0.1
+    done
+    for pid in "${pids[@]}"; do
+        if group_alive "$pid"; then
+            note "process group $pid still running; sending SIGKILL"
+            kill -KILL -- "-$pid" 2>/dev/null
+        fi
+    done
+    sleep 0.2
+}
+
+# Stop every node still running: the graph first, the recorder last (it finishes the bag).
+stop_all() {
+    [ "$STOPPING" = 0 ] || return 0
+    STOPPING=1
+    local exe others=() recorder=()
+    for exe in "${STARTED[@]}"; do
+        group_alive "${PID[$exe]}" || continue
+        if [ "$exe" = recorder ]; then recorder=(recorder); else others+=("$exe"); fi
+    done
+    [ ${#others[@]} = 0 ] || stop_nodes "$STOP_GRACE" "${others[@]}"
+    [ ${#recorder[@]} = 0 ] || stop_nodes "$RECORDER_GRACE" recorder
+    for exe in "${STARTED[@]}"; do
+        [ -n "${EXIT_STATUS[$exe]:-}" ] && continue
+        wait "${PID[$exe]}" 2>/dev/null
+        EXIT_STATUS[$exe]=$?
+    done
+}
+
+tail_log() { # tail_log EXE: the end of a node's log, indented
+    echo "---- last lines of $LOG_DIR/$1.log ----" >&2
+    tail -n 25 "$LOG_DIR/$1.log" 2>/dev/null | sed 's/^/    /' >&2
+}
+
+fail() { # fail MESSAGE [EXE]: stop everything, report, exit 1
+    echo "$PROG: error: $1" >&2
+    [ -z "${2:-}" ] || tail_log "$2"
+    stop_all
+    note "all nodes stopped; logs in $LOG_DIR"
+    exit 1
+}
+
+# shellcheck disable=SC2317  # invoked by the traps below
+on_signal() {
+    trap '' INT TERM HUP # the shut-down itself is not interrupted
+    note "interrupted (SIG$1); stopping the nodes"
+    stop_all
+    note "all nodes stopped; logs in $LOG_DIR"
+    case "$1" in INT) exit 130 ;; TERM) exit 143 ;; *) exit 129 ;; esac
+}
+trap 'on_signal INT' INT
+trap 'on_signal TERM' TERM
+trap 'on_signal HUP' HUP
+trap 'stop_all' EXIT
+
+# exited EXE: true (and STATUS set) if the node has exited
+exited() {
+    if kill -0 "${PID[$1]}" 2>/dev/null; then return 1; fi
+    wait "${PID[$1]}" 2>/dev/null
+    STATUS=$?
+    EXIT_STATUS[$1]=$STATUS
+    return 0
+}
+
+note "$SCENARIO, $MODE, ${DURATION} s, seed $SEED, disturbances $DISTURBANCES, noise $NOISE; launcher: $LAUNCHER"
+note "bundle $BUNDLE"
+note "output $RUN_DIR"
+
+# The recorder first, and wait until it subscribes, so it has the run from the start.
+start_node recorder
+ready=0
+for _ in $(seq 1 $((READY_TIMEOUT * 10))); do
+    if exited recorder; then
+        fail "the recorder exited with status $STATUS while starting" recorder
+    fi
+    if grep -q "\]: recording " "$LOG_DIR/recorder.log" 2>/dev/null; then
+        ready=1
+        break
+    fi
+    sleep 0.1
+done
+[ $ready = 1 ] || fail "the recorder did not report 'recording' within ${READY_TIMEOUT} s" recorder
+
+for exe in controller mpc estimator plant; do
+    start_node "$exe"
+done
+note "started: $(for e in "${STARTED[@]}"; do printf '%s[%s] ' "$e" "${PID[$e]}"; done)"
+
+START_TIME=$SECONDS
+while :; do
+    for exe in "${STARTED[@]}"; do
+        [ -z "${EXIT_STATUS[$exe]:-}" ] || continue
+        exited "$exe" || continue
+        if [ "$exe" = plant ] && [ "$STATUS" = 0 ]; then
+            break 2
+        fi
+        fail "node '$exe' exited with status $STATUS before the run ended" "$exe"
+    done
+    if [ $((SECONDS - START_TIME)) -ge "${TIMEOUT%.*}" ]; then
+        fail "the plant did not finish within ${TIMEOUT} s (--timeout)" plant
+    fi
+    sleep 0.2
+done
+
+note "the plant finished; stopping the other nodes"
+stop_all
+if [ "${EXIT_STATUS[recorder]:-?}" != 0 ]; then
+    echo "$PROG: error: the recorder exited with status ${EXIT_STATUS[recorder]:-?} while finishing the bag" >&2
+    tail_log recorder
+    exit 1
+fi
+if ! grep -q "\]: wrote " "$LOG_DIR/recorder.log"; then
+    echo "$PROG: error: the recorder did not report the finished bag" >&2
+    tail_log recorder
+    exit 1
+fi
+note "$(grep "\]: wrote " "$LOG_DIR/recorder.log" | tail -n 1 | sed 's/^.*\]: //')"
+note "bag: $RUN_DIR"
+exit 0

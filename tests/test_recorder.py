@@ -1,0 +1,720 @@
+"""The recorder node writes ROS 2 bags in the rosbag2 MCAP format, and the run script.
+
+Real rclpy and Fast DDS, no mocks, each test in its own ROS domain on loopback (the
+pattern of test_ros_smoke.py). What is checked against the rosbag2 conventions:
+
+- MCAP profile ``ros2``; a ``ros2msg`` schema per type, named ``pkg/msg/Type``, holding
+  the complete definition that rosbag2's LocalMessageDefinitionSource builds from the
+  installed ``.msg`` files; ``cdr`` channels with ``offered_qos_profiles`` (YAML list) and
+  ``topic_type_hash`` metadata; the payloads decode with ``mcap_ros2``;
+- the summary (statistics, indexes) is there, also after SIGINT and SIGTERM;
+- ``metadata.yaml`` (rosbag2 version 9) parses and agrees with the file;
+- ``scripts/run_graph.sh`` rejects bad input before starting anything, and stops every
+  node it started when one fails, on success and on Ctrl-C.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from msgs_util import topics
+from uav_rompc.mcap_bag import (
+    DEFINITION_DELIMITER,
+    MCAP_METADATA_NAME,
+    METADATA_VERSION,
+    message_definition,
+    read_bag,
+    read_metadata,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN_GRAPH = ROOT / "scripts" / "run_graph.sh"
+
+# Discovery on loopback takes well under a second; 15 s leaves room on a loaded machine.
+DEADLINE_S = 15.0
+N_MESSAGES = 20
+
+#: The topic types the recorder expects from msgs_util.topics.TOPIC_TYPES (DESIGN.md 6).
+EXPECTED_TYPES = {
+    topics.MEASUREMENT: "nav_msgs/msg/Odometry",
+    topics.GROUND_TRUTH: "nav_msgs/msg/Odometry",
+    topics.COMMAND: "geometry_msgs/msg/WrenchStamped",
+    topics.APPLIED_COMMAND: "geometry_msgs/msg/WrenchStamped",
+    topics.ESTIMATE: "std_msgs/msg/Float64MultiArray",
+    topics.PLAN: "std_msgs/msg/Float64MultiArray",
+    topics.NOMINAL_INPUT: "std_msgs/msg/Float64MultiArray",
+    topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    topics.CLOCK: "rosgraph_msgs/msg/Clock",
+}
+TOPIC_TYPES = dict(getattr(topics, "TOPIC_TYPES", EXPECTED_TYPES))
+
+
+@pytest.fixture(autouse=True)
+def _loopback_only(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def _domain_id(offset: int) -> int:
+    # 1..100, offsets away from test_ros_smoke.py's (0 and 50).
+    return 1 + (os.getpid() + offset) % 100
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+# ---------------------------------------------------------------------------------------
+# Messages of each type, with the stamp the recorder should take as publish time
+# ---------------------------------------------------------------------------------------
+
+
+def _make_message(type_name: str, i: int):
+    """Message number i of a type; stamps are (1000 + i) s + i us where there is one."""
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    stamp = Time(sec=1000 + i, nanosec=1000 * i)
+    if type_name == "nav_msgs/msg/Odometry":
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = "glideslope"
+        msg.pose.pose.position.x = 0.5 * i
+        msg.twist.twist.angular.y = -0.25 * i
+        return msg
+    if type_name == "geometry_msgs/msg/WrenchStamped":
+        msg = WrenchStamped()
+        msg.header.stamp = stamp
+        msg.wrench.force.x = 10.0 + i
+        msg.wrench.torque.y = -1.0 * i
+        return msg
+    if type_name == "std_msgs/msg/Float64MultiArray":
+        return Float64MultiArray(data=[float(i), i + 0.5, -1e-300])
+    if type_name == "diagnostic_msgs/msg/DiagnosticArray":
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp
+        msg.status = [
+            DiagnosticStatus(
+                level=DiagnosticStatus.OK,
+                name="test",
+                message=f"step {i}",
+                values=[KeyValue(key="i", value=str(i))],
+            )
+        ]
+        return msg
+    if type_name == "rosgraph_msgs/msg/Clock":
+        return Clock(clock=stamp)
+    raise AssertionError(f"no test message for {type_name}")
+
+
+def _check_decoded(type_name: str, msg, i: int) -> None:
+    if type_name == "std_msgs/msg/Float64MultiArray":
+        assert list(msg.data) == [float(i), i + 0.5, -1e-300]
+        return
+    stamp = msg.clock if type_name == "rosgraph_msgs/msg/Clock" else msg.header.stamp
+    assert (stamp.sec, stamp.nanosec) == (1000 + i, 1000 * i)
+    if type_name == "nav_msgs/msg/Odometry":
+        assert msg.header.frame_id == "glideslope"
+        assert msg.pose.pose.position.x == 0.5 * i
+        assert msg.twist.twist.angular.y == -0.25 * i
+    elif type_name == "geometry_msgs/msg/WrenchStamped":
+        assert (msg.wrench.force.x, msg.wrench.torque.y) == (10.0 + i, -1.0 * i)
+    elif type_name == "diagnostic_msgs/msg/DiagnosticArray":
+        assert msg.status[0].message == f"step {i}"
+        assert msg.status[0].values[0].value == str(i)
+
+
+def _publisher_qos(topic: str):
+    from msgs_util import qos
+
+    if topic == topics.CLOCK:
+        return qos.CLOCK
+    if topic == topics.DIAGNOSTICS:
+        return qos.DIAGNOSTICS
+    return qos.stream_qos("lockstep")
+
+
+# ---------------------------------------------------------------------------------------
+# Message definitions (no ROS graph needed)
+# ---------------------------------------------------------------------------------------
+
+
+def test_topic_types_of_msgs_util_are_the_ones_the_recorder_expects():
+    if not hasattr(topics, "TOPIC_TYPES"):
+        pytest.skip("msgs_util.topics.TOPIC_TYPES not defined yet")
+    for name, type_name in EXPECTED_TYPES.items():
+        assert topics.TOPIC_TYPES.get(name) == type_name, name
+    assert set(topics.ALL_TOPICS) <= set(topics.TOPIC_TYPES)
+
+
+def test_complete_definition_is_rosbag2s_concatenation_of_the_installed_msg_files():
+    text = message_definition("nav_msgs/msg/Odometry")
+    blocks = text.split(f"\n{DEFINITION_DELIMITER}\n")
+    # rosbag2: the root text, then each dependency once, depth first, in sorted order
+    # within one definition, named as the field declares it (no "/msg/").
+    names = [b.splitlines()[0] for b in blocks[1:]]
+    assert names == [
+        "MSG: geometry_msgs/PoseWithCovariance",
+        "MSG: geometry_msgs/Pose",
+        "MSG: geometry_msgs/Point",
+        "MSG: geometry_msgs/Quaternion",
+        "MSG: geometry_msgs/TwistWithCovariance",
+        "MSG: geometry_msgs/Twist",
+        "MSG: geometry_msgs/Vector3",
+        "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time",
+    ], names
+    from ament_index_python.packages import get_package_share_directory
+
+    msg_file = Path(get_package_share_directory("nav_msgs")) / "msg" / "Odometry.msg"
+    assert blocks[0] == msg_file.read_text(), "the root definition is the installed file, as is"
+    # Package-relative field types resolve in the field's own package.
+    assert "MSG: diagnostic_msgs/KeyValue\n" in message_definition(
+        "diagnostic_msgs/msg/DiagnosticArray"
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# In one process: a publisher node and the recorder node
+# ---------------------------------------------------------------------------------------
+
+
+def _spin_until(executor, condition, deadline_s: float = DEADLINE_S) -> bool:
+    start = time.monotonic()
+    while not condition():
+        if time.monotonic() - start > deadline_s:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+@pytest.fixture(scope="module")
+def recorded_bag(tmp_path_factory) -> Path:
+    """A bag of N_MESSAGES of every type, recorded by RecorderNode in this process."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from uav_rompc.recorder import RecorderNode, message_class
+
+    bag_dir = tmp_path_factory.mktemp("recording") / "run_bag"
+    context = Context()
+    rclpy.init(context=context, domain_id=_domain_id(11))
+    executor = SingleThreadedExecutor(context=context)
+    talker = rclpy.create_node("bag_talker", context=context)
+    recorder = RecorderNode(
+        topic_types=TOPIC_TYPES,
+        context=context,
+        parameter_overrides=[
+            Parameter("output_dir", value=str(bag_dir)),
+            Parameter("topics", value=list(EXPECTED_TYPES)),
+            Parameter("mode", value="lockstep"),
+            Parameter("custom_data", value=["scenario=A"]),
+        ],
+    )
+    try:
+        publishers = {
+            name: talker.create_publisher(message_class(t), name, _publisher_qos(name))
+            for name, t in EXPECTED_TYPES.items()
+        }
+        executor.add_node(talker)
+        executor.add_node(recorder)
+        matched = _spin_until(
+            executor, lambda: all(p.get_subscription_count() >= 1 for p in publishers.values())
+        )
+        assert matched, {n: p.get_subscription_count() for n, p in publishers.items()}
+        for i in range(N_MESSAGES):
+            for name, pub in publishers.items():
+                pub.publish(_make_message(EXPECTED_TYPES[name], i))
+            executor.spin_once(timeout_sec=0.0)
+        done = _spin_until(
+            executor,
+            lambda: all(
+                recorder.bag.message_counts.get(_absolute(n), 0) == N_MESSAGES
+                for n in EXPECTED_TYPES
+            ),
+        )
+        counts_when_stopped = recorder.bag.message_counts
+        recorder.finish()
+    finally:
+        executor.shutdown()
+        talker.destroy_node()
+        recorder.destroy_node()
+        rclpy.shutdown(context=context)
+    assert done, f"recorded {counts_when_stopped}, expected {N_MESSAGES} of each"
+    return bag_dir
+
+
+def test_recorder_writes_every_topic_with_its_message_count_and_rosbag2_layout(recorded_bag):
+    bag_dir = recorded_bag
+    mcap_path = bag_dir / "run_bag_0.mcap"
+    assert mcap_path.is_file()
+    with open(mcap_path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        summary = reader.get_summary()
+        assert summary is not None, "no summary section"
+        records = list(reader.iter_decoded_messages(log_time_order=False))
+        mcap_meta = {m.name: m.metadata for m in reader.iter_metadata()}
+
+    assert header.profile == "ros2"
+    schemas = {s.name: s for s in summary.schemas.values()}
+    assert set(schemas) == set(EXPECTED_TYPES.values())
+    for name, schema in schemas.items():
+        assert schema.encoding == "ros2msg", name
+        assert schema.data.decode() == message_definition(name), name
+    assert summary.chunk_indexes, "not chunked/indexed"
+    channels = {c.topic: c for c in summary.channels.values()}
+    assert set(channels) == {_absolute(n) for n in EXPECTED_TYPES}
+    for name, type_name in EXPECTED_TYPES.items():
+        channel = channels[_absolute(name)]
+        assert channel.message_encoding == "cdr"
+        assert schemas[type_name].id == channel.schema_id
+        offered = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+        assert isinstance(offered, list) and len(offered) == 1, channel.metadata
+        assert offered[0]["reliability"] == "reliable"
+        assert offered[0]["durability"] == "volatile"
+        assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
+        assert summary.statistics.channel_message_counts[channel.id] == N_MESSAGES
+
+    # Every message, decoded, in publishing order per topic; log times never go back.
+    per_topic: dict[str, list] = {}
+    for schema, channel, message, decoded in records:
+        per_topic.setdefault(channel.topic, []).append((message, decoded))
+    log_times = [message.log_time for _, _, message, _ in records]
+    assert log_times == sorted(log_times), "log times out of order in the file"
+    for name, type_name in EXPECTED_TYPES.items():
+        got = per_topic[_absolute(name)]
+        assert len(got) == N_MESSAGES, (name, len(got))
+        for i, (message, decoded) in enumerate(got):
+            _check_decoded(type_name, decoded, i)
+            if type_name != "std_msgs/msg/Float64MultiArray":  # publish time = the stamp
+                assert message.publish_time == (1000 + i) * 10**9 + 1000 * i
+            assert message.sequence == i + 1, "publisher sequence numbers start at 1"
+
+    # metadata.yaml, rosbag2 version 9, agrees with the file and with the MCAP record.
+    meta = read_metadata(bag_dir)
+    assert meta["version"] == METADATA_VERSION == 9
+    assert meta["storage_identifier"] == "mcap"
+    assert meta["relative_file_paths"] == ["run_bag_0.mcap"]
+    assert meta["message_count"] == N_MESSAGES * len(EXPECTED_TYPES)
+    assert meta["starting_time"]["nanoseconds_since_epoch"] == min(log_times)
+    assert meta["duration"]["nanoseconds"] == max(log_times) - min(log_times)
+    assert meta["files"] == [
+        {
+            "path": "run_bag_0.mcap",
+            "starting_time": meta["starting_time"],
+            "duration": meta["duration"],
+            "message_count": meta["message_count"],
+        }
+    ]
+    assert meta["compression_format"] == "" and meta["compression_mode"] == ""
+    assert meta["ros_distro"] == "jazzy"
+    assert meta["custom_data"] == {"scenario": "A", "mode": "lockstep"}
+    by_name = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    assert set(by_name) == set(channels)
+    for topic, entry in by_name.items():
+        tm = entry["topic_metadata"]
+        assert entry["message_count"] == N_MESSAGES
+        assert tm["type"] == {_absolute(n): t for n, t in EXPECTED_TYPES.items()}[topic]
+        assert tm["serialization_format"] == "cdr"
+        assert tm["offered_qos_profiles"] == yaml.safe_load(
+            channels[topic].metadata["offered_qos_profiles"]
+        )
+        assert tm["type_description_hash"] == channels[topic].metadata["topic_type_hash"]
+    assert yaml.safe_load(mcap_meta[MCAP_METADATA_NAME]["serialized_metadata"]) == meta
+
+    # The reader helper gives the same, decoded.
+    bag = read_bag(bag_dir)
+    assert {t: len(m) for t, m in bag.items()} == {t: N_MESSAGES for t in channels}
+    _check_decoded("nav_msgs/msg/Odometry", bag["/measurement"][3].message, 3)
+
+
+def test_an_independent_rosbag2_reader_opens_the_bag_and_decodes_every_message(recorded_bag):
+    # rosbags (Ternaris, pure Python) implements rosbag2's metadata versions and the MCAP
+    # storage on its own; types come from the definitions stored in the bag, not from ROS.
+    rosbag2 = pytest.importorskip("rosbags.rosbag2")
+    typesys = pytest.importorskip("rosbags.typesys")
+
+    store = typesys.get_typestore(typesys.Stores.EMPTY)
+    with rosbag2.Reader(recorded_bag) as reader:
+        assert reader.message_count == N_MESSAGES * len(EXPECTED_TYPES)
+        assert reader.ros_distro == "jazzy"
+        for conn in reader.connections:
+            assert conn.msgcount == N_MESSAGES, conn.topic
+            assert conn.ext.offered_qos_profiles, conn.topic
+            store.register(typesys.get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        seen: dict[str, int] = {}
+        for conn, _, raw in reader.messages():
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            i = seen.get(conn.topic, 0)
+            seen[conn.topic] = i + 1
+            _check_decoded(conn.msgtype, msg, i)
+    assert seen == {_absolute(n): N_MESSAGES for n in EXPECTED_TYPES}
+
+
+# ---------------------------------------------------------------------------------------
+# The recorder as a process: SIGINT and SIGTERM finish the file
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_recorder_process_finishes_an_indexed_bag_on_signal(tmp_path, sig):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uav_rompc.recorder import message_class
+
+    domain = _domain_id(23 + int(sig))
+    bag_dir = tmp_path / "signal_bag"
+    params = tmp_path / "recorder.yaml"
+    params.write_text(
+        yaml.safe_dump(
+            {
+                "recorder": {
+                    "ros__parameters": {
+                        "output_dir": str(bag_dir),
+                        "topics": list(EXPECTED_TYPES),
+                        "types": [f"{n}={t}" for n, t in EXPECTED_TYPES.items()],
+                        "mode": "lockstep",
+                    }
+                }
+            }
+        )
+    )
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uav_rompc.recorder", "--ros-args", "--params-file", str(params)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    executor = SingleThreadedExecutor(context=context)
+    node = rclpy.create_node("signal_talker", context=context)
+    published = {topics.MEASUREMENT: 0, topics.CLOCK: 0}
+    try:
+        pubs = {
+            n: node.create_publisher(message_class(EXPECTED_TYPES[n]), n, _publisher_qos(n))
+            for n in published
+        }
+        executor.add_node(node)
+        matched = _spin_until(
+            executor,
+            lambda: (
+                proc.poll() is not None
+                or all(p.get_subscription_count() >= 1 for p in pubs.values())
+            ),
+        )
+        assert matched and proc.poll() is None, "recorder did not subscribe (or exited)"
+        for i in range(50):
+            for n, pub in pubs.items():
+                pub.publish(_make_message(EXPECTED_TYPES[n], i))
+                published[n] += 1
+            executor.spin_once(timeout_sec=0.005)
+        _spin_until(executor, lambda: False, deadline_s=1.0)  # reliable: let them arrive
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        proc.send_signal(sig)
+        try:
+            out, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+            pytest.fail(f"recorder did not exit on {sig.name}\n{err}")
+
+    assert proc.returncode == 0, f"exit {proc.returncode}\nstdout:\n{out}\nstderr:\n{err}"
+    mcap_path = bag_dir / "signal_bag_0.mcap"
+    with open(mcap_path, "rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None, f"no summary after {sig.name}"
+        assert summary.chunk_indexes and summary.statistics is not None
+        counts = {
+            summary.channels[cid].topic: n
+            for cid, n in summary.statistics.channel_message_counts.items()
+        }
+        channel_topics = {c.topic for c in summary.channels.values()}
+    meta = read_metadata(bag_dir)
+    meta_counts = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]
+    }
+    # Silent topics have a channel too, with no messages (like rosbag2 after subscribing).
+    assert channel_topics == {_absolute(n) for n in EXPECTED_TYPES}
+    for name in EXPECTED_TYPES:
+        expected = published.get(name, 0)
+        assert meta_counts[_absolute(name)] == expected, (name, meta_counts)
+        assert counts.get(_absolute(name), 0) == expected, (name, counts)
+    assert "wrote 100 messages" in err, err
+
+
+# ---------------------------------------------------------------------------------------
+# scripts/run_graph.sh
+# ---------------------------------------------------------------------------------------
+
+
+def _pgrep(marker: str) -> list[str]:
+    result = subprocess.run(["pgrep", "-af", marker], check=False, capture_output=True, text=True)
+    return [line for line in result.stdout.splitlines() if "pgrep" not in line]
+
+
+def _run_graph(*args: str, env: dict | None = None, timeout: float = 120):
+    return subprocess.run(
+        ["bash", str(RUN_GRAPH), *args],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=ROOT,
+    )
+
+
+@pytest.fixture
+def marker(tmp_path) -> str:
+    return f"uav-rompc-run-graph-{uuid.uuid4().hex[:12]}"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--bundle", "{tmp}/{marker}/no_such_bundle.npz"], "bundle not found"),
+        (["--scenario", "C"], "unknown scenario 'C' (expected A or B)"),
+        (["--mode", "fastest"], "unknown mode 'fastest'"),
+        (["--disturbances", "yes"], "--disturbances must be 'on' or 'off'"),
+    ],
+    ids=["missing-bundle", "unknown-scenario", "unknown-mode", "bad-switch"],
+)
+def test_run_graph_rejects_bad_input_before_starting_any_node(tmp_path, marker, args, message):
+    bundle = tmp_path / "bundle.npz"
+    bundle.write_bytes(b"not read by the script")
+    args = [a.format(tmp=tmp_path, marker=marker) for a in args]
+    if "--bundle" not in args:
+        args = ["--bundle", str(bundle), *args]
+    out_dir = tmp_path / marker
+    result = _run_graph(*args, "--out", str(out_dir), timeout=60)
+    assert result.returncode == 2, result
+    assert message in result.stderr, result.stderr
+    assert not _pgrep(marker), _pgrep(marker)
+    assert not out_dir.exists(), "nothing is written for bad input"
+
+
+# Stand-ins for the nodes, to test the script's process handling on its own: python
+# scripts whose command line carries the marker (their folder), so pgrep finds them and
+# their children. Behaviour per node from FAKE_<NODE> in the environment:
+#   run       wait for SIGINT, then exit 0 (the recorder also prints what the real one does)
+#   fail      print an error after 1 s and exit 3
+#   finish    exit 0 after 1 s (the plant ending the run)
+#   stubborn  ignore SIGINT, keep a child process that ignores it too
+_FAKE_NODE = r"""#!{python}
+import os, signal, subprocess, sys, time
+name = os.path.basename(sys.argv[0])
+mode = os.environ.get("FAKE_" + name.upper(), "run")
+print(f"[INFO] [0.0] [{{name}}]: " + ("recording 10 topics" if name == "recorder" else "up"),
+      file=sys.stderr, flush=True)
+if mode == "fail":
+    time.sleep(1.0)
+    print(f"{{name}}: bundle was built from another configuration", file=sys.stderr)
+    sys.exit(3)
+if mode == "finish":
+    time.sleep(1.0)
+    sys.exit(0)
+if mode == "stubborn":
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    subprocess.Popen([sys.executable, "-c",
+                      "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+                      "time.sleep(600)", sys.argv[0]])
+    time.sleep(600)
+try:
+    time.sleep(600)
+except KeyboardInterrupt:
+    if name == "recorder":
+        print("[INFO] [0.0] [recorder]: wrote 0 messages to bag", file=sys.stderr, flush=True)
+    sys.exit(0)
+"""
+
+
+@pytest.fixture
+def fake_bin(tmp_path, marker) -> Path:
+    bin_dir = tmp_path / marker
+    bin_dir.mkdir()
+    for exe in ("plant", "estimator", "mpc", "controller", "recorder"):
+        path = bin_dir / exe
+        path.write_text(_FAKE_NODE.format(python=sys.executable))
+        path.chmod(0o755)
+    (tmp_path / "bundle.npz").write_bytes(b"fake")
+    return bin_dir
+
+
+def _fake_env(fake_bin: Path, **modes: str) -> dict:
+    # A stubborn node gets 2 s to stop on SIGINT before SIGTERM (10 s by default).
+    env = dict(os.environ, UAV_ROMPC_BIN_DIR=str(fake_bin), UAV_ROMPC_STOP_GRACE="2")
+    env.update({f"FAKE_{k.upper()}": v for k, v in modes.items()})
+    return env
+
+
+def _graph_args(tmp_path: Path) -> list[str]:
+    return ["--bundle", str(tmp_path / "bundle.npz"), "--out", str(tmp_path / "out")]
+
+
+def test_run_graph_stops_every_node_when_one_fails(tmp_path, marker, fake_bin):
+    env = _fake_env(fake_bin, estimator="fail", plant="run", mpc="stubborn")
+    result = _run_graph(*_graph_args(tmp_path), env=env)
+    assert result.returncode == 1, result
+    assert "node 'estimator' exited with status 3" in result.stderr, result.stderr
+    assert "built from another configuration" in result.stderr, "the node's error is shown"
+    assert not _pgrep(marker), _pgrep(marker)
+
+
+def test_run_graph_ends_the_run_when_the_plant_finishes(tmp_path, marker, fake_bin):
+    env = _fake_env(fake_bin, plant="finish")
+    result = _run_graph(*_graph_args(tmp_path), env=env)
+    assert result.returncode == 0, result.stderr
+    assert "wrote 0 messages" in result.stderr
+    assert not _pgrep(marker), _pgrep(marker)
+    params = yaml.safe_load((tmp_path / "out/graph_A_lockstep/params.yaml").read_text())
+    assert params["/**"]["ros__parameters"]["bundle_path"] == str(tmp_path / "bundle.npz")
+    assert params["/**/plant"]["ros__parameters"]["duration"] == 60.0
+    assert params["/**/recorder"]["ros__parameters"]["output_dir"] == str(
+        tmp_path / "out/graph_A_lockstep"
+    )
+
+
+def test_run_graph_stops_every_node_on_ctrl_c(tmp_path, marker, fake_bin):
+    env = _fake_env(fake_bin, plant="run", controller="stubborn")
+    proc = subprocess.Popen(
+        ["bash", str(RUN_GRAPH), *_graph_args(tmp_path)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        start = time.monotonic()
+        while len(_pgrep(marker)) < 6 and time.monotonic() - start < 20:  # 5 nodes + a child
+            time.sleep(0.1)
+        assert len(_pgrep(marker)) >= 6, _pgrep(marker)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    assert not _pgrep(marker), _pgrep(marker)
+
+
+# A stand-in for the ros2 CLI with what run_graph.sh uses: `pkg executables`,
+# `pkg prefix --share` and `run`, which like ros2run starts the executable as a child
+# and waits for it (a SIGINT to the group reaches both).
+_FAKE_ROS2 = r"""#!{python}
+import os, signal, subprocess, sys
+bin_dir = {bin_dir!r}
+args = sys.argv[1:]
+if args[:2] == ["pkg", "executables"]:
+    print("fom_sim plant")
+    for exe in ("controller", "estimator", "mpc", "recorder"):
+        print("uav_rompc " + exe)
+elif args[:2] == ["pkg", "prefix"]:
+    print("/nonexistent-prefix")
+elif args[:1] == ["run"]:
+    with open(os.path.join(bin_dir, "ros2-run.log"), "a") as log:
+        log.write(" ".join(args[1:3]) + "\n")
+    child = subprocess.Popen([os.path.join(bin_dir, args[2]), *args[3:]])
+    while child.returncode is None:
+        try:
+            child.wait()
+        except KeyboardInterrupt:
+            pass
+    sys.exit(child.returncode)
+else:
+    sys.exit("fake ros2: unsupported " + " ".join(args))
+"""
+
+
+def test_run_graph_starts_each_node_with_ros2_run_where_ros2_exists(tmp_path, marker, fake_bin):
+    ros2_dir = tmp_path / "ros2cli"
+    ros2_dir.mkdir()
+    ros2 = ros2_dir / "ros2"
+    ros2.write_text(_FAKE_ROS2.format(python=sys.executable, bin_dir=str(fake_bin)))
+    ros2.chmod(0o755)
+    env = _fake_env(fake_bin, plant="finish")
+    del env["UAV_ROMPC_BIN_DIR"]
+    env["PATH"] = f"{ros2_dir}{os.pathsep}{env['PATH']}"
+    result = _run_graph(*_graph_args(tmp_path), env=env)
+    assert result.returncode == 0, result.stderr
+    assert "launcher: ros2" in result.stderr
+    started = (fake_bin / "ros2-run.log").read_text().split("\n")
+    assert sorted(filter(None, started)) == sorted(
+        f"{pkg} {exe}"
+        for pkg, exe in [
+            ("fom_sim", "plant"),
+            ("uav_rompc", "estimator"),
+            ("uav_rompc", "mpc"),
+            ("uav_rompc", "controller"),
+            ("uav_rompc", "recorder"),
+        ]
+    )
+    assert not _pgrep(marker), _pgrep(marker)
+
+
+def test_run_graph_stops_the_real_nodes_for_a_bundle_of_another_configuration(tmp_path, marker):
+    # A well-formed bundle whose config hash is not the one asked for: every node rejects
+    # it at start-up (load_controller_bundle(expected_config_hash=...)), before any
+    # numbers are used, so placeholder arrays do.
+    import numpy as np
+
+    from offline.controller_bundle import FIELDS, load_controller_bundle, save_controller_bundle
+
+    bundle = tmp_path / "other_config.npz"
+    meta = {
+        "dt": 0.05,
+        "substeps": 5,
+        "horizon": 20,
+        "tau": 1000,
+        "grid": [2, 2],
+        "trim": {"theta0": 0.0},
+        "state_names": ["x"],
+        "input_names": ["u"],
+    }
+    save_controller_bundle(
+        bundle, {f: np.zeros(1) for f in FIELDS}, meta, {"configuration": "another"}
+    )
+    actual = load_controller_bundle(bundle).config_hash
+    wanted = "0" * 64
+    assert actual != wanted
+    result = _run_graph(
+        "--bundle",
+        str(bundle),
+        "--config-hash",
+        wanted,
+        "--duration",
+        "1",
+        "--out",
+        str(tmp_path / marker),
+        env=dict(os.environ, UAV_ROMPC_STOP_GRACE="5"),
+    )
+    assert result.returncode == 1, result.stderr
+    assert "exited with status" in result.stderr, result.stderr
+    assert "built from another configuration" in result.stderr, result.stderr
+    assert not _pgrep(marker), _pgrep(marker)
