@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
-# Main job: set up the environment (first call installs it), then run the offline
-# pipeline. Writes into out/ unless --out DIR is given; other arguments go to
-# `python -m offline.cli run`.
+# Main job: set up the environment (first call installs it), run the offline pipeline
+# (CFD model, ROM, error bounds, controller bundle, reference scenarios), then fly
+# scenario A on the ROS 2 node graph in lockstep with every topic recorded to MCAP, and
+# add the `graph` section (plots and equivalence read back from the recording) to the
+# report. Writes into out/ unless --out DIR is given; other arguments go to
+# `python -m offline.cli run`. UAV_ROMPC_SKIP_GRAPH=1 runs the offline pipeline only.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=scripts/setup_env.sh
@@ -10,4 +13,24 @@ source "$ROOT/scripts/setup_env.sh"
 # OpenBLAS slowed the complex LUs of the low-rank ADI 10-100x when the other core
 # was busy (measured while developing the balanced truncation).
 export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
-exec python -m offline.cli run "$@"
+
+OUT="out"
+args=("$@")
+for ((i = 0; i < ${#args[@]}; i++)); do
+    case "${args[$i]}" in
+    --out) OUT="${args[$((i + 1))]:-out}" ;;
+    --out=*) OUT="${args[$i]#--out=}" ;;
+    esac
+done
+
+python -m offline.cli run "$@"
+[ "${UAV_ROMPC_SKIP_GRAPH:-0}" = "1" ] && exit 0
+
+GRAPH_SECONDS=40
+hash="$(python -c 'import json,sys; print(json.load(open(sys.argv[1]))["meta"]["bundle_config_hash"])' "$OUT/report.json")"
+"$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \
+    --scenario A --mode lockstep --duration "$GRAPH_SECONDS" --out "$OUT"
+python -m offline.reports.graph_report --bag "$OUT/graph_A_lockstep" \
+    --bundle "$OUT/controller_bundle.npz" --report "$OUT/report.json" \
+    --scenario A --duration "$GRAPH_SECONDS" --mode lockstep >/dev/null
+echo "run.sh: report in $OUT/report.md and $OUT/report.json"

@@ -1,0 +1,187 @@
+"""The ``graph`` section: a scenario flown on the ROS 2 node graph, read back from its
+MCAP recording (not from memory), compared with the reference simulator.
+
+    python -m offline.reports.graph_report --bag out/graph_A_lockstep \\
+        --bundle out/controller_bundle.npz --report out/report.json
+
+reads the bag with the ``mcap`` reader and ``rclpy.serialization`` (the CDR payloads
+as recorded), plots the rigid-body states and the commands like the scenario figures,
+flies the same scenario with :func:`offline.control.simulator.simulate` (same seed)
+and adds the ``graph`` section (DESIGN.md §8) to ``report.json`` and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from offline.artifacts import write_json, write_text
+from offline.controller_bundle import load_controller_bundle
+from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
+
+
+def _mcap_file(bag: Path) -> Path:
+    if bag.is_file():
+        return bag
+    files = sorted(bag.glob("*.mcap"))
+    if not files:
+        raise FileNotFoundError(f"no .mcap file in {bag}")
+    return files[0]
+
+
+def read_recording(bag: Path) -> dict:
+    """Per topic: (log_time_ns, message) with the messages deserialised by rclpy."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    from msgs_util.convert import message_class
+
+    out: dict[str, list] = {}
+    classes: dict[str, type] = {}
+    with open(_mcap_file(bag), "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if schema.name not in classes:
+                classes[schema.name] = message_class(schema.name)
+            msg = deserialize_message(message.data, classes[schema.name])
+            out.setdefault(channel.topic, []).append((message.log_time, msg))
+    return out
+
+
+def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarray]:
+    rows = [convert(msg) for _, msg in recording.get(topic, [])]
+    if not rows:
+        raise ValueError(f"the recording has no messages on {topic}")
+    stamps = np.array([r[0] for r in rows], dtype=np.int64)
+    values = np.array([r[1] for r in rows])
+    order = np.argsort(stamps, kind="stable")
+    return stamps[order], values[order]
+
+
+def graph_section(
+    bag: Path, bundle_path: Path, scenario: str, duration: float, seed: int, draws: str
+) -> tuple[dict, str, dict]:
+    from msgs_util.convert import odometry_state, wrench_command
+    from offline.control.assembly import loop_parts, scenario_from_bundle
+    from offline.control.simulator import simulate
+
+    b = load_controller_bundle(bundle_path)
+    rec = read_recording(bag)
+    t_gt, xi = _series(rec, "/ground_truth", odometry_state)
+    t_cmd, tau = _series(rec, "/command", wrench_command)
+    trim = np.array([b.meta["trim"]["thrust0_N"], b.meta["trim"]["moment0_Nm"]])
+    u = tau - trim
+    p = loop_parts(b)
+    sc = scenario_from_bundle(b, scenario)
+    ref = simulate(
+        p.plant,
+        p.estimator,
+        p.nominal,
+        p.law,
+        p.planner,
+        sc,
+        duration,
+        steps_per_solve=b.substeps,
+        disturbance=draws,
+        noise=draws,
+        d_max=b.d_box,
+        v_max=b.v_box,
+        rng=seed,
+    )
+    # the plant publishes the ground truth once per substep from the initial state on,
+    # as the simulator records it: sample k of each is the state at substep k
+    n = min(xi.shape[0], ref.xi.shape[0])
+    diff = float(np.max(np.abs(xi[:n] - ref.xi[:n])))
+    counts = {topic: len(msgs) for topic, msgs in rec.items()}
+    section = {
+        "scenario": scenario,
+        "mcap_path": str(_mcap_file(bag)),
+        "messages": counts,
+        "ground_truth_samples": int(xi.shape[0]),
+        "equivalence_max_abs_diff": diff,
+        "max_abs": {
+            **{n: float(np.max(np.abs(xi[:, i]))) for i, n in enumerate(RIGID_NAMES)},
+            **{n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(INPUT_NAMES)},
+        },
+        "final_rigid_state": xi[-1].tolist(),
+    }
+    fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
+    names = RIGID_NAMES + INPUT_NAMES
+    box = np.concatenate([b.z_box, b.u_box])
+    for i, (ax, name) in enumerate(zip(axes.ravel(), names, strict=True)):
+        scale = np.degrees(1.0) if name in ("dtheta", "dtheta_dot") else 1.0
+        if i < 6:
+            ax.plot(t_gt * 1e-9, xi[:, i] * scale, "k", lw=1.2, label="graph (MCAP)")
+            ax.plot(t_gt[:n] * 1e-9, ref.xi[:n, i] * scale, "r--", lw=0.8, label="reference")
+        else:
+            ax.plot(t_cmd * 1e-9, u[:, i - 6] * scale, "k", lw=1.2, label="graph (MCAP)")
+        for sign in (-1, 1):
+            ax.axhline(sign * box[i] * scale, color="0.4", ls="--", lw=0.8)
+        ax.set_ylabel(name + (" (deg)" if scale != 1.0 else ""))
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("sim time (s)")
+    fig.suptitle(f"Scenario {scenario} on the ROS 2 graph, read back from {_mcap_file(bag).name}")
+    fig.tight_layout()
+    figure = bag.parent / f"graph_{scenario}.png" if bag.is_dir() else bag.with_suffix(".png")
+    fig.savefig(figure, dpi=110)
+    plt.close(fig)
+    section["figure"] = figure.name
+    md = "\n".join(
+        [
+            "## Scenario on the ROS 2 graph (from the MCAP recording)",
+            "",
+            f"Recording `{section['mcap_path']}`: "
+            + ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
+            + " messages.",
+            "",
+            f"Max |ground truth - reference simulator| over the run: {diff:.3g}.",
+            "",
+            f"![graph]({figure.name})",
+            "",
+        ]
+    )
+    return section, md, {"figure": figure}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bag", required=True, type=Path)
+    parser.add_argument("--bundle", required=True, type=Path)
+    parser.add_argument("--report", type=Path, help="report.json to add the section to")
+    parser.add_argument("--scenario", default="A")
+    parser.add_argument("--duration", type=float, default=40.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--draws", default="off", choices=("off", "uniform"))
+    parser.add_argument("--mode", default="lockstep")
+    args = parser.parse_args(argv)
+    try:
+        section, md, _ = graph_section(
+            args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws
+        )
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"graph_report: error: {exc}", file=sys.stderr)
+        return 2
+    section["mode"] = args.mode
+    if args.report is not None:
+        report = json.loads(args.report.read_text()) if args.report.is_file() else {}
+        report["graph"] = section
+        write_json(args.report, report)
+        md_path = args.report.with_suffix(".md")
+        old = md_path.read_text() if md_path.is_file() else ""
+        write_text(md_path, old + "\n" + md)
+    print(json.dumps(section, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
