@@ -56,6 +56,15 @@ def read_recording(bag: Path) -> dict:
     return out
 
 
+def last_statuses(recording: dict) -> dict[str, dict[str, str]]:
+    """The last /diagnostics values of every node (latency, deadline misses, QP times)."""
+    last: dict[str, dict[str, str]] = {}
+    for _, msg in recording.get("/diagnostics", []):
+        for status in msg.status:
+            last[status.name] = {kv.key: kv.value for kv in status.values}
+    return last
+
+
 def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarray]:
     rows = [convert(msg) for _, msg in recording.get(topic, [])]
     if not rows:
@@ -101,6 +110,7 @@ def graph_section(
     n = min(xi.shape[0], ref.xi.shape[0])
     diff = float(np.max(np.abs(xi[:n] - ref.xi[:n])))
     counts = {topic: len(msgs) for topic, msgs in rec.items()}
+    health = last_statuses(rec)
     section = {
         "scenario": scenario,
         "mcap_path": str(_mcap_file(bag)),
@@ -112,7 +122,15 @@ def graph_section(
             **{n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(INPUT_NAMES)},
         },
         "final_rigid_state": xi[-1].tolist(),
+        "node_status": health,
     }
+    plant = health.get("/plant", {})
+    if "latency_ms_median" in plant:
+        section["latency_ms"] = {
+            key: float(plant[f"latency_ms_{key}"]) for key in ("median", "p99", "max")
+        }
+    if "deadline_misses" in plant:
+        section["deadline_misses"] = int(plant["deadline_misses"])
     fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
     names = RIGID_NAMES + INPUT_NAMES
     box = np.concatenate([b.z_box, b.u_box])
@@ -146,6 +164,14 @@ def graph_section(
             "",
             f"Max |ground truth - reference simulator| over the run: {diff:.3g}.",
             "",
+            (
+                f"Measurement-to-command latency (ms): median {section['latency_ms']['median']:.2f}"
+                f", p99 {section['latency_ms']['p99']:.2f}, max {section['latency_ms']['max']:.2f}"
+                f"; missed 100 Hz deadlines: {section.get('deadline_misses', 'n/a')}."
+                if "latency_ms" in section
+                else "No latency figures in the recording."
+            ),
+            "",
             f"![graph]({figure.name})",
             "",
         ]
@@ -172,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"graph_report: error: {exc}", file=sys.stderr)
         return 2
     section["mode"] = args.mode
+    if args.mode == "realtime":
+        # wall-clock timing decides which command each step gets: not an equivalence
+        section["difference_from_reference"] = section.pop("equivalence_max_abs_diff")
     if args.report is not None:
         report = json.loads(args.report.read_text()) if args.report.is_file() else {}
         report["graph"] = section
