@@ -61,7 +61,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     data = _apply_overrides(load_config(args.config), args)
     config = cfd_config_from_dict(data)
-    synthesis_config_from_dict(data)  # validate every section before the long stages
+    synthesis = synthesis_config_from_dict(data)  # every section checked before long stages
     cache = None if args.no_cache else Path(args.cache)
     from offline.reports.cfd_report import cfd_report
 
@@ -75,7 +75,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     from offline.reports.rom_report import rom_report
     from offline.synthesis.rom_stage import build_rom_stage
 
-    synthesis = synthesis_config_from_dict(data)
     rom_stage = build_rom_stage(build, synthesis, cache)
     rom_section, rom_md = rom_report(rom_stage, out)
     from offline.reports.scenario_report import scenario_report

@@ -39,7 +39,7 @@ def test_scenario_a_converges_inside_the_constraints_and_the_bounds(stage):
     """Paper V.C.1 without disturbances: converges, no original constraint violated, every
     nominal plan inside the tightened sets, observed errors below their bounds."""
     b = stage[1].bundle
-    res = fly(b, "A", disturbed=False, duration=30.0, seed=0)
+    res = fly(b, "A", "off", duration=30.0, seed=0)
     m = metrics(
         res,
         constraints=named(np.concatenate([b.z_box, b.u_box])),

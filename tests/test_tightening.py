@@ -13,6 +13,7 @@ from offline.synthesis.tightening import (
     estimator_zoh,
     fluid_kernel,
     fluid_state_box,
+    omega_bound,
     r_part_lp,
 )
 
@@ -64,16 +65,18 @@ def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_leve
 
 
 def test_omega_bound_equals_the_worst_vertex_sequence():
-    """For a box, sum_l |g_l| w_bar is attained by a vertex sequence (enumerated)."""
+    """omega_bound is the exact worst case over box sequences: the best of all vertex
+    sequences (enumerated; a linear function's maximum over a box is at a vertex)."""
     rng = np.random.default_rng(1)
-    g = rng.standard_normal((4, 2))  # 4 lags, 2 inputs, one output
+    g = rng.standard_normal((4, 2, 2))  # 4 lags, 2 outputs, 2 inputs
     wbar = np.array([0.5, 2.0])
-    bound = np.abs(g).sum(axis=0) @ wbar
-    best = max(
-        float(np.sum(g * (np.array(signs).reshape(4, 2) * wbar)))
-        for signs in itertools.product((-1.0, 1.0), repeat=8)
-    )
-    assert best == pytest.approx(bound, rel=1e-12)
+    bound = omega_bound(g, wbar)
+    for o in range(2):
+        best = max(
+            float(np.sum(g[:, o, :] * (np.array(signs).reshape(4, 2) * wbar)))
+            for signs in itertools.product((-1.0, 1.0), repeat=8)
+        )
+        assert best == pytest.approx(bound[o], rel=1e-12)
 
 
 def test_r_part_lp_is_attained_and_no_sampled_trajectory_exceeds_it():

@@ -49,26 +49,23 @@ from offline.control.estimator import ReducedOrderEstimator, check_vector
 from offline.control.nominal import NominalROM
 from offline.control.scenarios import Scenario
 from offline.fom import INPUTS, N_RIGID, RIGID_STATES
+from offline.synthesis.settings import ConstraintBounds, DisturbanceBounds, NoiseBounds
 
-DISTURBANCE_BOX = np.array([1.0, 10.0, 0.1])  # paper V: N, N, N m
-NOISE_BOX = np.array([0.1, 0.1, np.radians(0.5), 0.1, 0.1, np.radians(1.0)])  # m, rad, m/s, rad/s
+# the paper-V defaults, from the one place that defines them (offline.synthesis.settings)
+DISTURBANCE_BOX = DisturbanceBounds().box  # N, N, N m
+NOISE_BOX = NoiseBounds().box  # m, m, rad, m/s, m/s, rad/s
 DRAW_MODES = ("off", "uniform", "vertices")
 ON_FAILURE = ("shift", "raise")
 
 CONSTRAINT_NAMES = RIGID_STATES + INPUTS
 ANGLE_NAMES = ("dtheta", "dtheta_dot")
-# paper V: |dp_x| <= 50 m, |dp_z| <= 10 m, |dtheta| <= 10 deg, |dp_x_dot| <= 20 m/s,
-# |dp_z_dot| <= 5 m/s, |dtheta_dot| <= 10 deg/s, |dT_c| <= 100 N, |dM_c| <= 50 N m
-PAPER_CONSTRAINTS: dict[str, float] = {
-    "dp_x": 50.0,
-    "dp_z": 10.0,
-    "dtheta": float(np.radians(10.0)),
-    "dp_x_dot": 20.0,
-    "dp_z_dot": 5.0,
-    "dtheta_dot": float(np.radians(10.0)),
-    "dT_c": 100.0,
-    "dM_c": 50.0,
-}
+PAPER_CONSTRAINTS: dict[str, float] = dict(
+    zip(
+        CONSTRAINT_NAMES,
+        map(float, np.concatenate([ConstraintBounds().state, ConstraintBounds().input])),
+        strict=True,
+    )
+)
 # "converged": every rigid-body state inside this ball over the final CONVERGENCE_WINDOW.
 # Sized to hold under the paper's disturbance and noise boxes (the noise alone is
 # 0.1 m / 0.5 deg on the measurements) while excluding a run that is still moving.

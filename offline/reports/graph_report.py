@@ -79,8 +79,7 @@ def graph_section(
     bag: Path, bundle_path: Path, scenario: str, duration: float, seed: int, draws: str
 ) -> tuple[dict, str, dict]:
     from msgs_util.convert import odometry_state, wrench_command
-    from offline.control.assembly import loop_parts, scenario_from_bundle
-    from offline.control.simulator import simulate
+    from offline.reports.scenario_report import fly
 
     b = load_controller_bundle(bundle_path)
     rec = read_recording(bag)
@@ -88,23 +87,7 @@ def graph_section(
     t_cmd, tau = _series(rec, "/command", wrench_command)
     trim = np.array([b.meta["trim"]["thrust0_N"], b.meta["trim"]["moment0_Nm"]])
     u = tau - trim
-    p = loop_parts(b)
-    sc = scenario_from_bundle(b, scenario)
-    ref = simulate(
-        p.plant,
-        p.estimator,
-        p.nominal,
-        p.law,
-        p.planner,
-        sc,
-        duration,
-        steps_per_solve=b.substeps,
-        disturbance=draws,
-        noise=draws,
-        d_max=b.d_box,
-        v_max=b.v_box,
-        rng=seed,
-    )
+    ref = fly(b, scenario, draws, duration, seed)
     # the plant publishes the ground truth once per substep from the initial state on,
     # as the simulator records it: sample k of each is the state at substep k
     n = min(xi.shape[0], ref.xi.shape[0])

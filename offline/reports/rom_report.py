@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from offline.synthesis.rom_stage import ROMStage
+from offline.synthesis.rom_stage import GRID_OMEGAS, ROMStage
 
 
 def _hsv_figure(red: dict, path: Path) -> None:
@@ -74,8 +74,8 @@ def rom_report(stage: ROMStage, out_dir: Path) -> tuple[dict, str]:
             f"(rightmost eigenvalues {eig_text(section['rom_rightmost_eigs'][:4])})."
         ),
         (
-            f"Frequency-response error of the fluid ROM on a grid of {25} frequencies "
-            f"(1e-2 to 1e4 rad/s, scaled units): {section['bt_grid_error']:.3g} against "
+            f"Frequency-response error of the fluid ROM on a grid of {GRID_OMEGAS.size} "
+            f"frequencies ({GRID_OMEGAS[0]:.0e} to {GRID_OMEGAS[-1]:.0e} rad/s, scaled units): {section['bt_grid_error']:.3g} against "
             f"the bound 2 sum(neglected hsv) = {section['bt_error_bound']:.3g}; with the "
             f"static correction {section['corrected_grid_error']:.3g} "
             f"(bound {2 * section['bt_error_bound']:.3g}), and exact at zero frequency."

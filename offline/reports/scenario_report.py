@@ -36,10 +36,12 @@ def plan_violation(result: SimulationResult, b: ControllerBundle) -> float:
 
 
 def fly(
-    b: ControllerBundle, scenario: str, disturbed: bool, duration: float, seed: int
+    b: ControllerBundle, scenario: str, draws: str, duration: float, seed: int
 ) -> SimulationResult:
+    """The reference run of ``scenario`` on the bundle's numbers; ``draws`` is the mode of
+    both the disturbance and the noise draws (``"off"``, ``"uniform"``, ``"vertices"``)."""
     parts = loop_parts(b)
-    mode = "uniform" if disturbed else "off"
+    mode = draws
     return simulate(
         parts.plant,
         parts.estimator,
@@ -82,7 +84,7 @@ def scenario_report(
     ]
     for idx, (key, disturbed) in enumerate(RUNS):
         t0 = time.perf_counter()
-        res = fly(b, key[0], disturbed, duration, seed + idx)
+        res = fly(b, key[0], "uniform" if disturbed else "off", duration, seed + idx)
         wall = time.perf_counter() - t0
         m = metrics(res, constraints=constraints, bounds=bounds)
         viol = plan_violation(res, b)

@@ -16,6 +16,18 @@ INPUT_NAMES = ("dT_c", "dM_c")
 ANGULAR = (False, False, True, False, False, True)
 
 
+def _rigid_vector(obj) -> np.ndarray:
+    """The six rigid-body entries of ``obj`` (fields named as RIGID_NAMES, angles with a
+    ``_deg`` suffix) in SI units and radians."""
+    return np.array(
+        [
+            np.radians(getattr(obj, f"{n}_deg")) if angular else getattr(obj, n)
+            for n, angular in zip(RIGID_NAMES, ANGULAR, strict=True)
+        ],
+        dtype=float,
+    )
+
+
 def _positive(section: str, obj, names) -> None:
     for name in names:
         value = getattr(obj, name)
@@ -99,16 +111,7 @@ class ConstraintBounds:
     @property
     def state(self) -> np.ndarray:
         """Bounds of the six rigid-body states (SI, rad)."""
-        return np.array(
-            [
-                self.dp_x,
-                self.dp_z,
-                np.radians(self.dtheta_deg),
-                self.dp_x_dot,
-                self.dp_z_dot,
-                np.radians(self.dtheta_dot_deg),
-            ]
-        )
+        return _rigid_vector(self)
 
     @property
     def input(self) -> np.ndarray:
@@ -158,16 +161,7 @@ class NoiseBounds:
 
     @property
     def box(self) -> np.ndarray:
-        return np.array(
-            [
-                self.dp_x,
-                self.dp_z,
-                np.radians(self.dtheta_deg),
-                self.dp_x_dot,
-                self.dp_z_dot,
-                np.radians(self.dtheta_dot_deg),
-            ]
-        )
+        return _rigid_vector(self)
 
 
 @dataclass(frozen=True)

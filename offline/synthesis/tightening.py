@@ -195,6 +195,11 @@ def closed_loop_responses(
     )
 
 
+def omega_bound(g_w: np.ndarray, w_box: np.ndarray) -> np.ndarray:
+    """``sum_l |G_w[l]| . omega_bar`` per output: the exact worst case over box sequences."""
+    return np.abs(g_w).sum(axis=0) @ w_box
+
+
 def fluid_state_box(
     ad: np.ndarray, bd: np.ndarray, z_box: np.ndarray, u_box: np.ndarray, tol: float = 1e-13
 ) -> np.ndarray:
@@ -409,7 +414,7 @@ def tighten_constraints(
     resp = closed_loop_responses(kernel, ar, br, cr, k_gain, lgain, h, substeps, tau)
     t2 = time.perf_counter()
     w_box = np.concatenate([d_box, v_box])
-    omega = np.abs(resp.g_w).sum(axis=0) @ w_box  # (8,)
+    omega = omega_bound(resp.g_w, w_box)
     fbox = fluid_state_box(ad, bd, z_box_burn_in, u_box)
     r_box = np.concatenate([z_box_burn_in, fbox, u_box])
     n_out = N_RIGID + br.shape[1]
