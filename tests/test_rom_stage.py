@@ -44,7 +44,7 @@ def test_static_correction_makes_the_rom_steady_state_exact(cfd_level1):
     assert rel < 1e-8, f"lifted steady fluid state off by {rel:.2e}"
 
     def slow(eigs):  # the two slowest nonzero modes (the integrators are exactly zero)
-        eigs = eigs[np.abs(eigs) > 1e-8]
+        eigs = eigs[np.abs(eigs) > 1e-5]  # shift-invert returns the zeros as ~1e-7
         return np.sort(eigs.real)[::-1][:2]
 
     np.testing.assert_allclose(slow(np.linalg.eigvals(rom.Ar)), slow(stage.fom_eigs), rtol=0.05)

@@ -33,7 +33,8 @@ def rom_report(stage: ROMStage, out_dir: Path) -> tuple[dict, str]:
     """The ``rom`` section of report.json and its Markdown."""
     red, rom = stage.reduction, stage.rom
     _hsv_figure(red, out_dir / "rom_hsv.png")
-    nonzero = stage.fom_eigs[np.abs(stage.fom_eigs) > 1e-8]
+    # the two position integrators are exact zeros; shift-invert returns them as ~1e-7
+    nonzero = stage.fom_eigs[np.abs(stage.fom_eigs) > 1e-5]
     rom_eigs = np.linalg.eigvals(rom.Ar)
     rom_eigs = rom_eigs[np.argsort(-rom_eigs.real)]
     section = {
