@@ -147,6 +147,33 @@ fi
 [ -f "$BUNDLE" ] || die "bundle is not a file: $BUNDLE"
 [ -r "$BUNDLE" ] || die "bundle is not readable: $BUNDLE"
 BUNDLE="$(cd "$(dirname "$BUNDLE")" && pwd)/$(basename "$BUNDLE")"
+# The configuration check before any node starts (each node checks it again): the
+# bundle's header only (offline/bundle.py layout), with numpy.
+bundle_config_hash() { # bundle_config_hash PYTHON -> the hash, or a one-line error (exit 1)
+    "$1" - "$BUNDLE" <<'PY'
+import json, sys
+import numpy as np
+try:
+    with np.load(sys.argv[1], allow_pickle=False) as z:
+        print(json.loads(str(z["__header__"]))["config_hash"])
+except Exception as exc:
+    sys.exit(f"not a controller bundle ({type(exc).__name__}: {exc})")
+PY
+}
+if [ -n "$CONFIG_HASH" ]; then
+    CHECK_PY=""
+    for py in "$ROOT/.venv/bin/python" python3; do
+        if command -v "$py" >/dev/null && "$py" -c "import numpy" 2>/dev/null; then
+            CHECK_PY="$py"
+            break
+        fi
+    done
+    if [ -n "$CHECK_PY" ]; then
+        actual="$(bundle_config_hash "$CHECK_PY" 2>&1)" || die "bundle $BUNDLE: $actual"
+        [ "$actual" = "$CONFIG_HASH" ] ||
+            die "bundle $BUNDLE was built from another configuration (hash ${actual:0:12}, expected ${CONFIG_HASH:0:12}); rebuild it with ./run.sh"
+    fi
+fi
 
 command -v setsid >/dev/null || die "setsid (util-linux) is needed to run each node in its own process group"
 
@@ -230,14 +257,14 @@ cat >"$PARAMS" <<EOF
     scenario: "$SCENARIO"
     mode: "$MODE"
     use_sim_time: $SIM_TIME
+    # the recorder runs: no node starts the run before it has matched every writer
+    wait_for_recorder: true
 /**/plant:
   ros__parameters:
     duration: $(as_float "$DURATION")
     seed: $SEED
     disturbance: "$DIST_KIND"
     noise: "$NOISE_KIND"
-    # the estimator and the recorder listen to the measurement
-    min_subscribers: 2
     shutdown_when_done: true
 /**/recorder:
   ros__parameters:

@@ -1,23 +1,30 @@
-"""The main job's graph stage: run_graph.sh flies scenario A in lockstep, and the report
-made from the MCAP recording matches the reference simulator."""
+"""The main job's graph stage: run_graph.sh flies scenario A in lockstep with the recorder,
+the MCAP recording has every message the nodes published, and the report made from it
+matches the reference simulator."""
 
 import os
 import subprocess
+from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
 ROOT = Path(__file__).resolve().parents[1]
+DURATION = 3.0  # s of scenario A: n = 300 substeps
+N = 300
 
 
-def test_report_from_the_recording_matches_the_reference_simulator(bundle_level1, tmp_path):
+@pytest.fixture(scope="module")
+def flown(bundle_level1, tmp_path_factory):
+    """The level-1 bundle as a file and the bag of one lockstep run of scenario A."""
     from offline.controller_bundle import save_controller_bundle
-    from offline.reports.graph_report import graph_section
 
+    tmp = tmp_path_factory.mktemp("graph_report")
     b = bundle_level1
-    bundle = tmp_path / "controller_bundle.npz"
+    bundle = tmp / "controller_bundle.npz"
     save_controller_bundle(bundle, b.arrays, b.meta, b.config)
     env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 41) % 100))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -25,14 +32,8 @@ def test_report_from_the_recording_matches_the_reference_simulator(bundle_level1
         [
             "bash",
             str(ROOT / "scripts/run_graph.sh"),
-            "--bundle",
-            str(bundle),
-            "--scenario",
-            "A",
-            "--duration",
-            "3",
-            "--out",
-            str(tmp_path),
+            *("--bundle", str(bundle), "--scenario", "A", "--duration", str(DURATION)),
+            *("--out", str(tmp)),
         ],
         check=False,
         capture_output=True,
@@ -41,23 +42,110 @@ def test_report_from_the_recording_matches_the_reference_simulator(bundle_level1
         timeout=240,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    section, md, files = graph_section(tmp_path / "graph_A_lockstep", bundle, "A", 3.0, 0, "off")
+    return bundle, tmp / "graph_A_lockstep"
+
+
+def test_report_from_the_recording_matches_the_reference_simulator(flown):
+    from offline.reports.graph_report import graph_section
+
+    bundle, bag = flown
+    section, md, files = graph_section(bag, bundle, "A", DURATION, 0, "off")
+    assert section["mode"] == "lockstep"
     assert section["equivalence_max_abs_diff"] <= 1e-9
-    assert section["messages"]["/ground_truth"] == 301
-    # every command: see test_every_command_is_recorded (known defect, xfail)
+    assert section["ground_truth_samples"] == N + 1
+    assert not section["violated"], section["min_margin"]
+    assert min(section["min_margin"].values()) > 0.0
+    plant = section["node_status"]["/plant"]
+    assert plant["done"] == "true" and plant["retransmissions"] == "0"
+    assert float(plant["latency_ms_median"]) > 0.0
     assert files["figure"].stat().st_size > 0
-    assert "MCAP" in md
+    assert "MCAP" in md and "Converged" in md
 
 
-@pytest.mark.xfail(
-    reason="known defect (issue 4): the plant gates lockstep on subscribers of its own "
-    "topics only, so commands sent before the recorder has discovered the controller are "
-    "lost (VOLATILE durability); seen under load: 189 of 301 recorded",
-    strict=False,
-)
-def test_every_command_is_recorded(bundle_level1, tmp_path):
-    test_report_from_the_recording_matches_the_reference_simulator(bundle_level1, tmp_path)
+# What the nodes publish in a lockstep run of n substeps from k = 0 (scenario A: the MPC
+# plans from k = 0): the plant n measurements (k < n), n + 1 ground truths and clocks
+# (k <= n), n applied commands; the estimator x_hat_0..x_hat_n; the controller a command
+# for every estimate (the plant ignores the one for k = n) and x_bar_0..x_bar_{n+1} (the
+# next substep's, right after each command); the MPC plans j = 0..n/5 and one ahead.
+PUBLISHED = {
+    "/measurement": N,
+    "/ground_truth": N + 1,
+    "/clock": N + 1,
+    "/applied_command": N,
+    "/estimate": N + 1,
+    "/command": N + 1,
+    "/nominal_state": N + 2,
+    "/plan": N // 5 + 2,
+    "/nominal_input": N // 5 + 2,
+}
+
+
+def _raw_messages(bag: Path) -> list[tuple[str, int, int, bytes]]:
+    """(topic, log_time, sequence, data) of every message, in file order."""
+    from mcap.reader import make_reader
+
+    out = []
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            out.append((channel.topic, message.log_time, message.sequence, message.data))
+    return out
+
+
+def _stamp_ns(msg) -> int:
+    """Stamp of a graph message: header, /clock, or data[0] of a Float64MultiArray."""
+    if hasattr(msg, "header"):
+        return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+    if hasattr(msg, "clock"):
+        return msg.clock.sec * 10**9 + msg.clock.nanosec
+    return int(msg.data[0])
+
+
+def test_every_message_published_is_recorded_in_order(flown):
+    import yaml
+
+    from msgs_util import topics
     from offline.reports.graph_report import read_recording
 
-    rec = read_recording(tmp_path / "graph_A_lockstep")
-    assert len(rec["/command"]) == 301
+    _, bag = flown
+    rec = read_recording(bag)
+    assert set(rec) == {t if t.startswith("/") else "/" + t for t in topics.ALL_TOPICS}
+    counts = {topic: len(msgs) for topic, msgs in rec.items()}
+    for topic, n in PUBLISHED.items():
+        assert counts[topic] == n, (topic, counts)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == sum(counts.values())
+    in_meta = {
+        e["topic_metadata"]["name"]: e["message_count"] for e in meta["topics_with_message_count"]
+    }
+    assert in_meta == counts
+
+    raw = _raw_messages(bag)
+    log_times = np.array([m[1] for m in raw])
+    assert np.all(np.diff(log_times) >= 0), "log times out of order"
+    # one writer per data topic: its DDS sequence numbers 1..count, none missing
+    sequences = defaultdict(list)
+    for topic, _, seq, _ in raw:
+        sequences[topic].append(seq)
+    for topic in PUBLISHED:
+        assert sequences[topic] == list(range(1, counts[topic] + 1)), topic
+
+    # stamps: substep k at k h, one message per substep, in order
+    h_ns = 10_000_000
+    for topic, msgs in rec.items():
+        if topic in ("/plan", "/nominal_input", "/diagnostics"):
+            continue
+        stamps = np.array([_stamp_ns(m) for _, m in msgs])
+        np.testing.assert_array_equal(stamps, h_ns * np.arange(counts[topic]), err_msg=topic)
+    for topic in ("/plan", "/nominal_input"):  # MPC step j at 5 j h
+        stamps = np.array([_stamp_ns(m) for _, m in rec[topic]])
+        np.testing.assert_array_equal(stamps, 5 * h_ns * np.arange(counts[topic]), err_msg=topic)
+
+    # /diagnostics: every status of all four nodes, numbered 1, 2, ... by each node
+    numbers = defaultdict(list)
+    for _, msg in rec["/diagnostics"]:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            numbers[status.name].append(int(values["status_number"]))
+    assert set(numbers) == {"/plant", "/estimator", "/mpc", "/controller"}
+    for name, seq in numbers.items():
+        assert seq == list(range(1, len(seq) + 1)), (name, seq)

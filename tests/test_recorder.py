@@ -502,8 +502,9 @@ def marker(tmp_path) -> str:
         (["--scenario", "C"], "unknown scenario 'C' (expected A or B)"),
         (["--mode", "fastest"], "unknown mode 'fastest'"),
         (["--disturbances", "yes"], "--disturbances must be 'on' or 'off'"),
+        (["--config-hash", "0" * 64], "not a controller bundle"),
     ],
-    ids=["missing-bundle", "unknown-scenario", "unknown-mode", "bad-switch"],
+    ids=["missing-bundle", "unknown-scenario", "unknown-mode", "bad-switch", "not-a-bundle"],
 )
 def test_run_graph_rejects_bad_input_before_starting_any_node(tmp_path, marker, args, message):
     bundle = tmp_path / "bundle.npz"
@@ -678,10 +679,12 @@ def test_run_graph_starts_each_node_with_ros2_run_where_ros2_exists(tmp_path, ma
     assert not _pgrep(marker), _pgrep(marker)
 
 
-def test_run_graph_stops_the_real_nodes_for_a_bundle_of_another_configuration(tmp_path, marker):
-    # A well-formed bundle whose config hash is not the one asked for: every node rejects
-    # it at start-up (load_controller_bundle(expected_config_hash=...)), before any
-    # numbers are used, so placeholder arrays do.
+def test_run_graph_refuses_a_bundle_of_another_configuration_before_starting_any_node(
+    tmp_path, marker
+):
+    # A well-formed bundle whose config hash is not the one asked for: the script reads
+    # the bundle's header and stops before any node starts (every node would reject it
+    # too, load_controller_bundle(expected_config_hash=...): test_graph_lockstep.py).
     import numpy as np
 
     from offline.controller_bundle import FIELDS, load_controller_bundle, save_controller_bundle
@@ -714,7 +717,8 @@ def test_run_graph_stops_the_real_nodes_for_a_bundle_of_another_configuration(tm
         str(tmp_path / marker),
         env=dict(os.environ, UAV_ROMPC_STOP_GRACE="5"),
     )
-    assert result.returncode == 1, result.stderr
-    assert "exited with status" in result.stderr, result.stderr
+    assert result.returncode == 2, result.stderr
     assert "built from another configuration" in result.stderr, result.stderr
+    assert f"expected {wanted[:12]}" in result.stderr, result.stderr
     assert not _pgrep(marker), _pgrep(marker)
+    assert not (tmp_path / marker).exists(), "nothing is written for bad input"

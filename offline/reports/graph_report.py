@@ -6,8 +6,12 @@ MCAP recording (not from memory), compared with the reference simulator.
 
 reads the bag with the ``mcap`` reader and ``rclpy.serialization`` (the CDR payloads
 as recorded), plots the rigid-body states and the commands like the scenario figures,
-flies the same scenario with :func:`offline.control.simulator.simulate` (same seed)
-and adds the ``graph`` section (DESIGN.md §8) to ``report.json`` and ``report.md``.
+flies the same scenario with :func:`offline.control.simulator.simulate` (same seed,
+``offline.reports.scenario_report.fly``), scores the recorded flight with
+:func:`offline.control.simulator.metrics` (convergence, margins to the original
+constraints, from the ground truth and the applied commands) and adds the section
+(DESIGN.md §8: ``graph`` by default, ``--section graph_realtime`` for a realtime run)
+to ``report.json`` and ``report.md``.
 """
 
 from __future__ import annotations
@@ -65,6 +69,47 @@ def last_statuses(recording: dict) -> dict[str, dict[str, str]]:
     return last
 
 
+def recorded_result(xi: np.ndarray, u: np.ndarray, b, n_pre: int):
+    """A :class:`~offline.control.simulator.SimulationResult` of a graph run for
+    :func:`~offline.control.simulator.metrics`: ground truth ``xi`` (one row per substep
+    from 0, ``n_pre`` of them before ``t = 0``) and the applied command deviations ``u``;
+    the fields the metrics do not read are empty."""
+    from offline.control.simulator import SimulationResult
+
+    n = b.rom_Ar.shape[0]
+    empty = np.zeros((0, 0))
+    return SimulationResult(
+        dt=b.h,
+        steps_per_solve=b.substeps,
+        mpc_start=n_pre,
+        gain=b.K,
+        t=b.h * (np.arange(xi.shape[0]) - n_pre),
+        xi=xi,
+        xhat=np.zeros((xi.shape[0], n)),
+        xbar=np.zeros((xi.shape[0], n)),
+        u=u,
+        ubar=np.zeros_like(u),
+        d=np.zeros((u.shape[0], 3)),
+        v=np.zeros((u.shape[0], 6)),
+        plan_k=np.zeros(0, int),
+        x_plan=empty,
+        u_plan=empty,
+        plan_ok=np.zeros(0, bool),
+        plan_status=[],
+        solve_seconds=np.zeros(0),
+        wall_seconds=0.0,
+    )
+
+
+def flight_metrics(xi: np.ndarray, u: np.ndarray, b, n_pre: int) -> dict:
+    """``converged``, ``violated``, ``min_margin`` (per original constraint) of a graph run."""
+    from offline.control.simulator import CONSTRAINT_NAMES, metrics
+
+    limits = dict(zip(CONSTRAINT_NAMES, np.concatenate([b.z_box, b.u_box]), strict=True))
+    out = metrics(recorded_result(xi, u, b, n_pre), limits)
+    return {key: out[key] for key in ("converged", "violated", "min_margin")}
+
+
 def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarray]:
     rows = [convert(msg) for _, msg in recording.get(topic, [])]
     if not rows:
@@ -76,8 +121,20 @@ def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarra
 
 
 def graph_section(
-    bag: Path, bundle_path: Path, scenario: str, duration: float, seed: int, draws: str
+    bag: Path,
+    bundle_path: Path,
+    scenario: str,
+    duration: float,
+    seed: int,
+    draws: str,
+    mode: str = "lockstep",
 ) -> tuple[dict, str, dict]:
+    """The section, its Markdown and its files (``figure``) of one recorded graph run.
+
+    ``mode`` ``"realtime"``: the difference from the reference simulator is reported as
+    ``difference_from_reference``, not as an equivalence (wall-clock timing decides
+    which command each substep gets).
+    """
     from msgs_util.convert import odometry_state, wrench_command
     from offline.reports.scenario_report import fly
 
@@ -85,6 +142,7 @@ def graph_section(
     rec = read_recording(bag)
     t_gt, xi = _series(rec, "/ground_truth", odometry_state)
     t_cmd, tau = _series(rec, "/command", wrench_command)
+    _, applied = _series(rec, "/applied_command", wrench_command)
     trim = np.array([b.meta["trim"]["thrust0_N"], b.meta["trim"]["moment0_Nm"]])
     u = tau - trim
     ref = fly(b, scenario, draws, duration, seed)
@@ -95,16 +153,19 @@ def graph_section(
     counts = {topic: len(msgs) for topic, msgs in rec.items()}
     health = last_statuses(rec)
     section = {
+        "mode": mode,
         "scenario": scenario,
         "mcap_path": str(_mcap_file(bag)),
         "messages": counts,
         "ground_truth_samples": int(xi.shape[0]),
-        "equivalence_max_abs_diff": diff,
+        ("equivalence_max_abs_diff" if mode == "lockstep" else "difference_from_reference"): diff,
         "max_abs": {
             **{n: float(np.max(np.abs(xi[:, i]))) for i, n in enumerate(RIGID_NAMES)},
             **{n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(INPUT_NAMES)},
         },
         "final_rigid_state": xi[-1].tolist(),
+        # from the ground truth and the commands the plant integrated (realtime: held ones)
+        **flight_metrics(xi, applied - trim, b, ref.mpc_start),
         "node_status": health,
     }
     plant = health.get("/plant", {})
@@ -133,19 +194,27 @@ def graph_section(
         ax.set_xlabel("sim time (s)")
     fig.suptitle(f"Scenario {scenario} on the ROS 2 graph, read back from {_mcap_file(bag).name}")
     fig.tight_layout()
-    figure = bag.parent / f"graph_{scenario}.png" if bag.is_dir() else bag.with_suffix(".png")
+    figure = bag.parent / f"{bag.name}.png" if bag.is_dir() else bag.with_suffix(".png")
     fig.savefig(figure, dpi=110)
     plt.close(fig)
     section["figure"] = figure.name
     md = "\n".join(
         [
-            "## Scenario on the ROS 2 graph (from the MCAP recording)",
+            f"## Scenario {scenario} on the ROS 2 graph, {mode} (from the MCAP recording)",
             "",
             f"Recording `{section['mcap_path']}`: "
             + ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
             + " messages.",
             "",
-            f"Max |ground truth - reference simulator| over the run: {diff:.3g}.",
+            f"Max |ground truth - reference simulator| over the run: {diff:.3g}"
+            + ("." if mode == "lockstep" else " (realtime: not an equivalence)."),
+            "",
+            f"Converged: {section['converged']}; an original constraint violated: "
+            f"{section['violated']}; smallest margin "
+            + ", ".join(
+                f"{k} {v:.3g}" for k, v in section["min_margin"].items() if not k.endswith("_deg")
+            )
+            + " (SI).",
             "",
             (
                 f"Measurement-to-command latency (ms): median {section['latency_ms']['median']:.2f}"
@@ -171,22 +240,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=40.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--draws", default="off", choices=("off", "uniform"))
-    parser.add_argument("--mode", default="lockstep")
+    parser.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    parser.add_argument(
+        "--section", default="graph", help="key of the section in report.json (graph)"
+    )
     args = parser.parse_args(argv)
     try:
         section, md, _ = graph_section(
-            args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws
+            args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws, args.mode
         )
     except (FileNotFoundError, ValueError) as exc:
         print(f"graph_report: error: {exc}", file=sys.stderr)
         return 2
-    section["mode"] = args.mode
-    if args.mode == "realtime":
-        # wall-clock timing decides which command each step gets: not an equivalence
-        section["difference_from_reference"] = section.pop("equivalence_max_abs_diff")
     if args.report is not None:
         report = json.loads(args.report.read_text()) if args.report.is_file() else {}
-        report["graph"] = section
+        report[args.section] = section
         write_json(args.report, report)
         md_path = args.report.with_suffix(".md")
         old = md_path.read_text() if md_path.is_file() else ""

@@ -13,11 +13,15 @@
     # off | uniform (in the bundle's boxes d_box, v_box) | vertices (+-bound, p = 1/2)
     disturbance: "off"
     noise: "off"
-    # Step 0 is published once this many subscribers listen to the measurement (e.g. 2
-    # with the recorder), so no node misses the start; 0 starts at once.
-    min_subscribers: 1
+    # Step 0 is published once the estimator, the mpc and the controller report on
+    # /diagnostics that their writers have matched their readers (and the plant's own
+    # have), so no message of the run is lost to discovery; false starts at once
+    # (the plant alone). With wait_for_recorder (graph.yaml) the recorder is one of the
+    # readers every writer waits for.
+    wait_for_graph: true
     # Exit (code 0) once the run is complete instead of idling.
     shutdown_when_done: false
     # Lockstep: re-publish the current step's outputs when no command came for this
-    # many wall-clock seconds (a node that joined late catches up).
-    step_timeout: 1.0
+    # many wall-clock seconds (a safety net: with the start gate nothing is lost; a
+    # re-published step shows up twice in a recording).
+    step_timeout: 5.0

@@ -14,17 +14,21 @@ Topics (names and types: :mod:`msgs_util.topics`, layouts: :mod:`msgs_util.conve
 Parameters
     the graph's (``bundle_path``, ``expected_config_hash``, ``scenario``,
     ``initial_state``, ``mode``, ``diagnostics_period``) and ``duration``, ``seed``,
-    ``disturbance``, ``noise``, ``min_subscribers``, ``shutdown_when_done``,
+    ``disturbance``, ``noise``, ``wait_for_graph``, ``shutdown_when_done``,
     ``step_timeout`` (fom_sim/config/plant.yaml says what each one does).
 
 Lockstep: at substep k the plant publishes ``/clock`` = k h, ``ground_truth`` and
 ``measurement`` stamped k h, then waits for the ``command`` stamped k h; with it,
 it publishes ``applied_command`` (the same command, stamped k h), integrates, and
 goes on with k + 1. Commands for other substeps are ignored (old ones, a repeat)
-or rejected (future ones). Step 0 goes out once ``min_subscribers`` listen to the
-measurement and a controller publishes commands; if no command comes within
-``step_timeout`` wall seconds, the plant re-publishes the current step (the other
-nodes answer a repeat with their latest output, ``uav_rompc.loops``).
+or rejected (future ones). Step 0 goes out once the start gate is open
+(``msgs_util.graph_node``): every writer of the plant has matched its readers (the
+estimator, the MPC, and the recorder with ``wait_for_recorder``) and the estimator, the
+MPC and the controller have reported ``writers_matched`` on ``/diagnostics``, so no
+message of the run is lost to a reader still being discovered (``wait_for_graph``
+false: the plant starts alone, as soon as the recorder, if any, is matched). If no
+command comes within ``step_timeout`` wall seconds, the plant re-publishes the current
+step (the other nodes answer a repeat with their latest output, ``uav_rompc.loops``).
 
 Realtime: a 100 Hz steady-clock timer. At tick k + 1 the plant integrates substep
 k with the newest command received so far: the one stamped k if it arrived in time,
@@ -42,6 +46,7 @@ from __future__ import annotations
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -57,9 +62,12 @@ PARAMETERS = {
     "seed": (0, "seed of the disturbance and noise draws (numpy default_rng)"),
     "disturbance": ("off", "disturbance d: off, uniform or vertices"),
     "noise": ("off", "measurement noise v: off, uniform or vertices"),
-    "min_subscribers": (1, "start once this many nodes subscribe to the measurement"),
+    "wait_for_graph": (
+        True,
+        "start once the estimator, mpc and controller report their writers matched",
+    ),
     "shutdown_when_done": (False, "exit once the run is complete"),
-    "step_timeout": (1.0, "lockstep: re-publish the current step after this many seconds"),
+    "step_timeout": (5.0, "lockstep: re-publish the current step after this many seconds"),
 }
 
 
@@ -88,35 +96,38 @@ class PlantNode(GraphNode):
         self._wall0 = 0.0
         self._wall_seconds = 0.0
 
-        self.measurement_pub = self.create_publisher(
-            Odometry, topics.MEASUREMENT, self.qos(topics.MEASUREMENT)
-        )
-        self.truth_pub = self.create_publisher(
-            Odometry, topics.GROUND_TRUTH, self.qos(topics.GROUND_TRUTH)
-        )
-        self.applied_pub = self.create_publisher(
-            WrenchStamped, topics.APPLIED_COMMAND, self.qos(topics.APPLIED_COMMAND)
-        )
-        self.clock_pub = (
-            self.create_publisher(Clock, topics.CLOCK, self.qos(topics.CLOCK))
-            if self.lockstep
-            else None
-        )
+        self.measurement_pub = self.create_graph_publisher(Odometry, topics.MEASUREMENT)
+        self.truth_pub = self.create_graph_publisher(Odometry, topics.GROUND_TRUTH)
+        self.applied_pub = self.create_graph_publisher(WrenchStamped, topics.APPLIED_COMMAND)
+        self.clock_pub = self.create_graph_publisher(Clock, topics.CLOCK) if self.lockstep else None
         self.create_subscription(
             WrenchStamped, topics.COMMAND, self._on_command, self.qos(topics.COMMAND)
         )
         self.create_timer(0.05, self._watchdog, clock=self.steady)
         self._tick_timer = None
+        # start gate: the other nodes report writers_matched on /diagnostics
+        self.wait_for_graph_readers = self.params["wait_for_graph"]
+        ns = self.get_namespace().rstrip("/")
+        self._awaited = (
+            {f"{ns}/{name}" for name in topics.GRAPH_NODES if name != "plant"}
+            if self.wait_for_graph_readers
+            else set()
+        )
+        self._reported: set[str] = set()
+        self._status_sub = (
+            self.create_subscription(
+                DiagnosticArray, topics.DIAGNOSTICS, self._on_status, self.qos(topics.DIAGNOSTICS)
+            )
+            if self._awaited
+            else None
+        )
 
     def _make_loop(self) -> PlantLoop:
         from offline.control.assembly import plant_from_bundle
 
         p = self.params
-        if p["min_subscribers"] < 0 or p["step_timeout"] <= 0.0:
-            raise ValueError(
-                "parameters 'min_subscribers' must be >= 0 and 'step_timeout' > 0, got "
-                f"{p['min_subscribers']} and {p['step_timeout']}"
-            )
+        if p["step_timeout"] <= 0.0:
+            raise ValueError(f"parameter 'step_timeout' must be > 0, got {p['step_timeout']}")
         b = self.cfg.bundle
         try:
             return PlantLoop(
@@ -134,6 +145,15 @@ class PlantNode(GraphNode):
             raise ValueError(f"plant parameters: {exc}") from None
 
     # ------------------------------------------------------------- callbacks
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        try:
+            statuses = convert.diagnostics_of(msg)[1]
+        except ConversionError as exc:
+            return self.reject(topics.DIAGNOSTICS, exc)
+        for st in statuses:
+            if st.name in self._awaited and st.values.get("writers_matched") == "true":
+                self._reported.add(st.name)
+
     def _on_command(self, msg: WrenchStamped) -> None:
         try:
             ns, tau = convert.wrench_command(msg)
@@ -178,20 +198,22 @@ class PlantNode(GraphNode):
 
     # ------------------------------------------------------------------ steps
     def _ready(self) -> bool:
-        wanted = self.params["min_subscribers"]
-        listeners = self.count_subscribers(topics.MEASUREMENT)
-        controllers = self.count_publishers(topics.COMMAND)
-        if listeners >= wanted and (wanted == 0 or controllers >= 1):
+        """The start gate (module docstring)."""
+        waiting = sorted(self._awaited - self._reported)
+        if self.writers_matched and not waiting:
             return True
-        self.get_logger().info(
-            f"waiting for {wanted} subscriber(s) of '{topics.MEASUREMENT}' (have {listeners}) "
-            f"and a publisher of '{topics.COMMAND}' (have {controllers})",
-            throttle_duration_sec=5.0,
-        )
+        if waiting:
+            self.get_logger().info(
+                f"waiting for {', '.join(waiting)} to report their writers matched",
+                throttle_duration_sec=5.0,
+            )
         return False
 
     def _start(self) -> None:
         self.started = True
+        if self._status_sub is not None:  # the gate is open: one callback less per status
+            self.destroy_subscription(self._status_sub)
+            self._status_sub = None
         self._wall0 = time.monotonic()
         self.get_logger().info(
             f"{self.cfg.mode} run of scenario {self.cfg.scenario.name}: "

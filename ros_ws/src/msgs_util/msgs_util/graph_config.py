@@ -42,6 +42,10 @@ GRAPH_PARAMETERS: dict[str, tuple[Any, str]] = {
     ),
     "mode": ("lockstep", f"run mode: one of {', '.join(MODES)}"),
     "diagnostics_period": (1.0, "seconds (wall clock) between /diagnostics statuses"),
+    "wait_for_recorder": (
+        False,
+        "a recorder records the run: it starts once the recorder matched every writer",
+    ),
 }
 
 
@@ -61,6 +65,7 @@ class GraphConfig:
     steps_per_solve: int  # substeps per MPC step (bundle.substeps)
     diagnostics_period: float
     trim: np.ndarray  # absolute [T_c0, M_c0] of the glideslope trim (N, N m)
+    wait_for_recorder: bool = False  # every writer waits for the recorder before the run
 
     @property
     def realtime(self) -> bool:
@@ -116,6 +121,7 @@ def make_graph_config(
     initial_state=(0.0,) * 6,
     mode: str = "lockstep",
     diagnostics_period: float = 1.0,
+    wait_for_recorder: bool = False,
 ) -> GraphConfig:
     """:class:`GraphConfig` from parameter values (see :data:`GRAPH_PARAMETERS`)."""
     from offline.control.assembly import scenario_from_bundle
@@ -128,6 +134,10 @@ def make_graph_config(
         raise GraphConfigError(
             f"parameter 'scenario': unknown scenario {scenario!r}; expected one of "
             f"{', '.join(SCENARIOS)}"
+        )
+    if not isinstance(wait_for_recorder, bool):
+        raise GraphConfigError(
+            f"parameter 'wait_for_recorder' must be true or false, got {wait_for_recorder!r}"
         )
     if not np.isfinite(diagnostics_period) or diagnostics_period <= 0.0:
         raise GraphConfigError(
@@ -168,4 +178,5 @@ def make_graph_config(
         steps_per_solve=s,
         diagnostics_period=float(diagnostics_period),
         trim=np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])]),
+        wait_for_recorder=wait_for_recorder,
     )

@@ -11,6 +11,20 @@ message inside ``try`` and hands a :class:`~msgs_util.convert.ConversionError` t
 and never stops the node; :meth:`GraphNode.publish` refuses to send what does not
 encode (a non-finite vector), so a node never publishes NaN.
 
+Start gate. DDS delivers a sample only to the readers its writer has already matched
+(VOLATILE durability), so a message sent while discovery is still going on is lost to
+a reader that joins a moment later. Every node therefore watches its own writers
+(:meth:`GraphNode.create_graph_publisher`): once each has matched the readers the graph
+has for its topic (:data:`msgs_util.topics.READERS`), plus the recorder when
+``wait_for_recorder`` is true, it sets ``writers_matched`` and publishes its status at
+once; the plant starts the run only when its own writers are matched and the
+estimator, the MPC and the controller have reported ``writers_matched = true``
+(``fom_sim.plant_node``). Matched is the writer's own count of matched subscriptions
+(``rmw_publisher_count_matched_subscriptions``), not the graph cache, so from then on a
+reliable writer owes the reader every sample. With ``wait_for_recorder`` a node also
+holds its statuses until its ``/diagnostics`` writer has all its readers, so the
+recording has every status a node sent.
+
 :func:`run_node` is the body of each node's ``main``: exit code 0 after Ctrl-C
 (SIGINT), an external shutdown or a node that says it is finished; 2 when the node
 cannot start (bad parameter, missing bundle, bundle of another configuration: one
@@ -41,6 +55,8 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED = 0, 2, 3
 # Seconds a finished node keeps spinning, so that reliable readers (the recorder)
 # still get its last messages (the final ground truth and status) before it goes.
 FINISH_GRACE = 0.5
+# Seconds between two looks at the writers' matched subscriptions until all are matched.
+MATCH_POLL_PERIOD = 0.05
 
 
 class NodeFailure(RuntimeError):
@@ -70,13 +86,54 @@ class GraphNode(Node):
         self.refused = 0
         self.finished = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diagnostics = self.create_publisher(
-            DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS
-        )
+        self.writers_matched = False
+        # the plant without the rest of the graph sets this false: its gate is the recorder
+        self.wait_for_graph_readers = True
+        self.statuses_sent = 0
+        self._writers: dict[str, Any] = {}
+        self._diagnostics = self.create_graph_publisher(DiagnosticArray, topics.DIAGNOSTICS)
         self.create_timer(self.cfg.diagnostics_period, self.publish_status, clock=self.steady)
+        self._match_timer = self.create_timer(
+            MATCH_POLL_PERIOD, self._check_writers, clock=self.steady
+        )
 
     def qos(self, topic: str) -> QoSProfile:
         return qos.topic_qos(topic, self.cfg.mode)
+
+    def create_graph_publisher(self, msg_type: type, topic: str):
+        """A publisher of a graph topic with its QoS, watched by the start gate."""
+        publisher = self.create_publisher(msg_type, topic, self.qos(topic))
+        self._writers[topic] = publisher
+        return publisher
+
+    def expected_readers(self, topic: str) -> int:
+        """Readers a writer of ``topic`` waits for: the graph's (other nodes), the recorder."""
+        graph = sum(name != self.get_name() for name in topics.READERS[topic])
+        return graph * self.wait_for_graph_readers + int(self.cfg.wait_for_recorder)
+
+    def unmatched_writers(self) -> dict[str, tuple[int, int]]:
+        """``topic -> (matched, expected)`` of this node's writers still waiting for readers."""
+        out = {}
+        for topic, publisher in self._writers.items():
+            have, want = publisher.get_subscription_count(), self.expected_readers(topic)
+            if have < want:
+                out[topic] = (have, want)
+        return out
+
+    def _check_writers(self) -> None:
+        missing = self.unmatched_writers()
+        if missing:
+            self.get_logger().info(
+                "waiting for readers: "
+                + ", ".join(f"'{t}' {have} of {want}" for t, (have, want) in missing.items()),
+                throttle_duration_sec=5.0,
+            )
+            return
+        self.writers_matched = True
+        self._match_timer.cancel()
+        self.destroy_timer(self._match_timer)
+        self.get_logger().info(f"every writer matched its readers ({len(self._writers)} topics)")
+        self.publish_status()
 
     def status(self) -> Status:
         """This node's health; subclasses add their figures."""
@@ -86,6 +143,8 @@ class GraphNode(Node):
         return {
             "mode": self.cfg.mode,
             "scenario": self.cfg.scenario.name,
+            "writers_matched": self.writers_matched,
+            "status_number": self.statuses_sent + 1,
             "rejected_messages": self.rejected,
             "refused_publications": self.refused,
         }
@@ -95,9 +154,18 @@ class GraphNode(Node):
         return 0
 
     def publish_status(self) -> None:
-        """Publish :meth:`status`, stamped like the data: run time of :meth:`current_step`."""
+        """Publish :meth:`status`, stamped like the data: run time of :meth:`current_step`.
+
+        With ``wait_for_recorder``, not before the ``/diagnostics`` writer has its readers
+        (the status would be missing from the recording).
+        """
+        if self.cfg.wait_for_recorder and self._diagnostics.get_subscription_count() < (
+            self.expected_readers(topics.DIAGNOSTICS)
+        ):
+            return
         stamp = self.cfg.times.ns(max(self.current_step(), 0))
         self._diagnostics.publish(diagnostics_msg(stamp, [self.status()]))
+        self.statuses_sent += 1
 
     def reject(self, topic: str, exc: Exception) -> None:
         """Count and log (throttled) a message that could not be used."""

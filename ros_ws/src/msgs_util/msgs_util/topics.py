@@ -38,7 +38,9 @@ CLOCK              plant -> every node (lockstep)   100 Hz  simulation time (ros
 
 ``TOPIC_TYPES`` maps every name to its ROS 2 message type ("package/msg/Type"), for the
 recorder's schemas and for readers of the MCAP files; ``msgs_util.convert`` documents
-how each vector is laid out in its message.
+how each vector is laid out in its message. ``READERS`` says which nodes of the graph
+subscribe to each topic (the recorder aside): before a run starts, every writer waits
+until it has matched that many readers (``msgs_util.graph_node``).
 """
 
 MEASUREMENT = "measurement"
@@ -78,4 +80,22 @@ TOPIC_TYPES: dict[str, str] = {
     NOMINAL_STATE: "std_msgs/msg/Float64MultiArray",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     CLOCK: "rosgraph_msgs/msg/Clock",
+}
+
+#: The four nodes of the graph (node names; the recorder is not one of them).
+GRAPH_NODES = ("plant", "estimator", "mpc", "controller")
+
+#: Node names that subscribe to each topic, the recorder aside (``/diagnostics``: the
+#: plant, for its start gate; ``/clock``: the MPC, in lockstep, where it exists).
+READERS: dict[str, tuple[str, ...]] = {
+    MEASUREMENT: ("estimator",),
+    GROUND_TRUTH: (),
+    COMMAND: ("plant",),
+    APPLIED_COMMAND: ("estimator",),
+    ESTIMATE: ("controller",),
+    PLAN: (),
+    NOMINAL_INPUT: ("controller",),
+    NOMINAL_STATE: ("mpc",),
+    DIAGNOSTICS: ("plant",),
+    CLOCK: ("mpc",),
 }

@@ -29,3 +29,7 @@
     use_sim_time: false
     # Period of each node's /diagnostics status (wall-clock seconds).
     diagnostics_period: 1.0
+    # true when a recorder records the run (scripts/run_graph.sh): every writer waits
+    # until the recorder has matched it before the plant starts, and no node sends a
+    # status before its /diagnostics writer has, so the recording is complete.
+    wait_for_recorder: false

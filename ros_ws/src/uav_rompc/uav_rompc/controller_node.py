@@ -38,12 +38,8 @@ class ControllerNode(GraphNode):
         super().__init__("controller", **kwargs)
         self.loop = self._make_loop()
         self.n, self.m = self.loop.law.n, self.loop.law.m
-        self.command_pub = self.create_publisher(
-            WrenchStamped, topics.COMMAND, self.qos(topics.COMMAND)
-        )
-        self.nominal_pub = self.create_publisher(
-            Float64MultiArray, topics.NOMINAL_STATE, self.qos(topics.NOMINAL_STATE)
-        )
+        self.command_pub = self.create_graph_publisher(WrenchStamped, topics.COMMAND)
+        self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
         self.create_subscription(
             Float64MultiArray, topics.ESTIMATE, self._on_estimate, self.qos(topics.ESTIMATE)
         )

@@ -34,9 +34,7 @@ class EstimatorNode(GraphNode):
     def __init__(self, **kwargs) -> None:
         super().__init__("estimator", **kwargs)
         self.loop = self._make_loop()
-        self.estimate_pub = self.create_publisher(
-            Float64MultiArray, topics.ESTIMATE, self.qos(topics.ESTIMATE)
-        )
+        self.estimate_pub = self.create_graph_publisher(Float64MultiArray, topics.ESTIMATE)
         self.create_subscription(
             Odometry, topics.MEASUREMENT, self._on_measurement, self.qos(topics.MEASUREMENT)
         )

@@ -47,10 +47,8 @@ class MPCNode(GraphNode):
         self.solve_seconds: list[float] = []
         self.deadline_misses = 0
         self._last_published: list[Plan] = []
-        self.input_pub = self.create_publisher(
-            Float64MultiArray, topics.NOMINAL_INPUT, self.qos(topics.NOMINAL_INPUT)
-        )
-        self.plan_pub = self.create_publisher(Float64MultiArray, topics.PLAN, self.qos(topics.PLAN))
+        self.input_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_INPUT)
+        self.plan_pub = self.create_graph_publisher(Float64MultiArray, topics.PLAN)
         self.nominal_sub = self.create_subscription(
             Float64MultiArray,
             topics.NOMINAL_STATE,
