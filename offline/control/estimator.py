@@ -54,6 +54,20 @@ def check_vector(name: str, x, n: int) -> np.ndarray:
     return out
 
 
+_F64 = np.dtype(np.float64)
+
+
+def is_plain(x, shape: tuple[int]) -> bool:
+    """``x`` is already a float64 ndarray of ``shape`` (finiteness not checked here).
+
+    The run-time ``step`` methods take a fast path for such inputs (no conversion),
+    check finiteness once on the stacked input (``z.dot(z)`` is finite iff every
+    entry is, short of overflow), and hand anything else to :func:`check_vector`,
+    which converts lists and integer arrays and raises naming the field.
+    """
+    return type(x) is np.ndarray and x.shape == shape and (x.dtype is _F64 or x.dtype == _F64)
+
+
 def check_dt(name: str, dt: float) -> float:
     if not np.isfinite(dt) or dt <= 0.0:
         raise ValueError(f"{name} must be a positive number of seconds, got {dt}")
@@ -77,10 +91,22 @@ class ReducedOrderEstimator:
         self.phi = phi
         self.gamma_u = np.ascontiguousarray(gam[:, : self.m])
         self.gamma_y = np.ascontiguousarray(gam[:, self.m :])
+        # [Phi_e, Gamma_u, Gamma_y]: one matrix-vector product a step
+        self._stacked = np.ascontiguousarray(np.hstack([phi, gam]))
+        self._sx, self._su, self._sy = (self.n,), (self.m,), (self.p,)
+
+    def _checked(self, xhat, u, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return (
+            check_vector("estimator.xhat", xhat, self.n),
+            check_vector("estimator.u", u, self.m),
+            check_vector("estimator.y", y, self.p),
+        )
 
     def step(self, xhat: np.ndarray, u: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The estimate one step later, with the applied ``u`` and measured ``y`` held."""
-        xhat = check_vector("estimator.xhat", xhat, self.n)
-        u = check_vector("estimator.u", u, self.m)
-        y = check_vector("estimator.y", y, self.p)
-        return self.phi @ xhat + self.gamma_u @ u + self.gamma_y @ y
+        if not (is_plain(xhat, self._sx) and is_plain(u, self._su) and is_plain(y, self._sy)):
+            xhat, u, y = self._checked(xhat, u, y)
+        z = np.concatenate((xhat, u, y))
+        if not math.isfinite(z.dot(z)):
+            self._checked(xhat, u, y)  # raises naming a non-finite field (else: overflow only)
+        return self._stacked.dot(z)

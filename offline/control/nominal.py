@@ -14,9 +14,11 @@ is the continuous-time ROM trajectory of paper IV.D sampled every substep.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from offline.control.estimator import check_dt, check_matrix, check_vector
+from offline.control.estimator import check_dt, check_matrix, check_vector, is_plain
 from offline.synthesis.gains import zoh
 
 
@@ -31,9 +33,17 @@ class NominalROM:
         self.dt = check_dt("nominal.dt", dt)
         self.n, self.m = n, br.shape[1]
         self.phi, self.gamma = zoh(ar, br, self.dt)
+        # [Phi_h, Gamma_h]: one matrix-vector product a step
+        self._stacked = np.ascontiguousarray(np.hstack([self.phi, self.gamma]))
+        self._sx, self._su = (self.n,), (self.m,)
 
     def step(self, xbar: np.ndarray, ubar: np.ndarray) -> np.ndarray:
         """The nominal state one step later with ``ubar`` held."""
-        xbar = check_vector("nominal.xbar", xbar, self.n)
-        ubar = check_vector("nominal.ubar", ubar, self.m)
-        return self.phi @ xbar + self.gamma @ ubar
+        if not (is_plain(xbar, self._sx) and is_plain(ubar, self._su)):
+            xbar = check_vector("nominal.xbar", xbar, self.n)
+            ubar = check_vector("nominal.ubar", ubar, self.m)
+        z = np.concatenate((xbar, ubar))
+        if not math.isfinite(z.dot(z)):
+            check_vector("nominal.xbar", xbar, self.n)  # raises naming a non-finite field
+            check_vector("nominal.ubar", ubar, self.m)
+        return self._stacked.dot(z)

@@ -23,6 +23,8 @@ simulator and the plant node:
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -30,6 +32,12 @@ import scipy.sparse.linalg as spla
 from offline.control.fluid_kernel import FluidKernel, fluid_kernel
 from offline.fom import N_RIGID, BorderedLU
 from offline.systems import DescriptorSystem
+
+
+class StepSolver(Protocol):
+    """A factorisation of the step matrix ``E - h A``: ``solve(rhs)`` returns ``x``."""
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray: ...
 
 
 def _check_dt(dt: float) -> float:
@@ -42,15 +50,27 @@ class BackwardEulerPlant:
     """Fixed-step implicit integrator of a :class:`DescriptorSystem`."""
 
     def __init__(
-        self, sys: DescriptorSystem, dt: float = 0.01, grid: tuple[int, int] | None = None
+        self,
+        sys: DescriptorSystem,
+        dt: float = 0.01,
+        grid: tuple[int, int] | None = None,
+        lu: StepSolver | None = None,
     ) -> None:
+        """``grid``: the fluid grid (ni, nj) of a FOM, for :class:`BorderedLU`; ``lu``: a
+        factorisation of ``E - dt A`` made elsewhere (e.g. another sparse solver, as
+        ``bench/plant_step.py`` compares), used as given."""
         self.sys = sys
         self.dt = _check_dt(dt)
-        step = (sys.E - self.dt * sys.A).tocsr()
-        if grid is not None:
-            self._lu = BorderedLU(step, grid[0], grid[1], n_head=N_RIGID)
+        if lu is not None:
+            if not callable(getattr(lu, "solve", None)):
+                raise ValueError("plant.lu must have a solve(rhs) method")
+            self._lu = lu
         else:
-            self._lu = spla.splu(sp.csc_matrix(step))
+            step = (sys.E - self.dt * sys.A).tocsr()
+            if grid is not None:
+                self._lu = BorderedLU(step, grid[0], grid[1], n_head=N_RIGID)
+            else:
+                self._lu = spla.splu(sp.csc_matrix(step))
         self._e = sys.E.tocsr()
         self._hb = self.dt * sys.B
         self._hbw = None if sys.Bw is None else self.dt * sys.Bw
@@ -63,6 +83,11 @@ class BackwardEulerPlant:
     @property
     def p(self) -> int:
         return self.sys.p
+
+    @property
+    def solver(self) -> StepSolver:
+        """The factorisation of ``E - dt A`` that each step solves with."""
+        return self._lu
 
     def step(self, x: np.ndarray, u: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
         """State after one step of ``dt`` with ``u`` (and disturbance ``d``) held."""
