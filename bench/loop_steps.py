@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator
+from offline.control.estimator import ReducedOrderEstimator, is_plain
 from offline.control.nominal import NominalROM
 from offline.controller_bundle import load_controller_bundle
 
@@ -148,7 +148,38 @@ def main(argv: list[str] | None = None) -> int:
         "control_law_compute_us": timed(law.compute, ctl_args),
         "nominal_step_us": timed(lambda u, x, xb: nominal.step(xb, u), ctl_args),
     }
+    # where an estimator step goes, before and after (median us of each part)
+    x, u, y = est_args[0]
+    z = np.concatenate((x, u, y))
+    sx, su, sy = (n,), (m,), (p,)
+    parts_new = {
+        "3 x is_plain (type, shape, dtype)": lambda: (
+            is_plain(x, sx) and is_plain(u, su) and is_plain(y, sy)
+        ),
+        "np.concatenate((xhat, u, y))": lambda: np.concatenate((x, u, y)),
+        "finiteness: math.isfinite(z.dot(z))": lambda: math.isfinite(z.dot(z)),
+        "[Phi_e Gamma_u Gamma_y].dot(z)": lambda: g_est.dot(z),
+    }
+    parts_old = {
+        "3 x check_vector (asarray, shape, sum)": lambda: (
+            _old_check("a", x, n),
+            _old_check("b", u, m),
+            _old_check("c", y, p),
+        ),
+        "Phi_e @ x + Gamma_u @ u + Gamma_y @ y": lambda: (
+            est.phi @ x + est.gamma_u @ u + est.gamma_y @ y
+        ),
+    }
+    empty = timed(lambda: None, [()] * args.calls)["median"]
+    breakdown = {
+        "after": {k: timed(f, [()] * args.calls)["median"] - empty for k, f in parts_new.items()},
+        "before": {k: timed(f, [()] * args.calls)["median"] - empty for k, f in parts_old.items()},
+        "empty_call_us": empty,
+    }
     load1 = [round(x, 2) for x in os.getloadavg()]
+    for when in ("before", "after"):
+        for k, v in breakdown[when].items():
+            print(f"  estimator part ({when}): {k:40s} {v:6.2f} us")
     print(f"default bundle: n_rom {n}, m {m}, p {p}; {args.calls} calls each")
     print("| step | median (us) | p99 (us) | max (us) |")
     print("|---|---|---|---|")
@@ -169,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         "load_avg_before_after": [load0, load1],
         "target_us": TARGET_US,
         **rows,
+        "estimator_breakdown_us": breakdown,
         "targets_met": {
             "estimator": rows["estimator_step_us"]["median"] <= TARGET_US,
             "controller": rows["controller_step_us"]["median"] <= TARGET_US,
