@@ -1,4 +1,4 @@
-"""Command line of the offline pipeline: ``python -m offline.cli {run,cfd}``.
+"""Command line of the offline pipeline: ``python -m offline.cli {run,cfd,montecarlo}``.
 
 ``run`` is the main job of ``./run.sh``: it builds (or loads from the cache) every
 stage that exists, writes the figures, ``report.md`` and ``report.json`` into the
@@ -141,6 +141,95 @@ def cmd_cfd(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    """Monte Carlo check of the guarantees (docs/montecarlo.md)."""
+    from offline.montecarlo.campaign import montecarlo
+    from offline.montecarlo.runner import SchedulerError
+
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError("--workers and --scheduler exclude each other (a cluster has its own)")
+    try:
+        summary, _ = montecarlo(
+            args.bundle,
+            args.out,
+            scenarios=args.scenarios,
+            runs=args.runs,
+            vertex_fraction=args.vertex_fraction,
+            duration=args.duration,
+            base_seed=args.seed,
+            workers=2 if args.workers is None else args.workers,
+            scheduler=args.scheduler,
+            campaign_dir=args.campaign,
+        )
+    except SchedulerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0 if summary["guarantee_holds"] else 1
+
+
+def _int_at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer >= {low}, got {text!r}"
+            ) from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def _scenarios(text: str) -> tuple[str, ...]:
+    from offline.control.assembly import SCENARIO_NAMES
+
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in names if s not in SCENARIO_NAMES]
+    if not names or bad or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"expected a comma-separated subset of {','.join(SCENARIO_NAMES)} without "
+            f"repeats, got {text!r}"
+        )
+    return names
+
+
+def _address(text: str) -> str:
+    scheme, sep, rest = text.partition("://")
+    _host, colon, port = rest.rpartition(":")
+    if (
+        not sep
+        or scheme not in ("tcp", "tls", "inproc", "ws", "wss")
+        or not colon
+        or not port.isdigit()
+    ):
+        raise argparse.ArgumentTypeError(
+            f"expected a dask scheduler address like tcp://HOST:PORT, got {text!r}"
+        )
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="uav-rompc-offline",
@@ -177,6 +266,47 @@ def build_parser() -> argparse.ArgumentParser:
     common(cfd)
     cfd.add_argument("--model", required=True, help="output .npz file")
     cfd.set_defaults(func=cmd_cfd)
+
+    mc = sub.add_parser(
+        "montecarlo",
+        help="Monte Carlo check of the guarantees: writes montecarlo.json/.md/_margins.png",
+    )
+    mc.add_argument(
+        "--bundle",
+        default="out/controller_bundle.npz",
+        help="controller bundle (default: %(default)s)",
+    )
+    mc.add_argument("--out", default="out", help="output folder (default: out)")
+    mc.add_argument(
+        "--runs", type=_int_at_least(1), default=200, help="runs per scenario (default: 200)"
+    )
+    mc.add_argument(
+        "--scenarios", type=_scenarios, default=("A", "B"), help="e.g. A,B (default: A,B)"
+    )
+    mc.add_argument(
+        "--vertex-fraction",
+        type=_fraction,
+        default=0.25,
+        help="fraction of runs with d and v at the box vertices, the rest uniform (default: 0.25)",
+    )
+    mc.add_argument(
+        "--duration", type=_seconds, default=40.0, help="seconds after t = 0 (default: 40)"
+    )
+    mc.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed (default: 0)")
+    mc.add_argument(
+        "--workers",
+        type=_int_at_least(0),
+        default=None,
+        help="worker processes of the local dask cluster (default: 2; 0: serial, no dask)",
+    )
+    mc.add_argument(
+        "--scheduler", type=_address, help="address of a running dask scheduler (tcp://HOST:PORT)"
+    )
+    mc.add_argument(
+        "--campaign",
+        help="folder of the per-run records (default: OUT/montecarlo_runs/<spec hash>)",
+    )
+    mc.set_defaults(func=cmd_montecarlo)
     return parser
 
 

@@ -1,0 +1,223 @@
+"""Aggregate a campaign's records into ``montecarlo.json``, a Markdown table and a
+histogram of margins (DESIGN.md §8: ``runs``, ``violations`` and, per row,
+``max_observed_over_bound``).
+
+Per tightening row ``i`` (Table 1 analogue, DESIGN.md §5): ``max_observed`` is the
+largest ``|H^f e|`` (states) or ``|K d|`` (inputs) seen at an MPC sample time in any
+run, ``max_observed_over_bound`` that divided by the error bound ``Delta_i``; the
+guarantee holds if it is below 1 and ``violations`` (runs that left an original
+constraint) is 0.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from offline.controller_bundle import ControllerBundle
+from offline.reports.scenario_report import NAMES, named
+from offline.reports.tightening_report import UNITS
+
+FIGURE = "montecarlo_margins.png"
+
+
+def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str, Any]:
+    """Summary of ``records`` (one scenario or all)."""
+    ok = [r for r in records if "error" not in r["result"]]
+    errors = [
+        {"scenario": r["scenario"], "index": r["index"], "error": r["result"]["error"]}
+        for r in records
+        if "error" in r["result"]
+    ]
+    out: dict[str, Any] = {
+        "runs": len(records),
+        "errors": len(errors),
+        "error_runs": errors,
+        "violations": sum(1 for r in ok if r["result"]["violations"]),
+        "violations_per_constraint": {
+            name: sum(1 for r in ok if name in r["result"]["violations"]) for name in NAMES
+        },
+        "converged": sum(1 for r in ok if r["result"]["converged"]),
+        "planner_failures": sum(r["result"]["planner_failures"] for r in ok),
+        "draws": {
+            mode: sum(1 for r in records if r["result"]["draws"] == mode)
+            for mode in ("uniform", "vertices")
+        },
+    }
+    if not ok:
+        return out
+    ratio, ratio_all, worst, margin = {}, {}, {}, {}
+    for name in NAMES:
+        vals = [r["result"]["max_abs_error_over_bound"][name] for r in ok]
+        j = int(np.argmax(vals))
+        ratio[name] = float(vals[j])
+        worst[name] = {"scenario": ok[j]["scenario"], "index": ok[j]["index"]}
+        ratio_all[name] = float(
+            max(r["result"]["max_abs_error_over_bound_all_substeps"][name] for r in ok)
+        )
+        margin[name] = float(min(r["result"]["min_margin"][name] for r in ok))
+    out |= {
+        "max_observed_over_bound": ratio,
+        "max_observed": {k: ratio[k] * bounds[k] for k in NAMES},
+        "worst_run": worst,
+        "max_observed_over_bound_all_substeps": ratio_all,
+        "min_margin": margin,
+        "nominal_plan_max_violation_of_tightened": float(
+            max(r["result"]["nominal_plan_max_violation_of_tightened"] for r in ok)
+        ),
+    }
+    return out
+
+
+def aggregate(records: list[dict[str, Any]], b: ControllerBundle) -> dict[str, Any]:
+    """The ``montecarlo.json`` content for ``records`` (all scenarios, then per scenario)."""
+    bounds = named(b.error_bound)
+    original = named(np.concatenate([b.z_box, b.u_box]))
+    tightened = named(np.concatenate([b.z_tight, b.u_tight]))
+    total = _block(records, bounds)
+    rows = [
+        {
+            "name": name,
+            "original": original[name],
+            "tightened": tightened[name],
+            "bound": bounds[name],
+            "max_observed": total.get("max_observed", {}).get(name),
+            "max_observed_over_bound": total.get("max_observed_over_bound", {}).get(name),
+            "min_margin": total.get("min_margin", {}).get(name),
+        }
+        for name in NAMES
+    ]
+    scen = sorted({r["scenario"] for r in records})
+    per = {s: _block([r for r in records if r["scenario"] == s], bounds) for s in scen}
+    return total | {
+        "rows": rows,
+        "per_scenario": per,
+        "guarantee_holds": bool(
+            total["errors"] == 0
+            and total["violations"] == 0
+            and all(r["max_observed_over_bound"] is not None for r in rows)
+            and all(r["max_observed_over_bound"] < 1.0 for r in rows)
+        ),
+        "units": "SI (m, rad, m/s, rad/s, N, N m)",
+    }
+
+
+def plot_margins(records: list[dict[str, Any]], b: ControllerBundle, path: Path) -> None:
+    """Per row, the histogram over runs of ``1 - max observed / bound`` (the unused part
+    of the error bound; < 0 would break the guarantee), by scenario; last panel: each
+    run's smallest margin to the original constraints, as a fraction of the bound."""
+    ok = [r for r in records if "error" not in r["result"]]
+    scen = sorted({r["scenario"] for r in ok})
+    original = named(np.concatenate([b.z_box, b.u_box]))
+    fig, axes = plt.subplots(3, 3, figsize=(12, 9), constrained_layout=True)
+    bins = np.linspace(0.0, 1.0, 41)
+    for ax, name in zip(axes.flat, NAMES, strict=False):
+        for s in scen:
+            vals = [
+                1.0 - r["result"]["max_abs_error_over_bound"][name]
+                for r in ok
+                if r["scenario"] == s
+            ]
+            ax.hist(np.clip(vals, -0.1, 1.0), bins=bins, alpha=0.6, label=f"scenario {s}")
+        ax.set_title(f"{name}: 1 - max|err| / bound", fontsize=9)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xlim(-0.05, 1.0)
+    ax = axes.flat[len(NAMES)]
+    for s in scen:
+        vals = [
+            min(r["result"]["min_margin"][n] / original[n] for n in NAMES)
+            for r in ok
+            if r["scenario"] == s
+        ]
+        ax.hist(vals, bins=bins, alpha=0.6, label=f"scenario {s}")
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlim(-0.05, 1.0)
+    ax.set_title("smallest constraint margin / constraint", fontsize=9)
+    axes.flat[0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("margin (fraction)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("runs")
+    fig.suptitle(f"Monte Carlo margins ({len(ok)} runs)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _cell(name: str, value: float | None) -> str:
+    if value is None:
+        return "-"
+    unit, scale = UNITS[name]
+    return f"{value * scale:.3g} {unit}"
+
+
+def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
+    """The report section: campaign, guarantee verdict, per-row table, figure."""
+    per = summary["per_scenario"]
+    scen = list(per)
+    counts = ", ".join(f"{s}: {per[s]['runs']}" for s in scen)
+    lines = [
+        "## Monte Carlo check of the guarantees",
+        "",
+        (
+            f"{summary['runs']} runs ({counts}), "
+            f"{meta['duration']:g} s after the MPC takes over (scenario B starts 50 s earlier); "
+            f"d and v drawn every 0.01 s in their boxes, uniformly or (fraction "
+            f"{meta['vertex_fraction']:g} of the runs, {summary['draws']['vertices']} here) at "
+            f"the box vertices; run i of scenario s seeded by (base seed {meta['base_seed']}, s, "
+            f"i). Campaign {meta['campaign_hash']}, {meta['executed']} runs flown now and "
+            f"{meta['reused']} reused, {meta['workers']} workers "
+            f"({meta['scheduler'] or 'LocalCluster'}), {meta['wall_seconds']:.0f} s."
+        ),
+        "",
+        (
+            f"- violations of the original constraints: **{summary['violations']}** runs; "
+            f"failed runs: {summary['errors']}; converged: {summary['converged']} of "
+            f"{summary['runs']}; planner failures: {summary['planner_failures']}"
+        ),
+        (
+            "- guarantee (no violation, every row below its bound): "
+            f"**{'holds' if summary['guarantee_holds'] else 'DOES NOT HOLD'}**"
+        ),
+        "",
+        (
+            "| row | original | error bound (Table 1) | max observed | max observed / bound | "
+            + " | ".join(f"ratio {s}" for s in scen)
+            + " | at every substep | smallest margin to original |"
+        ),
+        "|---" * (6 + len(scen) + 1) + "|",
+    ]
+    for row in summary["rows"]:
+        name = row["name"]
+        ratio = row["max_observed_over_bound"]
+        cells = [
+            f"\\|{name}\\|",
+            _cell(name, row["original"]),
+            _cell(name, row["bound"]),
+            _cell(name, row["max_observed"]),
+            "-" if ratio is None else f"{ratio:.3f}",
+            *(
+                f"{per[s].get('max_observed_over_bound', {}).get(name, float('nan')):.3f}"
+                for s in scen
+            ),
+            f"{summary.get('max_observed_over_bound_all_substeps', {}).get(name, float('nan')):.3f}",
+            _cell(name, row["min_margin"]),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        (
+            "Max observed: the largest |H^f e| (states, e = x^f - V x_bar) or |K d| (inputs, "
+            "d = x_hat - x_bar) at the MPC sample times, where the bounds hold; 'at every "
+            "substep' is the same ratio over every 0.01 s step, for information."
+        ),
+        "",
+        f"![Monte Carlo margins]({FIGURE})",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,90 @@
+"""One Monte Carlo run: fly ``(scenario, index)`` and keep a small result record.
+
+The record holds only what the campaign checks (paper IV.E guarantees, DESIGN.md §5):
+
+* ``violations``: the original constraints whose margin is negative (true rigid-body
+  state and applied command, MPC phase ``t >= 0``);
+* ``min_margin``: per constraint, ``bound - max |value|`` (SI);
+* ``max_abs_error_over_bound``: per tightening row, ``max |H^f e| / Delta_i`` (states:
+  ``e`` the rigid-body part of ``x^f - V x_bar``) or ``max |K d| / Delta_i`` (inputs:
+  ``d = x_hat - x_bar``) at the MPC sample times, where the bounds hold;
+  ``..._all_substeps`` the same at every 0.01 s substep, for information;
+* ``converged``, ``planner_failures`` and the largest violation of the tightened sets
+  by a nominal plan (<= 0: every plan inside them).
+
+The fields under ``result`` depend on the spec and the key only (bit for bit, as
+JSON floats round-trip); ``wall_seconds`` is kept beside them.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from offline.control.simulator import metrics
+from offline.controller_bundle import ControllerBundle
+from offline.montecarlo.spec import BOUNDS_AT, SCHEMA, code_digest, draw_mode, run_seed
+from offline.reports.scenario_report import fly, named, plan_violation
+
+
+def run_one(
+    b: ControllerBundle,
+    scenario: str,
+    index: int,
+    *,
+    base_seed: int,
+    vertex_fraction: float,
+    duration: float,
+    spec_hash: str,
+) -> dict[str, Any]:
+    """Fly run ``(scenario, index)`` on bundle ``b``; the record of the module docstring.
+
+    Fresh loop objects every run (:func:`offline.reports.scenario_report.fly`), so no
+    warm start or plant state passes from one run to the next.  A run whose simulation
+    raises gets ``error`` (the message) instead of the checks; it counts as failed.
+    """
+    seed = run_seed(base_seed, scenario, index)
+    mode = draw_mode(index, vertex_fraction)
+    record: dict[str, Any] = {
+        "schema": SCHEMA,
+        "spec_hash": spec_hash,
+        "code_digest": code_digest(),
+        "scenario": scenario,
+        "index": int(index),
+    }
+    result: dict[str, Any] = {"seed": seed, "draws": mode}
+    t0 = time.perf_counter()
+    # one BLAS thread, as in a dask worker: a multi-threaded BLAS may sum in another
+    # order and change the last bits of the record
+    with threadpool_limits(limits=1):
+        result |= _fly_and_check(b, scenario, mode, duration, seed)
+    record["result"] = result
+    record["wall_seconds"] = time.perf_counter() - t0
+    return record
+
+
+def _fly_and_check(
+    b: ControllerBundle, scenario: str, mode: str, duration: float, seed: int
+) -> dict[str, Any]:
+    try:
+        res = fly(b, scenario, mode, duration, seed)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    constraints = named(np.concatenate([b.z_box, b.u_box]))
+    bounds = named(b.error_bound)
+    m = metrics(res, constraints=constraints, bounds=bounds, bounds_at=BOUNDS_AT)
+    m_all = metrics(res, constraints=constraints, bounds=bounds, bounds_at="all")
+    margin = {k: v for k, v in m["min_margin"].items() if not k.endswith("_deg")}
+    return {
+        "converged": m["converged"],
+        "violations": [k for k, v in margin.items() if v < 0.0],
+        "min_margin": margin,
+        "max_abs_error_over_bound": m["max_abs_error_over_bound"],
+        "max_abs_error_over_bound_all_substeps": m_all["max_abs_error_over_bound"],
+        "planner_failures": m["planner_failures"],
+        "nominal_plan_max_violation_of_tightened": plan_violation(res, b),
+        "n_steps": res.n_steps,
+    }
