@@ -44,7 +44,7 @@ def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, n
 
 
 def synthesis_key(build: CFDBuild, config: SynthesisConfig) -> str:
-    return config_hash("controller-v1", build.model.meta.get("cache_key", ""), config.as_dict())
+    return config_hash("controller-v2", build.model.meta.get("cache_key", ""), config.as_dict())
 
 
 @dataclass
@@ -126,6 +126,7 @@ def build_controller_stage(
         cs.tau,
         kernel=kernel,
         intersample=cs.intersample_bounds,
+        lp_solver=cs.lp_solver,
         progress=_progress("error-bound LPs"),
     )
     seconds["tightening"] = time.perf_counter() - t0

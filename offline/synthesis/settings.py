@@ -14,6 +14,8 @@ import numpy as np
 RIGID_NAMES = ("dp_x", "dp_z", "dtheta", "dp_x_dot", "dp_z_dot", "dtheta_dot")
 INPUT_NAMES = ("dT_c", "dM_c")
 ANGULAR = (False, False, True, False, False, True)
+# solvers of the error-bound LPs (offline.synthesis.tightening.RPartLP)
+LP_SOLVERS = ("banded", "ipm", "simplex")
 
 
 def _rigid_vector(obj) -> np.ndarray:
@@ -59,6 +61,7 @@ class ControlSettings:
     horizon: int = 20  # N
     tau: int = 1000  # error-bound horizon in MPC steps
     intersample_bounds: bool = False  # error bounds at every substep (5x the LPs)
+    lp_solver: str = "banded"  # error-bound LPs: "banded" (own IPM), "ipm" or "simplex" (HiGHS)
     q_dp_x: float = 10.0
     q_dp_z: float = 10.0
     q_dtheta: float = 1000.0
@@ -77,6 +80,10 @@ class ControlSettings:
         for name in RIGID_NAMES:
             if getattr(self, f"q_{name}") < 0.0:
                 raise ValueError(f"control.q_{name} must be >= 0")
+        if self.lp_solver not in LP_SOLVERS:
+            raise ValueError(
+                f"control.lp_solver must be one of {LP_SOLVERS}, got {self.lp_solver!r}"
+            )
 
     @property
     def substep(self) -> float:

@@ -44,7 +44,7 @@ test compares it with the full backward-Euler closed loop to round-off.
 symmetric), maximised over the offsets ``s``:
 
 * omega part, closed form for boxes: ``sum_l |G_w[l]_o| . omega_bar``;
-* r part, an LP per output over the whole window of ``tau`` steps (HiGHS): maximise
+* r part, an LP per output over the whole window of ``tau`` steps (:class:`RPartLP`): maximise
   ``sum_{lag < tau} C_r[s, lag]_o r_{-lag}`` over nominal sequences obeying the ZOH
   ROM ``x_bar_{t+1} = A x_bar_t + B u_bar_t`` with ``|C^r x_bar_t| <= z`` (positions
   relaxed to the burn-in bound, paper V.B), ``|u_bar_t| <= u_max`` and ``x_bar_t``
@@ -77,13 +77,16 @@ import scipy.sparse as sp
 
 from offline.control.fluid_kernel import FluidKernel, fluid_kernel
 from offline.fom import N_RIGID
+from offline.synthesis.banded_lp import BandedBoxLP
 from offline.synthesis.gains import zoh
-from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
+from offline.synthesis.settings import INPUT_NAMES, LP_SOLVERS, RIGID_NAMES
 from offline.systems import DescriptorSystem
 
 log = logging.getLogger(__name__)
 
 OUTPUT_NAMES = RIGID_NAMES + INPUT_NAMES
+# relative duality gap at which the banded interior point stops (its bound is valid anyway)
+BANDED_GAP_TOL = 1e-9
 
 
 class TighteningError(RuntimeError):
@@ -238,54 +241,77 @@ def _dynamics_matrix(ad: np.ndarray, bd: np.ndarray, window: int) -> sp.csc_matr
 
 
 class RPartLP:
-    """``max sum_t coeff[t] . r_t`` over ROM trajectories in the box (sparse LP, HiGHS).
+    """``max sum_t coeff[t] . r_t`` over ROM trajectories in the box.
 
-    The feasible set (``x_bar_{t+1} = A x_bar_t + B u_bar_t``, ``|r_t| <= r_box``,
-    t = 0..J-1) is passed to HiGHS once; :meth:`maximise` changes the costs.
+    The feasible set is ``x_bar_{t+1} = A x_bar_t + B u_bar_t``, ``|r_t| <= r_box``,
+    t = 0..J-1; :meth:`maximise` takes the costs.
 
     **Rigour does not depend on the LP solver's accuracy**: for *any* multipliers
     ``y`` of the equality rows, weak duality gives the bound
     ``sum |coeff - A_eq^T y| . r_box`` (``max c.r`` over ``A_eq r = 0``, ``|r| <= b`` is at
     most ``max (c - A_eq^T y).r`` over the box), which :meth:`dual_bound` evaluates
-    exactly.  The solver (interior point without crossover by default: ~10x faster
-    than the simplex on the 28,000-variable LPs of tau = 1000) only has to supply
-    good multipliers; the reported bound is the dual bound, never the primal value.
+    exactly.  The solver only has to supply good multipliers; the reported bound is
+    the dual bound, never the primal value.
+
+    Solvers: ``"banded"`` (default), the interior point of
+    :mod:`offline.synthesis.banded_lp` that factorises the block-tridiagonal normal
+    equations by banded Cholesky (about 10x faster than HiGHS on the 28,000-variable
+    LPs of tau = 1000, and its bounds are as tight or tighter); ``"ipm"`` (HiGHS
+    interior point without crossover) and ``"simplex"`` (HiGHS dual simplex).  When the
+    banded method stops short of its gap tolerance, HiGHS's interior point is run as
+    well and the smaller of the two (valid) bounds is kept.
     """
 
     def __init__(
-        self, ad: np.ndarray, bd: np.ndarray, r_box: np.ndarray, window: int, solver: str = "ipm"
+        self,
+        ad: np.ndarray,
+        bd: np.ndarray,
+        r_box: np.ndarray,
+        window: int,
+        solver: str = "banded",
     ) -> None:
+        if solver not in LP_SOLVERS:
+            raise ValueError(f"RPartLP.solver must be one of {LP_SOLVERS}, got {solver!r}")
+        n, m = bd.shape
+        self.shape = (window, n + m)
+        self.solver = solver
+        self.a_eq = _dynamics_matrix(ad, bd, window)
+        self.a_eq_t = self.a_eq.T.tocsr()
+        self.box = np.tile(r_box, window)
+        self._args = (ad, bd, r_box, window)
+        self._banded = BandedBoxLP(ad, bd, r_box, window) if solver == "banded" else None
+        self._h = None
+        self.last_info: dict = {}
+
+    def _highs(self, solver: str):
+        """The HiGHS model of the LP (built on first use)."""
         import highspy
 
-        n, m = bd.shape
-        nr = n + m
-        self.shape = (window, nr)
-        self.a_eq = _dynamics_matrix(ad, bd, window)
-        self.box = np.tile(r_box, window)
-        rows = self.a_eq.shape[0]
-        lp = highspy.HighsLp()
-        lp.num_col_ = window * nr
-        lp.num_row_ = rows
-        lp.col_cost_ = np.zeros(window * nr)
-        lp.col_lower_ = -self.box
-        lp.col_upper_ = self.box.copy()
-        lp.row_lower_ = np.zeros(rows)
-        lp.row_upper_ = np.zeros(rows)
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = self.a_eq.indptr
-        lp.a_matrix_.index_ = self.a_eq.indices
-        lp.a_matrix_.value_ = self.a_eq.data
-        self._h = highspy.Highs()
-        self._h.setOptionValue("output_flag", False)
-        self._h.setOptionValue("threads", 1)
+        if self._h is None:
+            window, nr = self.shape
+            rows = self.a_eq.shape[0]
+            lp = highspy.HighsLp()
+            lp.num_col_ = window * nr
+            lp.num_row_ = rows
+            lp.col_cost_ = np.zeros(window * nr)
+            lp.col_lower_ = -self.box
+            lp.col_upper_ = self.box.copy()
+            lp.row_lower_ = np.zeros(rows)
+            lp.row_upper_ = np.zeros(rows)
+            lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+            lp.a_matrix_.start_ = self.a_eq.indptr
+            lp.a_matrix_.index_ = self.a_eq.indices
+            lp.a_matrix_.value_ = self.a_eq.data
+            self._h = highspy.Highs()
+            self._h.setOptionValue("output_flag", False)
+            self._h.setOptionValue("threads", 1)
+            self._h.passModel(lp)
+            self._h.changeObjectiveSense(highspy.ObjSense.kMaximize)
+            self._idx = np.arange(window * nr, dtype=np.int32)
         self._h.setOptionValue("solver", solver)
         if solver == "ipm":
             self._h.setOptionValue("run_crossover", "off")
-        self._h.passModel(lp)
-        self._h.changeObjectiveSense(highspy.ObjSense.kMaximize)
-        self._ok = {highspy.HighsModelStatus.kOptimal}
-        self._idx = np.arange(window * nr, dtype=np.int32)
-        self.a_eq_t = self.a_eq.T.tocsr()
+        return self._h
 
     def dual_bound(self, coeff: np.ndarray, y: np.ndarray) -> float:
         """Weak-duality bound ``sum |c - A_eq^T y| . box`` (either sign convention of y)."""
@@ -298,32 +324,48 @@ class RPartLP:
         order (J, n + m)."""
         if coeff.shape != self.shape:
             raise ValueError(f"coeff must have shape {self.shape}, got {coeff.shape}")
-        self._h.changeColsCost(self._idx.size, self._idx, np.ascontiguousarray(coeff.ravel()))
-        self._h.run()
-        status = self._h.getModelStatus()
-        sol = self._h.getSolution()
-        if status not in self._ok:
+        if self._banded is not None:
+            _, x, y, info = self._banded.maximise(coeff, gap_tol=BANDED_GAP_TOL)
+            bound = self.dual_bound(coeff, y)
+            self.last_info = {"solver": "banded", **info}
+            if info["gap"] <= BANDED_GAP_TOL:
+                return bound, x, y
+            log.warning(
+                "r-part LP: banded interior point stopped at gap %.1e; trying HiGHS", info["gap"]
+            )
+            hb, hx, hy = self._maximise_highs(coeff, "ipm")
+            return (bound, x, y) if bound <= hb else (hb, hx, hy)
+        return self._maximise_highs(coeff, self.solver)
+
+    def _maximise_highs(self, coeff: np.ndarray, solver: str):
+        import highspy
+
+        h = self._highs(solver)
+        h.changeColsCost(self._idx.size, self._idx, np.ascontiguousarray(coeff.ravel()))
+        h.run()
+        status = h.getModelStatus()
+        sol = h.getSolution()
+        if status != highspy.HighsModelStatus.kOptimal:
             # any multipliers give a valid bound; without them, fall back to the simplex
-            name = self._h.modelStatusToString(status)
+            name = h.modelStatusToString(status)
             if sol.dual_valid and np.all(np.isfinite(sol.row_dual)):
                 log.warning("r-part LP ended with status %s: using its multipliers", name)
             else:
                 log.warning("r-part LP ended with status %s: re-solving by simplex", name)
-                self._h.setOptionValue("solver", "simplex")
-                self._h.run()
-                status = self._h.getModelStatus()
-                sol = self._h.getSolution()
-                if status not in self._ok:
-                    raise TighteningError(
-                        f"r-part LP failed: {self._h.modelStatusToString(status)}"
-                    )
+                h.setOptionValue("solver", "simplex")
+                h.run()
+                status = h.getModelStatus()
+                sol = h.getSolution()
+                if status != highspy.HighsModelStatus.kOptimal:
+                    raise TighteningError(f"r-part LP failed: {h.modelStatusToString(status)}")
         y = np.asarray(sol.row_dual, dtype=float)
         x = np.asarray(sol.col_value).reshape(self.shape)
+        self.last_info = {"solver": solver}
         return self.dual_bound(coeff, y), x, y
 
 
 def r_part_lp(
-    coeff: np.ndarray, ad: np.ndarray, bd: np.ndarray, r_box: np.ndarray, solver: str = "ipm"
+    coeff: np.ndarray, ad: np.ndarray, bd: np.ndarray, r_box: np.ndarray, solver: str = "banded"
 ) -> tuple[float, np.ndarray]:
     """One-off :class:`RPartLP` solve: (rigorous bound, maximising sequence)."""
     value, x, _ = RPartLP(ad, bd, r_box, coeff.shape[0], solver=solver).maximise(coeff)
@@ -394,7 +436,7 @@ def tighten_constraints(
     dt: float,
     substeps: int,
     tau: int,
-    lp_solver: str = "ipm",
+    lp_solver: str = "banded",
     workers: int = 2,
     intersample: bool = False,
     progress=None,
