@@ -164,6 +164,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     except SchedulerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            "interrupted: the finished runs are saved; the same command resumes the campaign",
+            file=sys.stderr,
+        )
+        return 130
     return 0 if summary["guarantee_holds"] else 1
 
 

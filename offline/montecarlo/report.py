@@ -109,25 +109,24 @@ def aggregate(records: list[dict[str, Any]], b: ControllerBundle) -> dict[str, A
 
 
 def plot_margins(records: list[dict[str, Any]], b: ControllerBundle, path: Path) -> None:
-    """Per row, the histogram over runs of ``1 - max observed / bound`` (the unused part
-    of the error bound; < 0 would break the guarantee), by scenario; last panel: each
-    run's smallest margin to the original constraints, as a fraction of the bound."""
+    """Per row, the histogram over runs of ``max observed / bound`` (log scale; the
+    margin of the guarantee is the distance to 1, beyond which it would be broken), by
+    scenario; last panel: each run's smallest margin to the original constraints, as a
+    fraction of the constraint."""
     ok = [r for r in records if "error" not in r["result"]]
     scen = sorted({r["scenario"] for r in ok})
     original = named(np.concatenate([b.z_box, b.u_box]))
     fig, axes = plt.subplots(3, 3, figsize=(12, 9), constrained_layout=True)
-    bins = np.linspace(0.0, 1.0, 41)
+    ratios = [r["result"]["max_abs_error_over_bound"][n] for r in ok for n in NAMES]
+    low = min([1e-3, *(v for v in ratios if v > 0.0)])
+    bins = np.geomspace(low, 2.0, 61)
     for ax, name in zip(axes.flat, NAMES, strict=False):
         for s in scen:
-            vals = [
-                1.0 - r["result"]["max_abs_error_over_bound"][name]
-                for r in ok
-                if r["scenario"] == s
-            ]
-            ax.hist(np.clip(vals, -0.1, 1.0), bins=bins, alpha=0.6, label=f"scenario {s}")
-        ax.set_title(f"{name}: 1 - max|err| / bound", fontsize=9)
-        ax.axvline(0.0, color="k", lw=0.8)
-        ax.set_xlim(-0.05, 1.0)
+            vals = [r["result"]["max_abs_error_over_bound"][name] for r in ok if r["scenario"] == s]
+            ax.hist(np.clip(vals, low, 2.0), bins=bins, alpha=0.6, label=f"scenario {s}")
+        ax.set_xscale("log")
+        ax.axvline(1.0, color="r", lw=1.0, label="bound")
+        ax.set_title(f"{name}: max |error| / bound", fontsize=9)
     ax = axes.flat[len(NAMES)]
     for s in scen:
         vals = [
@@ -135,16 +134,15 @@ def plot_margins(records: list[dict[str, Any]], b: ControllerBundle, path: Path)
             for r in ok
             if r["scenario"] == s
         ]
-        ax.hist(vals, bins=bins, alpha=0.6, label=f"scenario {s}")
-    ax.axvline(0.0, color="k", lw=0.8)
-    ax.set_xlim(-0.05, 1.0)
+        ax.hist(vals, bins=np.linspace(-0.1, 1.0, 45), alpha=0.6, label=f"scenario {s}")
+    ax.axvline(0.0, color="r", lw=1.0)
     ax.set_title("smallest constraint margin / constraint", fontsize=9)
     axes.flat[0].legend(fontsize=8)
     for ax in axes[-1]:
-        ax.set_xlabel("margin (fraction)")
+        ax.set_xlabel("ratio" if ax is not axes.flat[len(NAMES)] else "margin (fraction)")
     for ax in axes[:, 0]:
         ax.set_ylabel("runs")
-    fig.suptitle(f"Monte Carlo margins ({len(ok)} runs)")
+    fig.suptitle(f"Monte Carlo: error / bound per row and constraint margins ({len(ok)} runs)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
