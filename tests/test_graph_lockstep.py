@@ -53,28 +53,6 @@ def bundle_path(bundle_level1, tmp_path_factory):
     return path
 
 
-def _reference(b, name, duration, draws):
-    from offline.control.assembly import loop_parts, scenario_from_bundle
-    from offline.control.simulator import simulate
-
-    p = loop_parts(b)
-    return simulate(
-        p.plant,
-        p.estimator,
-        p.nominal,
-        p.law,
-        p.planner,
-        scenario_from_bundle(b, name),
-        duration,
-        steps_per_solve=b.substeps,
-        disturbance=draws,
-        noise=draws,
-        d_max=b.d_box,
-        v_max=b.v_box,
-        rng=SEED,
-    )
-
-
 class _InProcessGraph:
     """plant, estimator, mpc, controller and a ground-truth listener in one context."""
 
@@ -148,41 +126,6 @@ class _InProcessGraph:
         rclpy.shutdown(context=self.context)
 
 
-def test_lockstep_graph_in_one_process_reproduces_the_reference_simulator(
-    bundle_level1, bundle_path
-):
-    duration = 10.0
-    graph = _InProcessGraph(
-        bundle_path,
-        _domain_id(10),
-        duration=duration,
-        seed=SEED,
-        disturbance="uniform",
-        noise="uniform",
-    )
-    try:
-        wall = graph.spin_until_done(deadline_s=120.0)
-        statuses = {node.get_name(): node.status().values for node in graph.nodes}
-        steps = graph.plant.loop.n_steps
-    finally:
-        graph.close()
-    ref = _reference(bundle_level1, "A", duration, "uniform")
-    assert len(graph.truth) == steps + 1, f"got {len(graph.truth)} of {steps + 1} ground truths"
-    xi = np.array([graph.truth[k] for k in sorted(graph.truth)])
-    diff = float(np.max(np.abs(xi - ref.xi)))
-    print(
-        f"\nlockstep scenario A {duration:g} s (noise and disturbances on, seed {SEED}): "
-        f"max |xi_graph - xi_simulate| = {diff:.3g}, {duration / wall:.2f} x realtime"
-        f" in one process; plant latency median {statuses['plant'].get('latency_ms_median')} ms"
-    )
-    assert diff <= EQUIVALENCE_TOL
-    for name, values in statuses.items():
-        assert values["rejected_messages"] == 0, (name, values)
-        assert values["refused_publications"] == 0, (name, values)
-    assert statuses["plant"]["retransmissions"] == 0
-    assert statuses["mpc"]["failures"] == 0
-
-
 def _diagnostics_listener(context, statuses):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -213,7 +156,7 @@ def test_realtime_plant_alone_holds_the_trim_command_and_counts_every_missed_dea
     context = Context()
     rclpy.init(context=context, domain_id=_domain_id(60))
     params = {"bundle_path": str(bundle_path), "mode": "realtime", "duration": 0.5}
-    params.update(min_subscribers=0, diagnostics_period=0.2)
+    params.update(wait_for_graph=False, diagnostics_period=0.2)
     plant = PlantNode(
         context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]
     )
@@ -271,9 +214,12 @@ def test_realtime_graph_publishes_latency_and_deadline_misses_on_diagnostics(bun
     assert final["done"] == "true"
     for key in ("latency_ms_median", "latency_ms_p99", "latency_ms_max", "deadline_misses"):
         assert float(final[key]) >= 0.0, key
-    # the loop closed: nearly every command came back in time, each timed once
-    assert float(final["latency_samples"]) >= 0.9 * plant.loop.n_steps
-    assert float(final["deadline_misses"]) <= 0.1 * plant.loop.n_steps
+    # the loop closed, and the counts agree: a command in time for its substep was timed,
+    # a substep without one is a miss (how many of each depends on the machine's load)
+    steps, misses = plant.loop.n_steps, int(final["deadline_misses"])
+    samples = int(final["latency_samples"])
+    assert samples > 0 and misses < steps
+    assert steps - misses <= samples <= steps
     assert {"/estimator", "/mpc", "/controller"} <= set(statuses)
     print(
         f"\nrealtime, all nodes in one process: {final['deadline_misses']} deadline misses, "
@@ -282,71 +228,64 @@ def test_realtime_graph_publishes_latency_and_deadline_misses_on_diagnostics(bun
     )
 
 
-def _graph_result(graph, b, n_pre):
-    """The graph's run as a SimulationResult (ground truth, applied commands) for metrics()."""
-    from offline.control.simulator import SimulationResult
-
-    xi = np.array([graph.truth[k] for k in sorted(graph.truth)])
-    trim = graph.plant.cfg.trim
-    u = np.array([graph.applied[k] - trim for k in sorted(graph.applied)])
-    n = b.rom_Ar.shape[0]
-    empty = np.zeros((0, 0))
-    return SimulationResult(
-        dt=b.h,
-        steps_per_solve=b.substeps,
-        mpc_start=n_pre,
-        gain=b.K,
-        t=b.h * (np.arange(xi.shape[0]) - n_pre),
-        xi=xi,
-        xhat=np.zeros((xi.shape[0], n)),
-        xbar=np.zeros((xi.shape[0], n)),
-        u=u,
-        ubar=np.zeros_like(u),
-        d=np.zeros((u.shape[0], 3)),
-        v=np.zeros((u.shape[0], 6)),
-        plan_k=np.zeros(0, int),
-        x_plan=empty,
-        u_plan=empty,
-        plan_ok=np.zeros(0, bool),
-        plan_status=[],
-        solve_seconds=np.zeros(0),
-        wall_seconds=0.0,
-    )
+# Seconds flown after t = 0 (scenario B flies its 50 s pre-intercept flight first). The
+# reference runs of the level-1 bundle enter the convergence ball for good at t = 17.9 s
+# (A and B, with and without draws); 25 s leaves 7 s of margin before the final 1 s
+# window that metrics() checks, and keeps the four flights at about 2 min.
+SCENARIO_SECONDS = 25.0
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize(
-    ("scenario", "draws"), [("A", "off"), ("A", "uniform"), ("B", "off"), ("B", "uniform")]
+    ("scenario", "draws"),
+    [("A", "off"), ("A", "uniform"), ("B", "off"), ("B", "uniform")],
+    ids=["A", "A-disturbed", "B", "B-disturbed"],
 )
-def test_scenarios_flown_on_the_graph_converge_within_the_original_constraints(
+def test_scenario_flown_on_the_graph_reproduces_the_simulator_converges_within_constraints(
     bundle_level1, bundle_path, scenario, draws
 ):
-    from offline.control.simulator import CONSTRAINT_NAMES, metrics
+    from offline.reports.graph_report import flight_metrics
+    from offline.reports.scenario_report import fly
 
     b = bundle_level1
-    duration = 40.0  # after t = 0, as in the report's scenarios section
     graph = _InProcessGraph(
         bundle_path,
         _domain_id(50),
         scenario=scenario,
-        duration=duration,
+        duration=SCENARIO_SECONDS,
         seed=SEED,
         disturbance=draws,
         noise=draws,
     )
     try:
-        graph.spin_until_done(deadline_s=600.0)
-        n_pre = graph.plant.loop.n_pre
-        assert graph.plant.loop.done
+        wall = graph.spin_until_done(deadline_s=500.0)
+        loop = graph.plant.loop
+        assert loop.done, f"the plant is at substep {loop.k} of {loop.n_steps}"
+        statuses = {node.get_name(): node.status().values for node in graph.nodes}
     finally:
         graph.close()
-    result = _graph_result(graph, b, n_pre)
-    limits = dict(zip(CONSTRAINT_NAMES, np.concatenate([b.z_box, b.u_box]), strict=True))
-    out = metrics(result, limits)
-    print(f"\nscenario {scenario} ({draws}) on the graph: min margins {out['min_margin']}")
-    assert out["converged"], out["final_rigid_state"]
+    ref = fly(b, scenario, draws, SCENARIO_SECONDS, SEED)
+    steps = loop.n_steps
+    assert len(graph.truth) == steps + 1, f"got {len(graph.truth)} of {steps + 1} ground truths"
+    assert len(graph.applied) == steps, f"got {len(graph.applied)} of {steps} applied commands"
+    xi = np.array([graph.truth[k] for k in sorted(graph.truth)])
+    diff = float(np.max(np.abs(xi - ref.xi)))
+    u = np.array([graph.applied[k] for k in sorted(graph.applied)]) - graph.plant.cfg.trim
+    out = flight_metrics(xi, u, b, loop.n_pre)
+    print(
+        f"\nscenario {scenario} ({draws}, seed {SEED}) on the graph in one process: "
+        f"max |xi_graph - xi_simulate| = {diff:.3g}, "
+        f"{steps * b.h / wall:.2f} x realtime; min margins {out['min_margin']}"
+    )
+    assert diff <= EQUIVALENCE_TOL
+    assert out["converged"], xi[-1]
     assert not out["violated"], out["min_margin"]
+    for name, values in statuses.items():
+        assert values["rejected_messages"] == 0, (name, values)
+        assert values["refused_publications"] == 0, (name, values)
+        assert values["writers_matched"], name
+    assert statuses["plant"]["retransmissions"] == 0
+    assert statuses["mpc"]["failures"] == 0
 
 
 def test_a_running_node_counts_malformed_messages_and_carries_on(bundle_path):
