@@ -106,6 +106,11 @@ def test_lift_slope_matches_thin_airfoil_theory_with_corrections(cfd_default):
 def test_fluid_subsystem_is_stable(cfd_level1):
     eigs = fluid_eigenvalues(cfd_level1.model)
     assert eigs[0].real < 0.0, eigs[:4]
+    # the nested-dissection shift-invert (the report's path) finds the same modes
+    mesh = cfd_level1.mesh
+    ordered = fluid_eigenvalues(cfd_level1.model, grid=(mesh.ni, mesh.nj))
+    assert ordered.shape == eigs.shape
+    np.testing.assert_allclose(ordered, eigs, rtol=1e-6, atol=1e-8)
 
 
 def test_model_file_round_trip_and_tamper_detection(cfd_level1, tmp_path):

@@ -16,7 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from offline.cfd.linearise import LinearAeroModel, NondimensionalDerivatives
-from offline.cfd.ordering import OrderedLU
+from offline.cfd.ordering import OrderedLU, grid_lu
 from offline.cfd.residual import EulerResidual
 from offline.cfd.steady import SteadyOptions, SteadySolver
 
@@ -169,7 +169,10 @@ def lift_slope(
 
 
 def fluid_eigenvalues(
-    model: LinearAeroModel, shifts_per_s: tuple[float, ...] = (0.0, 30.0, 100.0, 300.0), k: int = 6
+    model: LinearAeroModel,
+    shifts_per_s: tuple[float, ...] = (0.0, 30.0, 100.0, 300.0),
+    k: int = 6,
+    grid: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """Eigenvalues of ``-A0^{-1} H0`` (1/s) nearest to shifts ``i w`` on the imaginary axis.
 
@@ -179,13 +182,22 @@ def fluid_eigenvalues(
     near those frequencies.  This is evidence, not a bound on the whole spectrum: a
     mode far from every shift is not seen.  Returns the union sorted by decreasing
     real part.
+
+    ``grid = (ni, nj)``: factorise ``J - i w I`` in the mesh's nested-dissection order
+    (:func:`offline.cfd.ordering.grid_lu`, about 4x less fill than SuperLU's default
+    COLAMD on this stencil) instead of letting ARPACK call SuperLU itself.
     """
     jac = (-sp.diags(1.0 / model.A0) @ model.H0).tocsc()
     found = []
     for w in shifts_per_s:
         op = jac if w == 0.0 else jac.astype(complex)
+        sigma = 1j * w if w else 0.0
+        opinv = None
+        if grid is not None:
+            lu = grid_lu(op - sigma * sp.identity(op.shape[0], dtype=op.dtype, format="csc"), *grid)
+            opinv = spla.LinearOperator(op.shape, matvec=lu.solve, dtype=op.dtype)
         vals = spla.eigs(
-            op, k=k, sigma=1j * w if w else 0.0, which="LM", return_eigenvectors=False, tol=1e-8
+            op, k=k, sigma=sigma, which="LM", return_eigenvectors=False, tol=1e-8, OPinv=opinv
         )
         found.append(vals)
     lam = np.concatenate(found)

@@ -171,7 +171,7 @@ def cfd_report(
     lvn = linear_vs_nonlinear(problem, w0, d, lu=lu, options=cfg.steady)
     slope = lift_slope(problem, d, lu)
     theory = lift_slope_theory(cfg.flight.mach, cfg.mesh.thickness)
-    eigs = fluid_eigenvalues(model)
+    eigs = fluid_eigenvalues(model, grid=(problem.mesh.ni, problem.mesh.nj))
     conv = mesh_convergence(build, convergence_levels)
     figures = plot_pressure(problem, w0, out_dir)
 
