@@ -4,15 +4,16 @@ empty cache, CFD build included, in a child process; wall time, peak RSS, stage 
     .venv/bin/python -m bench.pipeline            # default configuration, --quick main job
     .venv/bin/python -m bench.pipeline --full     # with the mesh-convergence levels
 
-Writes ``out/bench_pipeline.json`` and prints a table. Targets: 10 minutes or less,
-peak memory under 8 GB (issue 3); 5 minutes is the later performance target (issue 5).
+Writes ``out/bench_pipeline.json``, the ``offline_seconds`` key of ``out/bench.json`` and
+prints a table. Targets: 5 minutes or less (issue 5; issue 3 asked for 10), peak memory
+under 8 GB.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import platform
+import os
 import resource
 import subprocess
 import sys
@@ -20,7 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-TARGET_SECONDS = 600.0
+from bench.common import machine, merge_bench_json
+
+TARGET_SECONDS = 300.0
 TARGET_RSS_MB = 8192.0
 
 
@@ -28,7 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--full", action="store_true", help="include mesh-convergence levels")
     parser.add_argument("--out", default="out", help="folder of bench_pipeline.json")
+    parser.add_argument("--bench-json", default="out/bench.json", help="merged bench summary")
     args = parser.parse_args(argv)
+    load_before = list(os.getloadavg())
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable,
@@ -58,11 +63,16 @@ def main(argv: list[str] | None = None) -> int:
         "target_seconds": TARGET_SECONDS,
         "target_rss_mb": TARGET_RSS_MB,
         "quick": not args.full,
-        "machine": {"python": platform.python_version(), "cpu_count": __import__("os").cpu_count()},
+        "machine": machine(),
+        "load_before": load_before,
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_pipeline.json").write_text(json.dumps(result, indent=2))
+    merge_bench_json(
+        args.bench_json,
+        {"offline_seconds": wall, "offline_stage_seconds": stages, "offline_quick": not args.full},
+    )
     print("| stage | seconds |\n|---|---|")
     for name, sec in stages.items():
         print(f"| {name} | {sec:.1f} |")
