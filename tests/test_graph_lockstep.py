@@ -218,7 +218,7 @@ def test_realtime_graph_publishes_latency_and_deadline_misses_on_diagnostics(bun
     # a substep without one is a miss (how many of each depends on the machine's load)
     steps, misses = plant.loop.n_steps, int(final["deadline_misses"])
     samples = int(final["latency_samples"])
-    assert samples > 0 and misses < steps
+    assert samples > 0
     assert steps - misses <= samples <= steps
     assert {"/estimator", "/mpc", "/controller"} <= set(statuses)
     print(

@@ -104,7 +104,7 @@ def test_every_message_published_is_recorded_in_order(flown):
     import yaml
 
     from msgs_util import topics
-    from offline.reports.graph_report import read_recording
+    from offline.reports.graph_report import last_statuses, read_recording
 
     _, bag = flown
     rec = read_recording(bag)
@@ -149,3 +149,12 @@ def test_every_message_published_is_recorded_in_order(flown):
     assert set(numbers) == {"/plant", "/estimator", "/mpc", "/controller"}
     for name, seq in numbers.items():
         assert seq == list(range(1, len(seq) + 1)), (name, seq)
+    # the last one of each is the node's final status, sent as it stopped, with its counters
+    # as they ended
+    last = last_statuses(rec)
+    for name in numbers:
+        assert last[name]["final"] == "true", (name, last[name])
+    assert last["/plant"]["done"] == "true" and last["/plant"]["step"] == str(N)
+    assert last["/estimator"]["step"] == str(N)
+    assert int(last["/mpc"]["solves"]) == PUBLISHED["/plan"]
+    assert int(last["/controller"]["step"]) >= N

@@ -33,6 +33,7 @@ line on stderr naming the problem); 3 when it stops on a fatal error at run time
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -46,6 +47,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 
 from msgs_util import qos, topics
 from msgs_util.convert import ConversionError, Status, diagnostics_msg
@@ -90,6 +92,7 @@ class GraphNode(Node):
         # the plant without the rest of the graph sets this false: its gate is the recorder
         self.wait_for_graph_readers = True
         self.statuses_sent = 0
+        self._final = False
         self._writers: dict[str, Any] = {}
         self._diagnostics = self.create_graph_publisher(DiagnosticArray, topics.DIAGNOSTICS)
         self.create_timer(self.cfg.diagnostics_period, self.publish_status, clock=self.steady)
@@ -145,6 +148,7 @@ class GraphNode(Node):
             "scenario": self.cfg.scenario.name,
             "writers_matched": self.writers_matched,
             "status_number": self.statuses_sent + 1,
+            "final": self._final,
             "rejected_messages": self.rejected,
             "refused_publications": self.refused,
         }
@@ -153,16 +157,21 @@ class GraphNode(Node):
         """The substep this node is at (the stamp of its statuses); subclasses know it."""
         return 0
 
-    def publish_status(self) -> None:
+    def publish_status(self, final: bool = False) -> None:
         """Publish :meth:`status`, stamped like the data: run time of :meth:`current_step`.
 
-        With ``wait_for_recorder``, not before the ``/diagnostics`` writer has its readers
-        (the status would be missing from the recording).
+        ``final``: the last status, as the node stops (``run_node``); none after it. With
+        ``wait_for_recorder``, no status goes out while the gate is still closed and the
+        ``/diagnostics`` writer lacks a reader (it would be missing from the recording).
         """
-        if self.cfg.wait_for_recorder and self._diagnostics.get_subscription_count() < (
-            self.expected_readers(topics.DIAGNOSTICS)
+        if self._final or (
+            self.cfg.wait_for_recorder
+            and not self.writers_matched
+            and self._diagnostics.get_subscription_count()
+            < self.expected_readers(topics.DIAGNOSTICS)
         ):
             return
+        self._final = final
         stamp = self.cfg.times.ns(max(self.current_step(), 0))
         self._diagnostics.publish(diagnostics_msg(stamp, [self.status()]))
         self.statuses_sent += 1
@@ -190,8 +199,21 @@ class GraphNode(Node):
 
 
 def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin it until it is done; the exit code (docstring)."""
-    rclpy.init(args=args)
+    """Init rclpy, build the node, spin it until it is done; the exit code (docstring).
+
+    SIGINT and SIGTERM end the spinning (rclpy's own handlers are off, so the context
+    stays up): the node then publishes its final status (``final = true``, the counters
+    as they ended) and keeps spinning ``FINISH_GRACE`` s so that reliable readers (the
+    recorder) get it; a second signal cuts that short.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signals: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        signals.append(signum)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     try:
         try:
             node = factory()
@@ -202,10 +224,13 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
         executor.add_node(node)
         code = EXIT_OK
         try:
-            while rclpy.ok() and not node.finished:
+            while rclpy.ok() and not node.finished and not signals:
                 executor.spin_once(timeout_sec=0.1)
+            if rclpy.ok():
+                node.publish_status(final=True)
             linger = time.monotonic() + FINISH_GRACE
-            while rclpy.ok() and time.monotonic() < linger:  # deliver the last messages
+            # deliver the last messages
+            while rclpy.ok() and time.monotonic() < linger and len(signals) < 2:
                 executor.spin_once(timeout_sec=0.05)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
