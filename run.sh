@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Main job: set up the environment (first call installs it), run the offline pipeline
 # (CFD model, ROM, error bounds, controller bundle, reference scenarios), then fly
-# scenario A on the ROS 2 node graph in lockstep with every topic recorded to MCAP, and
-# add the `graph` section (plots and equivalence read back from the recording) to the
-# report. Writes into out/ unless --out DIR is given; other arguments go to
-# `python -m offline.cli run`. UAV_ROMPC_SKIP_GRAPH=1 runs the offline pipeline only.
+# scenario A on the ROS 2 node graph with every topic recorded to MCAP: in lockstep
+# (the `graph` section: plots and equivalence read back from the recording), then 60 s
+# in realtime at 100 Hz with disturbances and noise (the `graph_realtime` section:
+# deadline misses and measurement-to-command latency). Writes into out/ unless --out DIR
+# is given; other arguments go to `python -m offline.cli run`.
+#   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
+#   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=scripts/setup_env.sh
@@ -33,4 +36,15 @@ hash="$(python -c 'import json,sys; print(json.load(open(sys.argv[1]))["meta"]["
 python -m offline.reports.graph_report --bag "$OUT/graph_A_lockstep" \
     --bundle "$OUT/controller_bundle.npz" --report "$OUT/report.json" \
     --scenario A --duration "$GRAPH_SECONDS" --mode lockstep >/dev/null
+
+if [ "${UAV_ROMPC_SKIP_REALTIME:-0}" != "1" ]; then
+    REALTIME_SECONDS=60
+    "$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \
+        --scenario A --mode realtime --duration "$REALTIME_SECONDS" --disturbances on \
+        --out "$OUT"
+    python -m offline.reports.graph_report --bag "$OUT/graph_A_realtime" \
+        --bundle "$OUT/controller_bundle.npz" --report "$OUT/report.json" \
+        --scenario A --duration "$REALTIME_SECONDS" --draws uniform --mode realtime \
+        --section graph_realtime >/dev/null
+fi
 echo "run.sh: report in $OUT/report.md and $OUT/report.json"
