@@ -213,15 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     data = json.loads(bench.read_text()) if bench.is_file() else {}
     for key in ("estimator_step_us", "controller_step_us"):
         data[key] = {k: rows[key][k] for k in ("median", "p99", "max")}
-    data.setdefault("peers", {}).update(
-        {
-            "estimator_step_us": {
-                "previous implementation": rows["estimator_step_us_previous"],
-                "bare stacked product": rows["estimator_bare_product_us"],
-            },
-            "controller_step_us": {"previous implementation": rows["controller_step_us_previous"]},
-        }
-    )
+    data["estimator_peers"] = {
+        "previous implementation": rows["estimator_step_us_previous"],
+        "bare stacked product": rows["estimator_bare_product_us"],
+    }
+    data["controller_peers"] = {"previous implementation": rows["controller_step_us_previous"]}
     bench.write_text(json.dumps(data, indent=2) + "\n")
     print(f"wrote {out}; updated {bench}")
     return 0

@@ -18,7 +18,7 @@ the factor can be faster than that.  Writes ``out/bench_plant.json`` and the
 ``plant_step_ms`` keys of ``out/bench.json``::
 
     .venv/bin/python -m bench.plant_step                 # levels 2 and 3
-    .venv/bin/python -m bench.plant_step --levels 2 3 4  # + level 4 (~30 min, 5 GB)
+    .venv/bin/python -m bench.plant_step --levels 2 3 4  # + level 4 (~20 min, ~4 GB)
     .venv/bin/python -m bench.plant_step --levels 4 --keep-other-levels  # add a row
 
 Target (issue 5, item 2): plant step on the default level (2) in 1 ms or less.
@@ -297,7 +297,8 @@ def bench_level(level: int, args) -> dict:
         row["cprofile_top"] = profile_step(ref, x, us[0], ds[0], steps=40)
         for name, ms in row["breakdown_ms"].items():
             print(f"    {name:48s} {ms:8.3f} ms")
-    del plants, variants
+    ref_x = ref_x.copy()
+    del plants, variants, ref, plant  # free the factorisations before the kernel's own LU
     gc.collect()
 
     # the convolution plant: kernel (setup), then the same inputs
@@ -385,7 +386,7 @@ def update_bench_json(path: Path, row: dict) -> None:
         name: {k: v["step_ms"][k] for k in ("median", "p99", "max")}
         for name, v in row["backward_euler"].items()
     }
-    data.setdefault("peers", {})["plant_step_ms"] = peers
+    data["plant_peers"] = peers
     path.write_text(json.dumps(data, indent=2) + "\n")
 
 
