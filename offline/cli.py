@@ -170,7 +170,16 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
-    return 0 if summary["guarantee_holds"] else 1
+    if summary["guarantee_holds"] and summary["all_runs_flown"]:
+        return 0
+    print(
+        f"montecarlo: guarantee {'held' if summary['guarantee_holds'] else 'NOT held'} in the "
+        f"{summary['flown']} runs flown; {summary['violations']} with violations, "
+        f"{summary['errors']} not flown to the end ({summary['first_qp_infeasible']} with the "
+        f"first QP infeasible); see {args.out}/montecarlo.md",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _int_at_least(low: int):

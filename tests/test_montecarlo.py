@@ -13,6 +13,8 @@ import pytest
 from offline import cli
 from offline.controller_bundle import save_controller_bundle
 from offline.montecarlo import runner
+from offline.montecarlo.report import aggregate, markdown
+from offline.montecarlo.run import run_one
 from offline.montecarlo.runner import run_campaign
 from offline.montecarlo.spec import (
     CampaignSpec,
@@ -285,3 +287,39 @@ def test_a_small_campaign_keeps_the_guarantee(tmp_path, bundle_level1, bundle_fi
     again = json.loads((out / "montecarlo.json").read_text())
     assert again["meta"]["executed"] == 0 and again["meta"]["reused"] == 4
     assert again["rows"] == summary["rows"]
+
+
+def test_a_run_whose_first_qp_is_infeasible_is_counted_not_hidden(bundle_level1):
+    rec = run_one(
+        bundle_level1, "A", 0, base_seed=0, vertex_fraction=0.0, duration=SHORT, spec_hash="x" * 16
+    )
+    failed = {
+        **rec,
+        "index": 1,
+        "result": {
+            "seed": 1,
+            "draws": "vertices",
+            "error": "RuntimeError: simulate: planner.solve failed at substep 5000 (primal "
+            "infeasible); no earlier ok plan to shift",
+        },
+    }
+    summary = aggregate([rec, failed], bundle_level1)
+    assert (summary["runs"], summary["flown"], summary["errors"]) == (2, 1, 1)
+    assert summary["first_qp_infeasible"] == 1 and summary["all_runs_flown"] is False
+    # the checks cover the run flown, and the report names the one that was not
+    assert summary["guarantee_holds"] is True
+    md = markdown(
+        summary,
+        {
+            "duration": SHORT,
+            "vertex_fraction": 0.0,
+            "base_seed": 0,
+            "campaign_hash": "x",
+            "executed": 2,
+            "reused": 0,
+            "workers": 0,
+            "scheduler": None,
+            "wall_seconds": 1.0,
+        },
+    )
+    assert "first QP infeasible at t = 0" in md and "A 1 (vertices)" in md

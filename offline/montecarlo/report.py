@@ -27,17 +27,36 @@ from offline.reports.tightening_report import UNITS
 FIGURE = "montecarlo_margins.png"
 
 
+# simulate()'s message when the first QP (at t = 0) has no solution: the nominal state
+# handed to the MPC lies outside its feasible set, the precondition of the guarantee
+FIRST_QP_INFEASIBLE = "no earlier ok plan to shift"
+
+
+def error_kind(message: str) -> str:
+    """``"first_qp_infeasible"`` or ``"simulation_error"`` for a failed run's message."""
+    return "first_qp_infeasible" if FIRST_QP_INFEASIBLE in message else "simulation_error"
+
+
 def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str, Any]:
-    """Summary of ``records`` (one scenario or all)."""
+    """Summary of ``records`` (one scenario or all); the checks cover the runs flown to
+    the end (``flown``), the failed ones are counted by kind."""
     ok = [r for r in records if "error" not in r["result"]]
     errors = [
-        {"scenario": r["scenario"], "index": r["index"], "error": r["result"]["error"]}
+        {
+            "scenario": r["scenario"],
+            "index": r["index"],
+            "draws": r["result"]["draws"],
+            "kind": error_kind(r["result"]["error"]),
+            "error": r["result"]["error"],
+        }
         for r in records
         if "error" in r["result"]
     ]
     out: dict[str, Any] = {
         "runs": len(records),
+        "flown": len(ok),
         "errors": len(errors),
+        "first_qp_infeasible": sum(1 for e in errors if e["kind"] == "first_qp_infeasible"),
         "error_runs": errors,
         "violations": sum(1 for r in ok if r["result"]["violations"]),
         "violations_per_constraint": {
@@ -98,12 +117,14 @@ def aggregate(records: list[dict[str, Any]], b: ControllerBundle) -> dict[str, A
     return total | {
         "rows": rows,
         "per_scenario": per,
+        # over the runs flown to the end; ``all_runs_flown`` says whether that is all
         "guarantee_holds": bool(
-            total["errors"] == 0
+            total["flown"] > 0
             and total["violations"] == 0
             and all(r["max_observed_over_bound"] is not None for r in rows)
             and all(r["max_observed_over_bound"] < 1.0 for r in rows)
         ),
+        "all_runs_flown": total["errors"] == 0,
         "units": "SI (m, rad, m/s, rad/s, N, N m)",
     }
 
@@ -168,20 +189,36 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
             f"d and v drawn every 0.01 s in their boxes, uniformly or (fraction "
             f"{meta['vertex_fraction']:g} of the runs, {summary['draws']['vertices']} here) at "
             f"the box vertices; run i of scenario s seeded by (base seed {meta['base_seed']}, s, "
-            f"i). Campaign {meta['campaign_hash']}, {meta['executed']} runs flown now and "
+            f"i). Campaign {meta['campaign_hash']}, {meta['executed']} runs run now and "
             f"{meta['reused']} reused, {meta['workers']} workers "
             f"({meta['scheduler'] or 'LocalCluster'}), {meta['wall_seconds']:.0f} s."
         ),
         "",
         (
-            f"- violations of the original constraints: **{summary['violations']}** runs; "
-            f"failed runs: {summary['errors']}; converged: {summary['converged']} of "
-            f"{summary['runs']}; planner failures: {summary['planner_failures']}"
+            f"- flown to the end: {summary['flown']} of {summary['runs']}; violations of the "
+            f"original constraints: **{summary['violations']}** runs; converged: "
+            f"{summary['converged']}; planner failures after t = 0: "
+            f"{summary['planner_failures']}"
         ),
         (
-            "- guarantee (no violation, every row below its bound): "
-            f"**{'holds' if summary['guarantee_holds'] else 'DOES NOT HOLD'}**"
+            f"- guarantee (no violation, every row below its bound) in the {summary['flown']} "
+            f"runs flown: **{'holds' if summary['guarantee_holds'] else 'DOES NOT HOLD'}**"
         ),
+    ]
+    if summary["errors"]:
+        by_kind = {}
+        for e in summary["error_runs"]:
+            by_kind.setdefault(e["kind"], []).append(f"{e['scenario']} {e['index']} ({e['draws']})")
+        for kind, runs in by_kind.items():
+            what = (
+                "**first QP infeasible at t = 0** (the nominal state handed over to the MPC "
+                "lies outside the QP's feasible set, the precondition of the guarantee; the "
+                "run stops there)"
+                if kind == "first_qp_infeasible"
+                else "**simulation failed**"
+            )
+            lines.append(f"- {what}: {len(runs)} runs: {', '.join(runs)}")
+    lines += [
         "",
         (
             "| row | original | error bound (Table 1) | max observed | max observed / bound | "
