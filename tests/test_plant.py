@@ -68,3 +68,20 @@ def test_convolution_plant_equals_backward_euler_to_round_off(cfd_level1):
         worst = max(worst, float(np.max(np.abs(a - b) / (np.abs(a) + 1e-3))))
     assert conv.kernel.lags > 50
     assert worst < 1e-9, f"relative difference {worst:.2e}"
+
+
+def test_prebuilt_factorisation_is_used_and_checked():
+    """``lu=``: any factorisation of E - dt A with ``solve`` (how bench.plant_step compares
+    solvers) gives the same step; an object without ``solve`` is refused."""
+    import scipy.sparse.linalg as spla
+
+    rng = np.random.default_rng(3)
+    a = sp.csr_matrix(rng.standard_normal((5, 5)) - 4.0 * np.eye(5))
+    e = sp.eye(5, format="csr")
+    sys = DescriptorSystem(E=e, A=a, B=rng.standard_normal((5, 2)), C=np.eye(5))
+    own = BackwardEulerPlant(sys, dt=0.05)
+    given = BackwardEulerPlant(sys, dt=0.05, lu=spla.splu(sp.csc_matrix(e - 0.05 * a), "NATURAL"))
+    x, u = rng.standard_normal(5), rng.standard_normal(2)
+    np.testing.assert_allclose(given.step(x, u), own.step(x, u), rtol=1e-13, atol=1e-15)
+    with pytest.raises(ValueError, match="plant.lu must have a solve"):
+        BackwardEulerPlant(sys, dt=0.05, lu=object())
