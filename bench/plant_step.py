@@ -18,7 +18,7 @@ the factor can be faster than that.  Writes ``out/bench_plant.json`` and the
 ``plant_step_ms`` keys of ``out/bench.json``::
 
     .venv/bin/python -m bench.plant_step                 # levels 2 and 3
-    .venv/bin/python -m bench.plant_step --levels 2 3 4  # + level 4 (~20 min, ~4 GB)
+    .venv/bin/python -m bench.plant_step --levels 2 3 4  # + level 4 (20 min at load 11)
     .venv/bin/python -m bench.plant_step --levels 4 --keep-other-levels  # add a row
 
 Target (issue 5, item 2): plant step on the default level (2) in 1 ms or less.
