@@ -31,7 +31,7 @@ RUN apt-get update \
 # not at our versions): pinned from PyPI, next to the system Python (their numpy/scipy
 # requirements are met by Ubuntu's, so pip leaves those alone).
 RUN pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0 \
-        osqp==1.1.3 highspy==1.16.0
+        osqp==1.1.3 daqp==0.11.0 highspy==1.16.0
 
 # The offline package (core algorithms the nodes import). --no-deps keeps the apt
 # numpy/scipy/matplotlib instead of the versions pinned in pyproject.toml.

@@ -1,4 +1,5 @@
-"""The ROMPC QP of eq. (14): exact against closed forms / SLSQP, robust, recursively feasible."""
+"""The ROMPC QP of eq. (14): exact against closed forms / SLSQP, robust, recursively feasible;
+every backend (DAQP with its certificate, OSQP condensed and sparse)."""
 
 from pathlib import Path
 
@@ -13,7 +14,14 @@ from offline.synthesis.terminal_set import terminal_ingredients
 ROM26 = Path(__file__).parent / "data" / "rom26.npz"
 X_MAX = np.array([50.0, 10.0, np.deg2rad(10.0), 20.0, 5.0, np.deg2rad(10.0)])
 U_MAX = np.array([100.0, 50.0])
-FORMS = ("condensed", "sparse")
+# (solver, formulation) of every backend; DAQP solves the condensed form only
+BACKENDS = (("daqp", "condensed"), ("osqp", "condensed"), ("osqp", "sparse"))
+BACKEND_IDS = [f"{s}-{f}" for s, f in BACKENDS]
+
+
+def _mpc(d: MPCData, backend: tuple[str, str], **kw) -> ROMPC:
+    solver, formulation = backend
+    return ROMPC(d, solver=solver, formulation=formulation, **kw)
 
 
 def _box(bounds):
@@ -89,11 +97,11 @@ def _riccati(d: MPCData, x0: np.ndarray) -> tuple[np.ndarray, float]:
 # --------------------------------------------------------------- small system
 
 
-@pytest.mark.parametrize("formulation", FORMS)
-def test_unconstrained_plan_equals_finite_horizon_riccati(formulation):
+@pytest.mark.parametrize("backend", BACKENDS, ids=BACKEND_IDS)
+def test_unconstrained_plan_equals_finite_horizon_riccati(backend):
     d = _double_integrator([100.0, 100.0], [100.0], 15, terminal=False)
     x0 = np.array([1.0, -0.5])
-    sol = ROMPC(d, formulation=formulation).solve(x0)
+    sol = _mpc(d, backend).solve(x0)
     u_ric, cost_ric = _riccati(d, x0)
     assert sol.ok, sol.status
     # the KKT step solves the (here unconstrained) QP exactly: round-off only
@@ -102,13 +110,13 @@ def test_unconstrained_plan_equals_finite_horizon_riccati(formulation):
     assert sol.max_violation == 0.0
 
 
-@pytest.mark.parametrize("formulation", FORMS)
-def test_active_input_state_and_terminal_rows_match_slsqp(formulation):
+@pytest.mark.parametrize("backend", BACKENDS, ids=BACKEND_IDS)
+def test_active_input_state_and_terminal_rows_match_slsqp(backend):
     # |v| <= 0.3 and |u| <= 1 from p = 1: full braking, a cruise at the velocity bound and
     # a terminal row active at once (21 active rows for 20 inputs: a degenerate vertex)
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     x0 = np.array([1.0, 0.0])
-    sol = ROMPC(d, formulation=formulation).solve(x0)
+    sol = _mpc(d, backend).solve(x0)
     u_ref, cost_ref = _slsqp(d, x0)
     assert sol.ok, sol.status
     assert np.isclose(np.min(sol.u_plan), -1.0, atol=1e-12), "input bound not active"
@@ -133,25 +141,29 @@ def test_active_input_bound_only_matches_slsqp():
     assert np.allclose(sol.u_plan, u_ref, atol=1e-8)
 
 
-def test_formulations_and_reference_agree_on_an_active_set():
+def test_backends_and_reference_agree_on_an_active_set():
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     x0 = np.array([1.0, 0.0])
-    mpc = ROMPC(d)
-    a, b = mpc.solve(x0), ROMPC(d, formulation="sparse").solve(x0)
-    ref = mpc.reference_solve(x0)
-    assert a.ok and b.ok and ref.ok, (a.status, b.status, ref.status)
-    # the reference is ADMM at eps 1e-10 (no active-set step), 1e-10 outside the rows
-    # and so ~2e-11 (relative) below the optimum: agreement to 1e-8 leaves margin
-    assert a.cost == pytest.approx(ref.cost, rel=1e-8)
-    assert b.cost == pytest.approx(a.cost, rel=1e-12)  # same KKT step, round-off
-    assert np.allclose(a.u_plan, ref.u_plan, atol=1e-6)
+    sols = {backend: _mpc(d, backend).solve(x0) for backend in BACKENDS}
+    ref = ROMPC(d).reference_solve(x0)
+    assert ref.ok, ref.status
+    assert all(sol.ok for sol in sols.values()), {k: v.status for k, v in sols.items()}
+    a = sols[BACKENDS[0]]
+    assert "certified" in a.status  # DAQP's answer carries the duality-gap certificate
+    for sol in sols.values():
+        # the reference is ADMM at eps 1e-10 (no active-set step), 1e-10 outside the rows
+        # and so ~2e-11 (relative) below the optimum: agreement to 1e-8 leaves margin
+        assert sol.cost == pytest.approx(ref.cost, rel=1e-8)
+        assert sol.cost == pytest.approx(a.cost, rel=1e-12)  # all exact: round-off apart
+        assert np.allclose(sol.u_plan, ref.u_plan, atol=1e-6)
+        assert sol.max_violation <= 1e-12
     assert ref.max_violation <= 1e-7
 
 
-@pytest.mark.parametrize("formulation", FORMS)
-def test_infeasible_start_is_reported_not_ok_and_the_next_solve_recovers(formulation):
+@pytest.mark.parametrize("backend", BACKENDS, ids=BACKEND_IDS)
+def test_infeasible_start_is_reported_not_ok_and_the_next_solve_recovers(backend):
     d = _double_integrator([5.0, 0.3], [1.0], 20)
-    mpc = ROMPC(d, formulation=formulation)
+    mpc = _mpc(d, backend)
     bad = mpc.solve(np.array([4.9, 0.3]))  # cannot brake in time: p leaves the box
     assert not bad.ok
     assert "infeasible" in bad.status
@@ -160,14 +172,14 @@ def test_infeasible_start_is_reported_not_ok_and_the_next_solve_recovers(formula
     assert good.ok, good.status
 
 
-@pytest.mark.parametrize("formulation", FORMS)
-def test_warm_started_solves_equal_cold_solves(formulation):
+@pytest.mark.parametrize("backend", BACKENDS, ids=BACKEND_IDS)
+def test_warm_started_solves_equal_cold_solves(backend):
     d = _double_integrator([5.0, 0.3], [1.0], 20)
-    mpc = ROMPC(d, formulation=formulation)
+    mpc = _mpc(d, backend)
     x = np.array([1.0, 0.0])
     for _ in range(15):
         warm = mpc.solve(x)
-        cold = ROMPC(d, formulation=formulation).solve(x)
+        cold = _mpc(d, backend).solve(x)
         assert warm.ok and cold.ok
         assert warm.cost == pytest.approx(cold.cost, rel=1e-12)  # both exact (KKT step)
         assert np.allclose(warm.u_plan, cold.u_plan, atol=1e-10)
@@ -196,9 +208,9 @@ def _failing_kkt_step(self, x0, u, y, max_rounds=30):
 def test_failed_kkt_step_falls_back_to_a_tight_admm_pass_within_tolerance(monkeypatch):
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     x0 = np.array([1.0, 0.0])
-    exact = ROMPC(d).solve(x0)
+    exact = ROMPC(d, solver="osqp").solve(x0)
     monkeypatch.setattr(ROMPC, "_kkt_refine", _failing_kkt_step)
-    sol = ROMPC(d).solve(x0)
+    sol = ROMPC(d, solver="osqp").solve(x0)
     assert "KKT step failed" in sol.status and "tighter ADMM pass" in sol.status
     # ADMM at eps 1e-9 (measured: 9e-10 outside a row) meets violation_tol = 1e-7
     assert sol.ok and sol.max_violation <= 1e-7
@@ -208,7 +220,7 @@ def test_failed_kkt_step_falls_back_to_a_tight_admm_pass_within_tolerance(monkey
 def test_unconverged_solver_without_kkt_certificate_is_not_ok(monkeypatch):
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     monkeypatch.setattr(ROMPC, "_kkt_refine", _failing_kkt_step)
-    sol = ROMPC(d, max_iter=1).solve(np.array([1.0, 0.0]))
+    sol = ROMPC(d, solver="osqp", max_iter=1).solve(np.array([1.0, 0.0]))
     assert not sol.ok
     assert "maximum iterations" in sol.status
 
@@ -250,14 +262,83 @@ def test_mpc_data_rejects_a_bad_field_by_name(field, value, message):
         MPCData(**fields)
 
 
-def test_rompc_rejects_unknown_solver_formulation_and_bad_x0():
+def test_rompc_rejects_unknown_solver_formulation_setting_and_bad_x0():
     d = _double_integrator([5.0, 0.3], [1.0], 5, terminal=False)
     with pytest.raises(ValueError, match="formulation"):
         ROMPC(d, formulation="dense")
-    with pytest.raises(ValueError, match="solver"):
+    with pytest.raises(ValueError, match=r"ROMPC.solver must be one of \('daqp', 'osqp'\)"):
         ROMPC(d, solver="gurobi")
+    with pytest.raises(ValueError, match="'condensed' with solver 'daqp'"):
+        ROMPC(d, solver="daqp", formulation="sparse")
+    with pytest.raises(ValueError, match="unknown DAQP setting.*'eps_abs'"):
+        ROMPC(d, eps_abs=1e-9)  # an OSQP setting given to the DAQP backend
     with pytest.raises(ValueError, match="x0 must be a finite vector of length 2"):
         ROMPC(d).solve(np.array([np.nan, 0.0]))
+
+
+def test_solver_is_switchable_and_daqp_is_the_default():
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    x0 = np.array([1.0, 0.0])
+    default, osqp_, daqp_ = ROMPC(d), ROMPC(d, solver="osqp"), ROMPC(d, solver="daqp")
+    assert default.solver == "daqp" and osqp_.solver == "osqp"
+    a, b, c = default.solve(x0), osqp_.solve(x0), daqp_.solve(x0)
+    assert a.status.startswith("DAQP") and c.status.startswith("DAQP")
+    assert "KKT-refined" in b.status and not b.status.startswith("DAQP")
+    assert a.cost == pytest.approx(b.cost, rel=1e-12)
+    assert np.allclose(a.u_plan, b.u_plan, atol=1e-10)
+    # DAQP settings pass through to the workspace, OSQP's to OSQP
+    tight = ROMPC(d, primal_tol=1e-12)
+    assert tight.settings["primal_tol"] == 1e-12 and tight._daqp.settings["primal_tol"] == 1e-12
+    assert ROMPC(d, solver="osqp", eps_abs=1e-8).settings["eps_abs"] == 1e-8
+
+
+def test_daqp_certificate_rejects_a_suboptimal_feasible_plan():
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    mpc = ROMPC(d)
+    x0 = np.array([1.0, 0.0])
+    terms = mpc._x0_terms(x0)  # (the x0 part of every vector, w)
+    model = mpc._daqp
+    model.update(f=terms[0][mpc._sl_q], bupper=terms[1])
+    u, _, flag, info = model.solve()
+    exact, active = mpc._daqp_judge(x0, u, flag, info["lam"], terms)
+    assert active is not None and exact.ok
+    # a feasible plan a little worse than the optimum: towards the optimum of tighter
+    # bounds (feasible here too), so the convex combination is feasible
+    inner = ROMPC(_double_integrator([5.0, 0.3], [0.9], 20)).solve(x0)
+    assert inner.ok, inner.status
+    worse = 0.99 * np.asarray(u) + 0.01 * inner.u_plan.ravel()
+    ev = mpc.evaluate(x0, worse)
+    assert ev.ok and ev.cost > exact.cost * (1 + 1e-7)
+    sol, active = mpc._daqp_judge(x0, worse, flag, info["lam"], terms)
+    assert active is None and not sol.ok and "no certificate" in sol.status
+
+
+def test_daqp_failure_falls_back_to_osqp_and_the_kkt_step():
+    # 21 active rows from a cold start: one DAQP iteration cannot finish
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    x0 = np.array([1.0, 0.0])
+    exact = ROMPC(d).solve(x0)
+    sol = ROMPC(d, iter_limit=1).solve(x0)
+    assert "iteration limit" in sol.status and "fallback OSQP" in sol.status
+    assert "KKT-refined" in sol.status
+    assert sol.ok and sol.max_violation <= 1e-12
+    assert sol.cost == pytest.approx(exact.cost, rel=1e-12)
+
+
+def test_daqp_warm_start_from_the_shifted_working_set_saves_iterations():
+    # closed loop with the velocity and input bounds active for several steps
+    d = _double_integrator([5.0, 0.3], [1.0], 20)
+    warm = ROMPC(d)
+    x = np.array([1.0, 0.0])
+    it_warm = it_cold = 0
+    for _ in range(15):
+        a = warm.solve(x)
+        b = ROMPC(d).solve(x)
+        assert a.ok and b.ok, (a.status, b.status)
+        assert a.cost == pytest.approx(b.cost, rel=1e-12)
+        it_warm, it_cold = it_warm + a.iterations, it_cold + b.iterations
+        x = d.A @ x + d.B @ a.u0
+    assert it_warm < 0.5 * it_cold, (it_warm, it_cold)
 
 
 # ------------------------------------------------------------ the 26-state ROM
@@ -290,14 +371,14 @@ def _scenario_a(n: int) -> np.ndarray:
     return x0
 
 
-def test_rom26_scenario_a_is_feasible_with_n20_and_both_formulations_match_the_reference():
+def test_rom26_scenario_a_is_feasible_with_n20_and_every_backend_matches_the_reference():
     d = _rom26_data(0.6)
     x0 = _scenario_a(d.n)
     mpc = ROMPC(d)
     ref = mpc.reference_solve(x0)
     assert ref.ok, ref.status
-    for form in FORMS:
-        sol = ROMPC(d, formulation=form).solve(x0)
+    for backend in BACKENDS:
+        sol = _mpc(d, backend).solve(x0)
         assert sol.ok, sol.status
         # the benchmark's accuracy requirement
         assert sol.max_violation <= 1e-7
@@ -326,16 +407,44 @@ def test_rom26_closed_loop_is_recursively_feasible_with_decreasing_cost(rom26_ti
     assert prev.cost < 0.1 * first.cost
 
 
-def test_rom26_sparse_formulation_tracks_the_condensed_one(rom26_tight_inputs):
+def test_rom26_backends_track_each_other_in_closed_loop(rom26_tight_inputs):
     d = rom26_tight_inputs
-    cond, spar = ROMPC(d), ROMPC(d, formulation="sparse")
+    mpcs = [_mpc(d, backend) for backend in BACKENDS]
     x = _scenario_a(d.n)
     for _ in range(10):
-        a, b = cond.solve(x), spar.solve(x)
-        assert a.ok and b.ok, (a.status, b.status)
-        assert b.cost == pytest.approx(a.cost, rel=1e-9)  # same QP, both KKT-exact
-        assert np.allclose(a.u0, b.u0, atol=1e-6)
-        x = d.A @ x + d.B @ a.u0
+        sols = [mpc.solve(x) for mpc in mpcs]
+        assert all(s.ok for s in sols), [s.status for s in sols]
+        assert "certified" in sols[0].status
+        for s in sols[1:]:
+            assert s.cost == pytest.approx(sols[0].cost, rel=1e-9)  # same QP, all exact
+            assert np.allclose(s.u0, sols[0].u0, atol=1e-6)
+        x = d.A @ x + d.B @ sols[0].u0
+
+
+def test_solve_judges_its_plan_as_the_independent_evaluation_does(rom26_tight_inputs):
+    # solve: states, rows and cost from the condensed matrices (Riccati identity for J);
+    # evaluate: ZOH recursion and the sum of quadratic terms from the data alone
+    cases = [(_double_integrator([5.0, 0.3], [1.0], 20), np.array([1.0, 0.0]))]
+    cases.append((rom26_tight_inputs, _scenario_a(rom26_tight_inputs.n)))
+    for d, x0 in cases:
+        for backend in BACKENDS:
+            mpc = _mpc(d, backend)
+            sol = mpc.solve(x0)
+            ev = mpc.evaluate(x0, sol.u_plan)
+            assert sol.ok and ev.ok, (sol.status, ev.status)
+            assert sol.cost == pytest.approx(ev.cost, rel=1e-12)
+            scale = np.max(np.abs(ev.x_plan), axis=0) + 1.0
+            assert np.all(np.abs(sol.x_plan - ev.x_plan) <= 1e-11 * scale)
+            assert abs(sol.max_violation - ev.max_violation) <= 1e-12
+    # and a plan that violates rows: the same violation both ways
+    d, x0 = cases[0]
+    mpc = ROMPC(d)
+    u = np.full(d.N * d.m, 1.2)
+    ev = mpc.evaluate(x0, u)
+    assessed, _ = mpc._assess(x0, u, mpc._x0_terms(x0))
+    assert not ev.ok and not assessed.ok
+    assert assessed.max_violation == pytest.approx(ev.max_violation, rel=1e-12)
+    assert assessed.cost == pytest.approx(ev.cost, rel=1e-12)
 
 
 def test_rom26_shifted_plan_is_a_feasible_fallback(rom26_tight_inputs):

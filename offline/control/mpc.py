@@ -1,4 +1,4 @@
-"""The ROMPC quadratic program of paper eq. (14), solved with OSQP (no rclpy).
+"""The ROMPC quadratic program of paper eq. (14): DAQP (default) or OSQP (no rclpy).
 
     min  ||x_N||_P^2 + sum_{i<N} ||x_i||_Q^2 + ||u_i||_R^2
     s.t. x_{i+1} = A x_i + B u_i                   (ZOH ROM, eq. 13)
@@ -12,44 +12,67 @@ there could only make the QP infeasible without changing its solution.  Along th
 nominal closed loop x_0 is x_1 of the previous plan, which satisfied it; x_N is
 constrained by X_f, which lies inside the state set.
 
-Two formulations of the same QP, both built once in the constructor; a solve only
-rewrites the x0-dependent vectors and warm-starts from the shifted previous plan:
+Condensed form (states eliminated, ``x = Phi x0 + Gamma U``): the N m inputs are the
+variables, ``min 1/2 U'H2 U + (F2 x0)'U  s.t.  G U <= w0 - Wx x0`` with the dense
+Hessian ``H2 = 2 (Gamma'Qbar Gamma + Rbar)`` (positive definite since R is).  Everything
+but the two x0-dependent vectors is built once in the constructor; one matrix-vector
+product per solve gives both of them (and ``L^-1 q`` and ``Phi x0``), one product with the
+solution ``U`` the states, the rows and the certificate's ``L'U``.
 
-* ``"condensed"`` (default, the faster one): states eliminated, ``x = Phi x0 + Gamma
-  U``; the N m inputs are the variables (dense Hessian ``Gamma'Qbar Gamma + Rbar``,
-  positive definite since R is).  Per solve ``q`` and the upper bounds change.
-* ``"sparse"``: variables ``[S x_1 .. S x_N, u_0 .. u_{N-1}]`` with the dynamics as
-  equality rows; per solve the first n entries of ``l = u`` change.  ``S =
-  diag(sqrt(diag P))``: without it the Hessian ``blkdiag(Q, .., P, R)`` spans 1e-4 ..
-  1e5 on the ROM and ADMM needs ~5e4 iterations; with it ~50.
+Backends (``solver=``):
 
-Accuracy.  ADMM (OSQP, ``eps`` 1e-6, OSQP's own polishing off) is followed by an
-active-set KKT solve on the condensed QP (:meth:`ROMPC._kkt_refine`): the rows OSQP
-reports active are held at equality, the equality-constrained QP is solved exactly,
-rows are added/dropped until the plan is primal feasible and the multipliers are
-nonnegative.  That is OSQP's "polish" done here, with a certificate, because OSQP
-1.1's own polish prints an unconditional line to stdout whenever no row is active
-(osqp/osqp#785) and can accept a worse point (osqp/osqp#790).
+* ``"daqp"`` (default, the fastest measured): DAQP's dual active-set method on the
+  condensed QP; the Hessian is factorised once at setup, a solve only updates ``q`` and
+  the upper bounds and starts from the previous working set shifted by one stage.
+  DAQP's answer is accepted only with a **duality-gap certificate**: for the returned
+  ``U`` and any multipliers ``lam >= 0`` (DAQP's, clipped at 0), weak duality gives
+  ``J(U) - J* <= gap = 1/2 ||L'U + L^-1 (q + G'lam)||^2 + lam'(w - G U)`` (``H2 = L L'``),
+  so ``gap <= 1e-9 J(U)`` proves the objective within 1e-9 (relative) of the optimum, with
+  the violation measured separately on the plan.  Without the certificate DAQP is re-run
+  from an empty working set; failing that (other than by infeasibility), the OSQP backend
+  below (ADMM + KKT step) solves the step; its verdict is returned, both in ``status``.
+* ``"osqp"``: ADMM (OSQP, ``eps`` 1e-6, OSQP's own polishing off) followed by an active-set
+  KKT solve on the condensed QP (:meth:`ROMPC._kkt_refine`): the rows OSQP reports
+  active are held at equality, the equality-constrained QP is solved exactly, rows are
+  added/dropped until the plan is primal feasible and the multipliers are nonnegative.
+  That is OSQP's "polish" done here, with a certificate, because OSQP 1.1's own polish
+  prints an unconditional line to stdout whenever no row is active (osqp/osqp#785) and
+  can accept a worse point (osqp/osqp#790).  Two formulations (``formulation=``):
+  ``"condensed"`` (per solve ``q`` and the upper bounds change) and ``"sparse"``
+  (variables ``[S x_1 .. S x_N, u_0 .. u_{N-1}]`` with the dynamics as equality rows;
+  per solve the first n entries of ``l = u`` change; ``S = diag(sqrt(diag P))``: without
+  it the Hessian ``blkdiag(Q, .., P, R)`` spans 1e-4 .. 1e5 on the ROM and ADMM needs
+  ~5e4 iterations; with it ~50).  DAQP solves the condensed form only.
 
-Measured (26-state ROM, N = 20, 60 % state bounds, 200-step closed loop from
-scenario A, 2-core machine; wall time of :meth:`ROMPC.solve`, the first solve cold):
-condensed median 1.0 ms / max 14 ms (5 ADMM iterations median), sparse 4.4 / 16 ms;
-with 30 % input bounds (14 rows active) condensed 0.9 / 24 ms, sparse 3.0 / 20 ms.
-Cost within 3e-12 (relative) of :meth:`ROMPC.reference_solve`, violation 0.
+Measured (default bundle: 26-state ROM, N = 20, m = 2, 536 rows of which 228 terminal;
+the 1600 nominal states of scenarios A and B in closed-loop order; ``python -m
+bench.mpc_step``, figures and machine load in docs/benchmarks.md): DAQP 0.13 ms median,
+0.29 ms max per :meth:`ROMPC.solve` (0.15 ms median on the 2-core machine at load 8),
+OSQP + KKT step 1.0-1.2 ms median; both within 1e-14 (relative) of an independent
+interior-point reference.
 
-Every returned plan is re-simulated from x0 with its inputs; ``cost`` and
-``max_violation`` are computed from that plan in the rows' own units, the same way
-for both formulations and for :meth:`ROMPC.reference_solve`.  ``ok`` is True only
-when the solver converged, the plan is finite and violates no row by more than
-``violation_tol``; otherwise ``status`` says why and the plan must not be used (it
-holds NaN when the solver produced no finite iterate).
+Judging a plan.  :meth:`ROMPC.solve` returns ``x_plan = Phi x0 + Gamma U``, the
+violation of the rows ``G U <= w0 - Wx x0`` (the rows of eq. 14 on those states and
+inputs, in their own units) and ``cost = J(U) = x0'P0 x0 + 1/2 ||L'U + L^-1 q||^2`` (P0
+the finite-horizon Riccati matrix: both terms nonnegative, no cancellation), computed
+the same way for every backend from one product with ``U``.  :meth:`ROMPC.evaluate`
+computes the same three independently of the condensed cost and rows (the states, the
+sums of quadratic terms, ``hx``/``hu``/``Gf`` on the states); it judges
+:meth:`ROMPC.reference_solve`, and the tests check that both agree to round-off.
+``ok`` is True only when the solver converged (OSQP: or its plan passed the KKT step;
+DAQP: with the certificate), the plan is finite and violates no row by more than
+``violation_tol``; otherwise ``status`` says why and the plan must not be used (it holds
+NaN when the solver produced no plan, e.g. for an infeasible QP, which DAQP detects and
+reports without a fallback).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
+import daqp
 import numpy as np
 import osqp
 import scipy.linalg as sla
@@ -74,6 +97,25 @@ REFERENCE_SETTINGS: dict = {
     "verbose": False,
 }
 FORMULATIONS = ("condensed", "sparse")
+SOLVERS = ("daqp", "osqp")
+# DAQP settings of the run-time QP (any DAQP setting can be overridden per instance):
+# rows are accepted by DAQP to 1e-10 (the plan must hold them to violation_tol = 1e-7)
+DAQP_SETTINGS: dict = {"primal_tol": 1e-10, "iter_limit": 2000}
+# the certificate: gap <= GAP_RTOL J(U) (+ round-off of the terms of J, GAP_ROUNDOFF)
+GAP_RTOL = 1e-9
+GAP_ROUNDOFF = 1e-13
+_DAQP_INF = 1e30  # DAQP's "no bound"
+_DAQP_EXIT = {
+    1: "optimal",
+    2: "soft optimal",
+    -1: "primal infeasible",
+    -2: "cycling detected",
+    -3: "unbounded",
+    -4: "iteration limit reached",
+    -5: "nonconvex problem",
+    -6: "initial working set overdetermined",
+    -7: "time limit reached",
+}
 # OSQP outcomes whose iterate is worth refining (ok still needs the certificate)
 _USABLE = (
     osqp.SolverStatus.OSQP_SOLVED,
@@ -172,7 +214,7 @@ class MPCSolution:
     u_plan: np.ndarray  # (N, m)
     ok: bool
     status: str
-    iterations: int  # ADMM iterations
+    iterations: int  # solver iterations (ADMM or active-set)
     solve_seconds: float  # wall time of the whole call
     cost: float  # objective of eq. (14) for this plan, x0 term included
     max_violation: float  # max over all inequality rows of (row . z - rhs)+, own units
@@ -190,40 +232,55 @@ class _Problem:
 class ROMPC:
     """The ROMPC QP (eq. 14), built once, solved per x0 with warm starts.
 
-    ``settings`` override :data:`DEFAULT_SETTINGS` (OSQP setting names).  A plan is
-    ``ok`` when its violation is at most ``violation_tol`` (constraint units).
+    ``solver``: ``"daqp"`` (default) or ``"osqp"`` (module docstring); ``formulation``
+    (OSQP only): ``"condensed"`` or ``"sparse"``.  ``settings`` override the backend's
+    defaults, :data:`DAQP_SETTINGS` or :data:`DEFAULT_SETTINGS` (DAQP or OSQP setting
+    names).  A plan is ``ok`` when its violation is at most ``violation_tol``
+    (constraint units).
     """
 
     def __init__(
         self,
         data: MPCData,
-        solver: str = "osqp",
+        solver: str = "daqp",
         formulation: str = "condensed",
         violation_tol: float = 1e-7,
         **settings,
     ) -> None:
         if not isinstance(data, MPCData):
             raise TypeError(f"ROMPC.data must be an MPCData, got {type(data).__name__}")
-        if solver != "osqp":
-            raise ValueError(f"ROMPC.solver must be 'osqp' (the only backend), got {solver!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"ROMPC.solver must be one of {SOLVERS}, got {solver!r}")
         if formulation not in FORMULATIONS:
             raise ValueError(
                 f"ROMPC.formulation must be one of {FORMULATIONS}, got {formulation!r}"
             )
+        if solver == "daqp" and formulation != "condensed":
+            raise ValueError(
+                f"ROMPC.formulation must be 'condensed' with solver 'daqp' (a dense "
+                f"active-set method), got {formulation!r}"
+            )
         if not np.isfinite(violation_tol) or violation_tol <= 0.0:
             raise ValueError(f"ROMPC.violation_tol must be a positive number, got {violation_tol}")
         self.data = data
+        self.solver = solver
         self.formulation = formulation
         self.violation_tol = float(violation_tol)
-        self.settings = {**DEFAULT_SETTINGS, **settings}
         diag_p = np.clip(np.diag(data.P), 0.0, None)
         floor = 1e-12 * max(float(diag_p.max()), 1e-300)
         self._sx = np.sqrt(np.maximum(diag_p, floor)) if diag_p.max() > 0 else np.ones(data.n)
         self._build_condensed()
-        self._prob = self._setup(self._problem(formulation), self.settings)
         self._reference: _Problem | None = None
         self._last: MPCSolution | None = None
         self._last_y: np.ndarray | None = None
+        self._last_active: np.ndarray | None = None  # DAQP working set of the last ok plan
+        self._prob_: _Problem | None = None  # OSQP (built on first use with "daqp")
+        if solver == "daqp":
+            self.settings = self._setup_daqp(settings)
+            self._osqp_settings = dict(DEFAULT_SETTINGS)
+        else:
+            self.settings = self._osqp_settings = {**DEFAULT_SETTINGS, **settings}
+            self._prob_ = self._setup(self._problem(formulation), self.settings)
 
     # ------------------------------------------------------------------ build
     def _build_condensed(self) -> None:
@@ -266,11 +323,50 @@ class ROMPC:
         self._w0 = np.concatenate(w0)
         self._wx = np.vstack(wx)
         self._gnorm = np.maximum(np.linalg.norm(self._g, axis=1), 1e-300)
-        self._y_chol = sla.solve_triangular(  # L^-1 G' for the KKT step
-            np.tril(self._chol[0]) if self._chol[1] else np.triu(self._chol[0]).T,
-            self._g.T,
-            lower=True,
+        low = np.tril(self._chol[0]) if self._chol[1] else np.triu(self._chol[0]).T
+        self._y_chol = sla.solve_triangular(low, self._g.T, lower=True)  # L^-1 G'
+        self._lt = np.ascontiguousarray(low.T)  # H2 = L L'
+        # the unconstrained optimum J_free(x0) = x0'P0 x0 (finite-horizon Riccati from P)
+        # and J(U) = J_free(x0) + 1/2 ||L'U + L^-1 q||^2: two nonnegative terms
+        p0 = d.P
+        for _ in range(N):
+            bp = d.B.T @ p0
+            p0 = d.Q + d.A.T @ p0 @ d.A - (bp @ d.A).T @ np.linalg.solve(d.R + bp @ d.B, bp @ d.A)
+            p0 = 0.5 * (p0 + p0.T)
+        ev, vec = np.linalg.eigh(p0)
+        c_free = np.sqrt(np.clip(ev, 0.0, None))[:, None] * vec.T  # P0 = C'C
+        # one product per x0 and one per plan U (slices below):
+        #   fw @ x0 = [q; w - w0; L^-1 q; C x0; x_0..x_N of U = 0]   (q = F2 x0, w = w0 - Wx x0)
+        #   gu @ U  = [x_0..x_N of x0 = 0; G U; L'U]
+        nu, nr = N * m, self._g.shape[0]
+        linv_f2 = sla.solve_triangular(low, self._f2, lower=True)
+        phi_full = np.vstack([np.eye(n), self._phi_flat])
+        gamma_full = np.vstack([np.zeros((n, nu)), self._gamma_flat])
+        self._fw = np.vstack([self._f2, -self._wx, linv_f2, c_free, phi_full])
+        self._gu = np.vstack([gamma_full, self._g, self._lt])
+        k, n_x = np.cumsum([0, nu, nr, nu, n, (N + 1) * n]), (N + 1) * n
+        self._sl_q, self._sl_w, self._sl_lq = (
+            slice(k[0], k[1]),
+            slice(k[1], k[2]),
+            slice(k[2], k[3]),
         )
+        self._sl_free, self._sl_x = slice(k[3], k[4]), slice(k[4], k[5])
+        self._sl_gx, self._sl_g, self._sl_lt = (
+            slice(0, n_x),
+            slice(n_x, n_x + nr),
+            slice(n_x + nr, None),
+        )
+        # working-set shift: rows of G are states (i = 1..N-1), inputs (0..N-1), terminal;
+        # a state or input row moves one stage earlier (-1: first stage, leaves)
+        p_x, p_u = d.hx.shape[0], d.hu.shape[0]
+        idx = np.arange(self._g.shape[0])
+        n_x, n_u = (N - 1) * p_x, N * p_u
+        shift = idx.copy()
+        shift[:n_x] -= p_x
+        shift[n_x : n_x + n_u] -= p_u
+        shift[: n_x + n_u][shift[: n_x + n_u] < np.repeat([0, n_x], [n_x, n_u])] = -1
+        self._shift_map = shift
+        self._no_rows = np.zeros(0, dtype=np.intp)
 
     def _problem(self, formulation: str) -> dict:
         """OSQP data at x0 = 0."""
@@ -313,6 +409,40 @@ class ROMPC:
             "u": np.concatenate([np.zeros(nx), self._w0]),
         }
 
+    def _setup_daqp(self, settings: dict) -> dict:
+        """DAQP workspace on the condensed QP at x0 = 0 (H2 factorised here, once)."""
+        model = daqp.Model()
+        known = dict(model.settings)
+        unknown = sorted(set(settings) - set(known))
+        if unknown:
+            raise ValueError(
+                f"ROMPC: unknown DAQP setting(s) {', '.join(map(repr, unknown))}; "
+                f"expected any of {', '.join(sorted(known))}"
+            )
+        merged = {**known, **DAQP_SETTINGS, **settings}
+        rows = self._g.shape[0]
+        self._daqp_held: np.ndarray | None = self._no_rows  # DAQP's working set
+        self._daqp_lower = np.full(rows, -_DAQP_INF)
+        self._sense_cold = np.zeros(rows, dtype=np.int32)
+        model.setup(
+            self._h2,
+            np.zeros(self._h2.shape[0]),
+            self._g,
+            np.minimum(self._w0, _DAQP_INF),
+            self._daqp_lower,
+            self._sense_cold.copy(),
+        )
+        model.settings = merged
+        self._daqp = model
+        return {k: merged[k] for k in {**DAQP_SETTINGS, **settings}}
+
+    @property
+    def _prob(self) -> _Problem:
+        """The OSQP instance of :attr:`formulation` (with DAQP: the fallback, built once)."""
+        if self._prob_ is None:
+            self._prob_ = self._setup(self._problem(self.formulation), self._osqp_settings)
+        return self._prob_
+
     @staticmethod
     def _setup(problem: dict, settings: dict) -> _Problem:
         prob = osqp.OSQP()
@@ -322,7 +452,7 @@ class ROMPC:
     # ------------------------------------------------------------------ solve
     def _check_x0(self, x0) -> np.ndarray:
         x0 = np.asarray(x0, dtype=float).ravel()
-        if x0.size != self.data.n or not np.all(np.isfinite(x0)):
+        if x0.size != self.data.n or not math.isfinite(x0.sum()):
             raise ValueError(f"ROMPC: x0 must be a finite vector of length {self.data.n}")
         return x0
 
@@ -379,20 +509,27 @@ class ROMPC:
     def solve(self, x0) -> MPCSolution:
         """Solve eq. (14) from ``x0``; see :class:`MPCSolution` for the fields.
 
-        ADMM, then the active-set KKT step.  Should that step fail, ADMM continues
-        once from where it stopped with ``eps`` tightened 1000-fold and the step is
-        retried; failing that, the (tight) ADMM plan is returned, judged by its
-        violation, with the failure in ``status``.
+        DAQP: warm-started dual active set, accepted with the duality-gap certificate
+        (module docstring); without it, a cold DAQP run, then the KKT step from its
+        iterate.  OSQP: ADMM, then the active-set KKT step.  Should that step fail,
+        ADMM continues once from where it stopped with ``eps`` tightened 1000-fold and
+        the step is retried; failing that, the (tight) ADMM plan is returned, judged by
+        its violation, with the failure in ``status``.
         """
         t0 = time.perf_counter()
         x0 = self._check_x0(x0)
+        if self.solver == "daqp":
+            return self._solve_daqp(x0, t0)
+        return self._solve_osqp(x0, t0)
+
+    def _solve_osqp(self, x0: np.ndarray, t0: float) -> MPCSolution:
         prob = self._prob.solver
         self._update(self._prob, self.formulation, x0)
         self._warm_start()
         res = prob.solve(raise_error=False)
         sol, y, refined = self._finish(x0, res, self.formulation, t0, refine=True)
         if not refined and res.info.status_val in _USABLE:
-            eps = {k: self.settings[k] for k in ("eps_abs", "eps_rel")}
+            eps = {k: self._osqp_settings[k] for k in ("eps_abs", "eps_rel")}
             prob.update_settings(**{k: v * 1e-3 for k, v in eps.items()})
             prob.warm_start(x=res.x, y=res.y)
             iters = sol.iterations
@@ -407,11 +544,106 @@ class ROMPC:
             self._last, self._last_y = None, None
         return sol
 
+    # ------------------------------------------------------------------- DAQP
+    def _shift_active(self, active: np.ndarray) -> np.ndarray:
+        """Working set of the shifted plan: state and input rows one stage earlier (the
+        first stage's rows leave), terminal rows unchanged."""
+        if not active.size:
+            return active
+        rows = self._shift_map[active]
+        return rows[rows >= 0]
+
+    def _x0_terms(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(fw @ x0, w)``: the x0 part of everything (slices ``_sl_*``) and the rows'
+        right-hand sides ``w = w0 - Wx x0`` (one product)."""
+        a = self._fw @ x0
+        w = a[self._sl_w]
+        w += self._w0
+        return a, w
+
+    def _solve_daqp(self, x0: np.ndarray, t0: float) -> MPCSolution:
+        terms = self._x0_terms(x0)
+        q, w = terms[0][self._sl_q], terms[1]
+        model = self._daqp
+        warm = self._last_active is not None
+        start = self._shift_active(self._last_active) if warm else self._no_rows
+        held = self._daqp_held  # DAQP keeps its last working set: rewrite it only if needed
+        if (
+            held is not None
+            and held.size == start.size
+            and (not start.size or (held == start).all())
+        ):
+            model.update(f=q, bupper=w)
+        else:
+            sense = self._sense_cold.copy()
+            sense[start] = 1
+            model.update(f=q, bupper=w, sense=sense)
+        u, _, flag, info = model.solve()
+        iters = int(info["iterations"])
+        sol, active = self._daqp_judge(x0, u, flag, info["lam"], terms)
+        if active is None and start.size:  # not certified: once more from an empty set
+            model.update(sense=self._sense_cold)
+            u, _, flag, info = model.solve()
+            iters += int(info["iterations"])
+            sol, active = self._daqp_judge(x0, u, flag, info["lam"], terms)
+            sol.status = f"{sol.status} (after a cold DAQP run)"
+        self._daqp_held = active  # None: unknown (the next solve rewrites it)
+        if active is None and flag != -1:  # DAQP failed (not infeasible): OSQP + KKT step
+            self._last = self._last_y = None
+            fb = self._solve_osqp(x0, t0)
+            fb.status = f"{sol.status}; fallback OSQP: {fb.status}"
+            fb.iterations += iters
+            if fb.ok:  # the working set of the next DAQP solve
+                tight = self._g @ fb.u_plan.ravel() - w >= -1e-9 * np.maximum(np.abs(w), 1.0)
+                active = np.flatnonzero(tight)
+            return self._daqp_done(fb, active, fb.iterations, t0)
+        return self._daqp_done(sol, active, iters, t0)
+
+    def _daqp_done(self, sol: MPCSolution, active, iters: int, t0: float) -> MPCSolution:
+        self._last_active = active if (sol.ok and active is not None) else None
+        sol.iterations, sol.solve_seconds = iters, time.perf_counter() - t0
+        return sol
+
+    def _daqp_judge(
+        self, x0: np.ndarray, u, flag: int, lam, terms: tuple
+    ) -> tuple[MPCSolution, np.ndarray | None]:
+        """``(plan, working set)`` of a DAQP result; the working set is None unless the
+        duality-gap certificate holds (module docstring)."""
+        name = _DAQP_EXIT.get(flag, f"exit flag {flag}")
+        if flag not in (1, 2) or not math.isfinite(lam.sum()):
+            sol, _ = self._assess(x0, np.full(self._h2.shape[0], np.nan), terms)
+            sol.ok, sol.status = False, f"DAQP {name} (no plan)"
+            return sol, None
+        sol, s = self._assess(x0, u, terms)
+        if s is None:
+            sol.status = f"DAQP {name} (plan not finite)"
+            return sol, None
+        act = lam.nonzero()[0]
+        a, w = terms
+        comp = 0.0
+        if act.size:  # s = L'U + L^-1 (q + G'lam)
+            lam_a = np.maximum(lam[act], 0.0)  # any lam >= 0 gives a lower bound on J*
+            s = s + self._y_chol[:, act] @ lam_a
+            comp = float(lam_a @ (w[act] - self._g[act] @ u))
+        gap = 0.5 * float(s @ s) + comp
+        lq = a[self._sl_lq]
+        allowed = GAP_RTOL * sol.cost + GAP_ROUNDOFF * float(lq @ lq)
+        if not gap <= allowed:
+            sol.ok = False
+            sol.status = f"DAQP {name}, no certificate (gap {gap:.3g} > {allowed:.3g})"
+            return sol, None
+        if sol.ok:
+            rel = gap / sol.cost if sol.cost > 0 else 0.0
+            sol.status = f"DAQP {name}, certified (gap {rel:.0e} of J, {act.size} active rows)"
+        else:
+            sol.status = f"DAQP {name}; plan violates a row by {sol.max_violation:.3g}"
+        return sol, act
+
+    # ------------------------------------------------------------------- OSQP
     def _finish(
         self, x0, res, formulation: str, t0: float, refine: bool
     ) -> tuple[MPCSolution, np.ndarray | None, bool]:
         """``(plan, OSQP multipliers, refined)`` from an OSQP result: KKT step, judgement."""
-        d = self.data
         status, iters = str(res.info.status), int(res.info.iter)
         z = None if res.x is None else np.array(res.x, dtype=float)
         y = None if res.y is None else np.array(res.y, dtype=float)
@@ -422,7 +654,7 @@ class ROMPC:
             or z.size == 0
             or not (np.all(np.isfinite(z)) and np.all(np.isfinite(y)))
         ):
-            sol = self.evaluate(x0, np.full((d.N, d.m), np.nan))
+            sol, _ = self._assess(x0, np.full(self._h2.shape[0], np.nan), self._x0_terms(x0))
             sol.ok, sol.status = False, f"{status} (no plan)"
             sol.iterations, sol.solve_seconds = iters, time.perf_counter() - t0
             return sol, None, False
@@ -435,7 +667,7 @@ class ROMPC:
                 status = f"{status}, KKT-refined ({cert['active']} active rows)"
             else:
                 status = f"{status}, KKT step failed ({cert['reason']})"
-        sol = self.evaluate(x0, u.reshape(d.N, d.m))
+        sol, _ = self._assess(x0, u, self._x0_terms(x0))
         if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED and not refined:
             sol.ok = False
         elif not sol.ok:
@@ -447,41 +679,65 @@ class ROMPC:
     def evaluate(self, x0, u_plan) -> MPCSolution:
         """Plan from ``x0`` under ``u_plan`` (N, m): states, cost and max violation.
 
-        States by ``x_i = Phi_i x0 + Gamma_i U`` (the ZOH recursion, unrolled once).
-
-        ``ok`` is True when the plan is finite and violates no row by more than
-        ``violation_tol``.
+        Independently of the condensed QP's cost and rows: the states by the ZOH
+        recursion unrolled once (``x_i = Phi_i x0 + Gamma_i U``), the cost of eq. (14) as
+        its sum of quadratic terms, the rows ``hx``, ``hu``, ``Gf`` in their own units.  ``ok`` is
+        True when the plan is finite and violates no row by more than ``violation_tol``.
         """
         d = self.data
         x0 = self._check_x0(x0)
-        u_plan = np.asarray(u_plan, dtype=float).reshape(d.N, d.m)
+        u_plan = np.array(u_plan, dtype=float).reshape(d.N, d.m)  # a copy: the plan owns it
         x_plan = np.empty((d.N + 1, d.n))
         x_plan[0] = x0
         x_plan[1:] = (self._phi_flat @ x0 + self._gamma_flat @ u_plan.ravel()).reshape(d.N, d.n)
-        finite = bool(np.all(np.isfinite(x_plan)) and np.all(np.isfinite(u_plan)))
-        if finite:
-            qx = np.einsum("ij,jk,ik->", x_plan[: d.N], d.Q, x_plan[: d.N])
-            ru = np.einsum("ij,jk,ik->", u_plan, d.R, u_plan)
-            cost = float(qx + ru + x_plan[d.N] @ d.P @ x_plan[d.N])
+        cost, viol = np.nan, np.inf
+        if np.isfinite(x_plan).all() and np.isfinite(u_plan).all():
+            xs, x_n = x_plan[: d.N], x_plan[d.N]
+            cost = float(np.vdot(xs @ d.Q, xs) + np.vdot(u_plan @ d.R, u_plan) + x_n @ d.P @ x_n)
             viol = max(
-                float(np.max(x_plan[1 : d.N] @ d.hx.T - d.hx_rhs, initial=0.0)),
-                float(np.max(u_plan @ d.hu.T - d.hu_rhs, initial=0.0)),
-                float(np.max(d.Gf @ x_plan[d.N] - d.gf, initial=0.0)),
+                0.0,
+                float((x_plan[1 : d.N] @ d.hx.T - d.hx_rhs).max(initial=0.0)),
+                float((u_plan @ d.hu.T - d.hu_rhs).max(initial=0.0)),
+                float((d.Gf @ x_n - d.gf).max(initial=0.0)),
             )
-        else:
-            cost, viol = np.nan, np.inf
+        return self._solution(x_plan, u_plan, cost, viol)
+
+    def _solution(self, x_plan, u_plan, cost: float, viol: float) -> MPCSolution:
+        finite = math.isfinite(cost)
         ok = finite and viol <= self.violation_tol
         return MPCSolution(
             u0=u_plan[0].copy(),
             x_plan=x_plan,
-            u_plan=u_plan.copy(),
+            u_plan=u_plan,
             ok=ok,
-            status="feasible plan" if ok else ("not finite" if not finite else "infeasible plan"),
+            status="feasible plan" if ok else ("infeasible plan" if finite else "not finite"),
             iterations=0,
             solve_seconds=0.0,
-            cost=cost,
-            max_violation=viol,
+            cost=cost if finite else np.nan,
+            max_violation=viol if finite else np.inf,
         )
+
+    def _assess(self, x0: np.ndarray, u: np.ndarray, terms: tuple):
+        """``(plan, L'U + L^-1 q or None)`` of the flat inputs ``u`` from a checked ``x0``
+        (``terms = _x0_terms(x0)``), from the condensed matrices: the states ``x = Phi x0
+        + Gamma U``, the rows ``G U <= w`` (the same rows as :meth:`evaluate`'s, in their
+        units) and ``J(U) = x0'P0 x0 + 1/2 ||L'U + L^-1 q||^2`` (P0: finite-horizon
+        Riccati; exact, both terms nonnegative).  It agrees with :meth:`evaluate` to
+        round-off (tested) in a few products instead of a loop."""
+        d = self.data
+        a, w = terms
+        u_plan = u.reshape(d.N, d.m)
+        if not math.isfinite(u.sum()):
+            x_plan = np.full((d.N + 1, d.n), np.nan)
+            x_plan[0] = x0
+            return self._solution(x_plan, u_plan, np.nan, np.inf), None
+        g = self._gu @ u
+        x_plan = (a[self._sl_x] + g[self._sl_gx]).reshape(d.N + 1, d.n)
+        s = g[self._sl_lt] + a[self._sl_lq]
+        c = a[self._sl_free]
+        cost = float(c @ c) + 0.5 * float(s @ s)
+        viol = max(0.0, float((g[self._sl_g] - w).max()))
+        return self._solution(x_plan, u_plan, cost, viol), s
 
     def shifted_plan(self, previous: MPCSolution, k_t: np.ndarray | None = None) -> MPCSolution:
         """``previous`` shifted by one step and completed with ``u = K_t x_N``.
@@ -519,6 +775,10 @@ class ROMPC:
         prob.solver.warm_start(x=np.zeros(prob.solver.n), y=np.zeros(prob.solver.m))
         res = prob.solver.solve(raise_error=False)
         sol, y, _ = self._finish(x0, res, "sparse", t0, refine=False)
+        if np.isfinite(sol.u_plan).all():  # judged by the direct evaluation (independent)
+            ev = self.evaluate(x0, sol.u_plan)
+            sol.x_plan, sol.cost, sol.max_violation = ev.x_plan, ev.cost, ev.max_violation
+            sol.ok = sol.ok and ev.ok
         if y is not None:
             stat = self._stationarity(x0, sol.u_plan.ravel(), self._ineq_duals("sparse", y))
             sol.status = f"reference: {sol.status}, KKT stationarity {stat:.1e}"
