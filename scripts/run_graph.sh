@@ -5,6 +5,7 @@
 #   scripts/run_graph.sh [--bundle PATH] [--scenario A|B] [--mode lockstep|realtime]
 #                        [--duration S] [--out DIR] [--seed N] [--disturbances on|off]
 #                        [--noise on|off] [--config-hash HASH] [--timeout S]
+#                        [--compose none|loop|all]
 #
 #   --bundle PATH         controller bundle (default out/controller_bundle.npz)
 #   --scenario A|B        initial condition of paper V.C (default A)
@@ -18,6 +19,11 @@
 #                         report.json meta.bundle_config_hash); the nodes check it
 #   --timeout S           give up when the plant has not finished after S wall-clock
 #                         seconds (default 3 x the simulated time + 60)
+#   --compose C           none: every node its own process (default); loop: estimator,
+#                         mpc and controller in one `container` process (uav_rompc), the
+#                         plant and the recorder apart; all: plant, estimator, mpc and
+#                         controller in one container, the recorder apart. The nodes,
+#                         topics and recording are the same (docs/graph.md, composed mode)
 #
 # Each node runs as `ros2 run <pkg> <exe>` when a ROS 2 installation provides `ros2`,
 # else as the same console entry point from the project's virtual environment
@@ -29,7 +35,12 @@
 # Output in DIR/graph_<scenario>_<mode>/ (a rosbag2 bag directory):
 #   graph_<scenario>_<mode>_0.mcap, metadata.yaml   the recording
 #   params.yaml                                      parameters given on top of the configs
-#   logs/<node>.log                                  each node's output
+#   logs/<node>.log                                  each node's output (or container.log)
+#
+# Environment passed on to the nodes (msgs_util.graph_node): UAV_ROMPC_EXECUTOR
+# (events, the default, or single), UAV_ROMPC_PROFILE=DIR (cProfile of each process
+# into DIR/<name>.prof), UAV_ROMPC_CPUS / UAV_ROMPC_RT_PRIORITY (CPU affinity,
+# SCHED_FIFO; optional, never fatal).
 #
 # The run ends when the plant exits with status 0 (it flies `duration` and quits). Then
 # the other nodes get SIGINT, the recorder last so that it finishes the file. Any node
@@ -73,6 +84,7 @@ DISTURBANCES="off"
 NOISE=""
 CONFIG_HASH=""
 TIMEOUT=""
+COMPOSE="none"
 
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -81,7 +93,7 @@ while [ $# -gt 0 ]; do
             exit 0
             ;;
         --bundle | --scenario | --mode | --duration | --out | --seed | --disturbances | \
-            --noise | --config-hash | --timeout)
+            --noise | --config-hash | --timeout | --compose)
             [ $# -ge 2 ] || die "$1 needs a value"
             case "$1" in
                 --bundle) BUNDLE="$2" ;;
@@ -94,6 +106,7 @@ while [ $# -gt 0 ]; do
                 --noise) NOISE="$2" ;;
                 --config-hash) CONFIG_HASH="$2" ;;
                 --timeout) TIMEOUT="$2" ;;
+                --compose) COMPOSE="$2" ;;
             esac
             shift 2
             ;;
@@ -127,6 +140,10 @@ esac
 case "$MODE" in
     lockstep | realtime) ;;
     *) die "unknown mode '$MODE' (expected lockstep or realtime)" ;;
+esac
+case "$COMPOSE" in
+    none | loop | all) ;;
+    *) die "unknown --compose '$COMPOSE' (expected none, loop or all)" ;;
 esac
 if ! is_number "$DURATION" || ! awk -v d="$DURATION" 'BEGIN { exit !(d > 0) }'; then
     die "--duration must be a positive number of seconds, got '$DURATION'"
@@ -180,8 +197,16 @@ command -v setsid >/dev/null || die "setsid (util-linux) is needed to run each n
 # ---------------------------------------------------------------------------------------
 # How to start a node: `ros2 run` on a ROS installation, else the venv's entry points
 # ---------------------------------------------------------------------------------------
-NODES=(recorder controller mpc estimator plant) # start order; the plant last
-declare -A PKG=([plant]=fom_sim [estimator]=uav_rompc [mpc]=uav_rompc [controller]=uav_rompc [recorder]=uav_rompc)
+# Processes in start order, the plant last; FINISHER is the one whose exit 0 ends the run.
+case "$COMPOSE" in
+    none) NODES=(recorder controller mpc estimator plant) ;;
+    loop) NODES=(recorder container plant) ;;
+    all) NODES=(recorder container) ;;
+esac
+FINISHER=plant
+[ "$COMPOSE" != all ] || FINISHER=container
+declare -A CONTAINER_NODES=([loop]=estimator,mpc,controller [all]=controller,mpc,estimator,plant)
+declare -A PKG=([plant]=fom_sim [estimator]=uav_rompc [mpc]=uav_rompc [controller]=uav_rompc [recorder]=uav_rompc [container]=uav_rompc)
 
 if [ -z "${UAV_ROMPC_BIN_DIR:-}" ] && command -v ros2 >/dev/null; then
     LAUNCHER="ros2"
@@ -284,9 +309,13 @@ export PYTHONUNBUFFERED=1 # node output reaches the logs as it happens
 
 start_node() { # start_node EXE
     local exe="$1" pkg="${PKG[$1]}"
-    local args=(--ros-args --params-file "$GRAPH_YAML")
+    local args=()
+    [ "$exe" != container ] || args+=(--nodes "${CONTAINER_NODES[$COMPOSE]}")
+    args+=(--ros-args --params-file "$GRAPH_YAML")
     [ "$MODE" != realtime ] || args+=(--params-file "$REALTIME_YAML")
-    [ "$exe" != plant ] || args+=(--params-file "$PLANT_YAML")
+    if [ "$exe" = plant ] || { [ "$exe" = container ] && [ "$COMPOSE" = all ]; }; then
+        args+=(--params-file "$PLANT_YAML")
+    fi
     args+=(--params-file "$PARAMS")
     local cmd
     if [ "$LAUNCHER" = ros2 ]; then cmd=(ros2 run "$pkg" "$exe"); else cmd=("$BIN_DIR/$exe"); fi
@@ -394,7 +423,7 @@ exited() {
     return 0
 }
 
-note "$SCENARIO, $MODE, ${DURATION} s, seed $SEED, disturbances $DISTURBANCES, noise $NOISE; launcher: $LAUNCHER"
+note "$SCENARIO, $MODE, ${DURATION} s, seed $SEED, disturbances $DISTURBANCES, noise $NOISE; compose $COMPOSE; launcher: $LAUNCHER"
 note "bundle $BUNDLE"
 note "output $RUN_DIR"
 
@@ -413,7 +442,7 @@ for _ in $(seq 1 $((READY_TIMEOUT * 10))); do
 done
 [ $ready = 1 ] || fail "the recorder did not report 'recording' within ${READY_TIMEOUT} s" recorder
 
-for exe in controller mpc estimator plant; do
+for exe in "${NODES[@]:1}"; do
     start_node "$exe"
 done
 note "started: $(for e in "${STARTED[@]}"; do printf '%s[%s] ' "$e" "${PID[$e]}"; done)"
@@ -423,13 +452,13 @@ while :; do
     for exe in "${STARTED[@]}"; do
         [ -z "${EXIT_STATUS[$exe]:-}" ] || continue
         exited "$exe" || continue
-        if [ "$exe" = plant ] && [ "$STATUS" = 0 ]; then
+        if [ "$exe" = "$FINISHER" ] && [ "$STATUS" = 0 ]; then
             break 2
         fi
         fail "node '$exe' exited with status $STATUS before the run ended" "$exe"
     done
     if [ $((SECONDS - START_TIME)) -ge "${TIMEOUT%.*}" ]; then
-        fail "the plant did not finish within ${TIMEOUT} s (--timeout)" plant
+        fail "the plant did not finish within ${TIMEOUT} s (--timeout)" "$FINISHER"
     fi
     sleep 0.2
 done

@@ -1,6 +1,8 @@
 """The main job's graph stage: run_graph.sh flies scenario A in lockstep with the recorder,
 the MCAP recording has every message the nodes published, and the report made from it
-matches the reference simulator."""
+matches the reference simulator. Both with every node its own process (``--compose
+none``) and composed (``--compose all``: plant, estimator, mpc and controller in one
+container process on one executor, the recorder apart)."""
 
 import os
 import subprocess
@@ -17,12 +19,12 @@ DURATION = 3.0  # s of scenario A: n = 300 substeps
 N = 300
 
 
-@pytest.fixture(scope="module")
-def flown(bundle_level1, tmp_path_factory):
+@pytest.fixture(scope="module", params=["none", "all"], ids=["processes", "composed"])
+def flown(request, bundle_level1, tmp_path_factory):
     """The level-1 bundle as a file and the bag of one lockstep run of scenario A."""
     from offline.controller_bundle import save_controller_bundle
 
-    tmp = tmp_path_factory.mktemp("graph_report")
+    tmp = tmp_path_factory.mktemp(f"graph_report_{request.param}")
     b = bundle_level1
     bundle = tmp / "controller_bundle.npz"
     save_controller_bundle(bundle, b.arrays, b.meta, b.config)
@@ -33,7 +35,7 @@ def flown(bundle_level1, tmp_path_factory):
             "bash",
             str(ROOT / "scripts/run_graph.sh"),
             *("--bundle", str(bundle), "--scenario", "A", "--duration", str(DURATION)),
-            *("--out", str(tmp)),
+            *("--out", str(tmp), "--compose", request.param),
         ],
         check=False,
         capture_output=True,

@@ -26,6 +26,7 @@ setup(
             "mpc = uav_rompc.mpc_node:main",
             "controller = uav_rompc.controller_node:main",
             "recorder = uav_rompc.recorder:main",
+            "container = uav_rompc.container:main",
         ],
     },
 )

@@ -33,11 +33,12 @@ line on stderr naming the problem); 3 when it stops on a fatal error at run time
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import rclpy
@@ -112,7 +113,12 @@ class GraphNode(Node):
     def expected_readers(self, topic: str) -> int:
         """Readers a writer of ``topic`` waits for: the graph's (other nodes), the recorder."""
         graph = sum(name != self.get_name() for name in topics.READERS[topic])
-        return graph * self.wait_for_graph_readers + int(self.cfg.wait_for_recorder)
+        # a node reading its own topic (the plant on /diagnostics before the start) is
+        # matched by its own writer too; not counting it would open the gate before the
+        # recorder is matched (seen with the nodes composed in one process)
+        resolved = self.resolve_topic_name(topic)
+        own = any(sub.topic_name == resolved for sub in self.subscriptions)
+        return (graph + own) * self.wait_for_graph_readers + int(self.cfg.wait_for_recorder)
 
     def unmatched_writers(self) -> dict[str, tuple[int, int]]:
         """``topic -> (matched, expected)`` of this node's writers still waiting for readers."""
@@ -198,13 +204,81 @@ class GraphNode(Node):
         return True
 
 
-def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin it until it is done; the exit code (docstring).
+def make_executor(context=None):
+    """The executor of a node process: ``UAV_ROMPC_EXECUTOR`` = ``events`` (default) or ``single``.
 
-    SIGINT and SIGTERM end the spinning (rclpy's own handlers are off, so the context
-    stays up): the node then publishes its final status (``final = true``, the counters
-    as they ended) and keeps spinning ``FINISH_GRACE`` s so that reliable readers (the
-    recorder) get it; a second signal cuts that short.
+    ``events`` is rclpy's ``rclpy.experimental.EventsExecutor`` (C++ event queue: no
+    wait set rebuilt per ``spin_once``); ``single`` the ``SingleThreadedExecutor``
+    (docs/benchmarks.md, "Graph performance", has the profiles of both).
+    """
+    kind = os.environ.get("UAV_ROMPC_EXECUTOR", "events")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"UAV_ROMPC_EXECUTOR must be 'events' or 'single', got {kind!r}")
+
+
+def realtime_setup(name: str) -> None:
+    """Optional scheduling of a node process, from the environment (never fatal).
+
+    ``UAV_ROMPC_CPUS=0,1`` pins the process to those CPUs (``os.sched_setaffinity``);
+    ``UAV_ROMPC_RT_PRIORITY=P`` (1-99) asks for ``SCHED_FIFO`` at priority P. When the
+    system refuses (no privilege), one line on stderr says so and the node runs as is.
+    """
+    cpus = os.environ.get("UAV_ROMPC_CPUS", "").strip()
+    prio = os.environ.get("UAV_ROMPC_RT_PRIORITY", "").strip()
+    try:
+        if cpus:
+            os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
+        if prio:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(prio)))
+    except (OSError, ValueError, AttributeError) as exc:
+        print(f"{name}: scheduling not changed ({exc})", file=sys.stderr, flush=True)
+
+
+class profiled:
+    """cProfile of the spinning when ``UAV_ROMPC_PROFILE=DIR``: ``DIR/<name>.prof``."""
+
+    def __init__(self, name: str) -> None:
+        self.dir = os.environ.get("UAV_ROMPC_PROFILE", "")
+        self.name = name
+        self.prof = None
+        if self.dir:
+            import cProfile
+
+            self.prof = cProfile.Profile()
+
+    def __enter__(self) -> Self:
+        if self.prof is not None:
+            self.prof.enable()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.prof is not None:
+            self.prof.disable()
+            os.makedirs(self.dir, exist_ok=True)
+            self.prof.dump_stats(os.path.join(self.dir, f"{self.name}.prof"))
+
+
+def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None = None) -> int:
+    """Init rclpy, build the node, spin it until it is done; the exit code (docstring)."""
+    return run_nodes([factory], name, args)
+
+
+def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them on one executor until done; the exit code.
+
+    One node: a node process. Several: a composed process (``uav_rompc.container``),
+    every node in the same context on the same executor. The run is done when a
+    :class:`GraphNode` says it is finished (the plant with ``shutdown_when_done``) or
+    on SIGINT/SIGTERM (rclpy's own handlers are off, so the context stays up): each
+    graph node then publishes its final status (``final = true``, the counters as they
+    ended) and the executor keeps spinning ``FINISH_GRACE`` s so that reliable readers
+    (the recorder) get it; a second signal cuts that short. Nodes with a ``finish``
+    method (the recorder) are finished after that, last.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signals: list[int] = []
@@ -214,20 +288,29 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    realtime_setup(name)
+    nodes: list[Node] = []
     try:
         try:
-            node = factory()
+            for factory in factories:
+                nodes.append(factory())
+            executor = make_executor()
         except (ValueError, ParameterException) as exc:  # BundleError, GraphConfigError, ...
             print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
+            for node in nodes:
+                node.destroy_node()
             return EXIT_BAD_INPUT
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        graph = [n for n in nodes if isinstance(n, GraphNode)]
+        for node in nodes:
+            executor.add_node(node)
         code = EXIT_OK
         try:
-            while rclpy.ok() and not node.finished and not signals:
-                executor.spin_once(timeout_sec=0.1)
+            with profiled(name):
+                while rclpy.ok() and not any(n.finished for n in graph) and not signals:
+                    executor.spin_once(timeout_sec=0.1)
             if rclpy.ok():
-                node.publish_status(final=True)
+                for node in graph:
+                    node.publish_status(final=True)
             linger = time.monotonic() + FINISH_GRACE
             # deliver the last messages
             while rclpy.ok() and time.monotonic() < linger and len(signals) < 2:
@@ -238,8 +321,15 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
             print(f"{name}: fatal: {exc}", file=sys.stderr, flush=True)
             code = EXIT_FAILED
         finally:
+            finishers = [n.finish for n in nodes if hasattr(n, "finish")]
+            if finishers:  # the bag is finished even if another signal comes
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            for finish in finishers:
+                finish()
             executor.shutdown(timeout_sec=1.0)
-            node.destroy_node()
+            for node in nodes:
+                node.destroy_node()
         return code
     except KeyboardInterrupt:
         return EXIT_OK

@@ -42,6 +42,7 @@ custom_data : string array
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import signal
 import sys
@@ -55,6 +56,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from msgs_util import topics as graph_topics
+from msgs_util.graph_node import profiled
 from msgs_util.qos import MODES, recorder_qos
 from uav_rompc.mcap_bag import (
     INFINITE_DURATION,
@@ -241,6 +243,48 @@ class RecorderNode(Node):
         return summary
 
 
+def spin_draining(node: Node, timeout_sec: float = 0.1) -> None:
+    """Spin ``node``'s subscriptions until the context shuts down, draining each queue.
+
+    One wait set, built once; after each wait every ready subscription is taken until
+    its queue is empty, its callback called as rclpy's executors would (with the
+    message info where the callback takes it). rclpy's ``SingleThreadedExecutor``
+    rebuilds the wait set for every message it takes, which kept the recorder from
+    keeping up with a fast lockstep run (docs/benchmarks.md, "Graph performance"); its
+    ``EventsExecutor`` cannot pass the message info (the sequence numbers). Only
+    subscriptions are served (the recorder has no timers; parameter services stay
+    unanswered while it records).
+    """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.subscription import Subscription
+
+    context = node.context
+    subs = list(node.subscriptions)
+    with_info = [s._callback_type is not Subscription.CallbackType.MessageOnly for s in subs]
+    wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, context.handle)
+    timeout_ns = int(timeout_sec * 1e9)
+    while context.ok():
+        with contextlib.ExitStack() as stack:
+            for sub in subs:
+                stack.enter_context(sub.handle)
+            stack.enter_context(context.handle)
+            wait_set.clear_entities()
+            for sub in subs:
+                wait_set.add_subscription(sub.handle)
+            try:
+                wait_set.wait(timeout_ns)
+            except Exception:  # the context went down during the wait
+                if context.ok():
+                    raise
+                return
+            ready = set(wait_set.get_ready_entities("subscription"))
+            for sub, info in zip(subs, with_info):
+                if sub.handle.pointer not in ready:
+                    continue
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    sub.callback(*taken) if info else sub.callback(taken[0])
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the recorder until SIGINT/SIGTERM, then finish the bag.
 
@@ -251,7 +295,8 @@ def main(args: list[str] | None = None) -> None:
     node = None
     try:
         node = RecorderNode()
-        rclpy.spin(node)
+        with profiled("recorder"):  # UAV_ROMPC_PROFILE
+            spin_draining(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, BagError) as exc:
