@@ -30,6 +30,9 @@ def machine() -> dict:
 def merge_bench_json(path: str | Path, keys: dict) -> None:
     """Set ``keys`` in the JSON object at ``path`` (other benches' keys are kept).
 
+    Each bench owns its keys: its figures (``mpc_step_ms`` ...) and its peers'
+    (``mpc_peers`` ...).  Benches run one after another; there is no lock.
+
     Written to a temporary file and renamed, so an interrupted bench never leaves a
     half-written ``bench.json``; an unreadable existing file is an error, not silently
     replaced.
@@ -45,10 +48,7 @@ def merge_bench_json(path: str | Path, keys: dict) -> None:
             ) from exc
         if not isinstance(data, dict):
             raise ValueError(f"{path} must hold a JSON object, found {type(data).__name__}")
-    peers = {**data.get("peers", {}), **keys.pop("peers", {})}
     data.update(keys)
-    if peers:
-        data["peers"] = peers
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n")

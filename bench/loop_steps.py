@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.common import merge_bench_json
 from offline.control.control_law import ControlLaw
 from offline.control.estimator import ReducedOrderEstimator, is_plain
 from offline.control.nominal import NominalROM
@@ -209,17 +210,17 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    bench = Path(args.bench_json)
-    data = json.loads(bench.read_text()) if bench.is_file() else {}
-    for key in ("estimator_step_us", "controller_step_us"):
-        data[key] = {k: rows[key][k] for k in ("median", "p99", "max")}
-    data["estimator_peers"] = {
+    keys = {
+        key: {k: rows[key][k] for k in ("median", "p99", "max")}
+        for key in ("estimator_step_us", "controller_step_us")
+    }
+    keys["estimator_peers"] = {
         "previous implementation": rows["estimator_step_us_previous"],
         "bare stacked product": rows["estimator_bare_product_us"],
     }
-    data["controller_peers"] = {"previous implementation": rows["controller_step_us_previous"]}
-    bench.write_text(json.dumps(data, indent=2) + "\n")
-    print(f"wrote {out}; updated {bench}")
+    keys["controller_peers"] = {"previous implementation": rows["controller_step_us_previous"]}
+    merge_bench_json(args.bench_json, keys)
+    print(f"wrote {out}; updated {args.bench_json}")
     return 0
 
 

@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from bench.common import merge_bench_json
 from offline.control.assembly import mpc_data
 from offline.control.mpc import ROMPC, MPCData
 from offline.controller_bundle import load_controller_bundle
@@ -512,15 +513,15 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    bench = Path(args.bench_json)
-    merged = json.loads(bench.read_text()) if bench.is_file() else {}
-    merged["mpc_step_ms"] = result["mpc_step_ms"]
-    merged["mpc_peers"] = {
-        k: {s: v[s] for s in ("median", "p99", "max", "ratio")} for k, v in peers.items()
-    }
-    tmp = bench.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(merged, indent=2) + "\n")
-    tmp.replace(bench)
+    merge_bench_json(
+        args.bench_json,
+        {
+            "mpc_step_ms": result["mpc_step_ms"],
+            "mpc_peers": {
+                k: {s: v[s] for s in ("median", "p99", "max", "ratio")} for k, v in peers.items()
+            },
+        },
+    )
     print_table(result)
     return 0
 

@@ -49,6 +49,7 @@ import scipy
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from bench.common import merge_bench_json
 from offline.cfd.build import build_cfd_model, peak_rss_mb
 from offline.cfd.mesh import MeshSpec
 from offline.cfd.ordering import OrderedLU, grid_permutation
@@ -373,7 +374,7 @@ def print_tables(rows: list[dict]) -> None:
 
 def update_bench_json(path: Path, row: dict) -> None:
     """Set this bench's keys of ``out/bench.json`` (DESIGN §8), keeping the others."""
-    data = json.loads(path.read_text()) if path.is_file() else {}
+    data: dict = {}
     c = row["convolution"]["step_us"]
     data["plant_step_ms"] = {k: c[k] / 1e3 for k in ("median", "p99", "max")}
     data["plant_step_ms_note"] = (
@@ -387,7 +388,7 @@ def update_bench_json(path: Path, row: dict) -> None:
         for name, v in row["backward_euler"].items()
     }
     data["plant_peers"] = peers
-    path.write_text(json.dumps(data, indent=2) + "\n")
+    merge_bench_json(path, data)
 
 
 def main(argv: list[str] | None = None) -> int:

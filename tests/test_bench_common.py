@@ -7,14 +7,14 @@ import pytest
 from bench.common import machine, merge_bench_json
 
 
-def test_merge_keeps_other_benches_keys_and_peers(tmp_path):
+def test_merge_keeps_other_benches_keys(tmp_path):
     path = tmp_path / "bench.json"
-    merge_bench_json(path, {"mpc_step_ms": {"median": 0.1}, "peers": {"osqp": {"median": 1.0}}})
-    merge_bench_json(path, {"plant_step_ms": {"median": 0.02}, "peers": {"splu": {"median": 3.0}}})
+    merge_bench_json(path, {"mpc_step_ms": {"median": 0.1}, "mpc_peers": {"osqp": {"median": 1}}})
+    merge_bench_json(path, {"plant_step_ms": {"median": 0.02}, "mpc_step_ms": {"median": 0.2}})
     data = json.loads(path.read_text())
-    assert data["mpc_step_ms"] == {"median": 0.1}
+    assert data["mpc_step_ms"] == {"median": 0.2}
     assert data["plant_step_ms"] == {"median": 0.02}
-    assert set(data["peers"]) == {"osqp", "splu"}
+    assert data["mpc_peers"] == {"osqp": {"median": 1}}
     assert not list(tmp_path.glob("*.tmp"))
 
 
