@@ -15,11 +15,13 @@ always apart):
   the plant's first to its last substep (``wall_seconds`` of its last status) and the
   realtime factor; every topic's recorded count is checked (a lost message fails);
 * realtime, scenario A at 100 Hz, ``--realtime-duration`` s, disturbances and noise,
-  recorder on: deadline misses and the measurement-to-command latency median/p99/max.
+  recorder on: deadline misses and the measurement-to-command latency median/p99/max;
+  with ``--rt-priority P`` the graph's node processes (not the recorder) run under
+  ``SCHED_FIFO`` at priority P (``UAV_ROMPC_RT_PRIORITY``; root or CAP_SYS_NICE).
 
 Every figure is read from the recorded ``/diagnostics`` (``offline.reports.graph_report``)
 and carries the load average before and after the run. Writes ``out/bench_graph.json``
-(all runs) and merges into ``out/bench.json`` (DESIGN.md section 8): the first
+(the runs, keeping earlier runs of configurations not run this time) and merges into ``out/bench.json`` (DESIGN.md section 8): the first
 configuration listed with ``events`` (the default, ``events-all``) gives
 ``lockstep_realtime_factor``, ``lockstep_seconds``, ``realtime_latency_ms``,
 ``realtime_deadline_misses``; the others go under ``peers`` as ``graph_<config>``.
@@ -47,12 +49,15 @@ def _load() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
-def run_once(config: str, mode: str, duration: float, out: Path, bundle: Path) -> dict:
+def run_once(
+    config: str, mode: str, duration: float, out: Path, bundle: Path, rt_priority: int = 0
+) -> dict:
     """One run of run_graph.sh; the plant's last status and the recorded counts."""
     from offline.reports.graph_report import last_statuses, read_recording
 
     executor, compose = config.split("-")
     env = {**os.environ, "UAV_ROMPC_EXECUTOR": executor}
+    env["UAV_ROMPC_RT_PRIORITY"] = str(rt_priority) if rt_priority else ""
     run_out = out / f"{config}_{mode}"
     args = [str(RUN_GRAPH), "--bundle", str(bundle), "--mode", mode]
     args += ["--duration", f"{duration:g}", "--compose", compose, "--out", str(run_out)]
@@ -65,7 +70,11 @@ def run_once(config: str, mode: str, duration: float, out: Path, bundle: Path) -
         "config": config,
         "mode": mode,
         "duration_s": duration,
-        "command": f"UAV_ROMPC_EXECUTOR={executor} scripts/run_graph.sh " + " ".join(args[1:]),
+        "rt_priority": rt_priority,
+        "command": f"UAV_ROMPC_EXECUTOR={executor} "
+        + (f"UAV_ROMPC_RT_PRIORITY={rt_priority} " if rt_priority else "")
+        + "scripts/run_graph.sh "
+        + " ".join(args[1:]),
         "load_before": load_before,
         "load_after": load_after,
         "script_seconds": round(elapsed, 2),
@@ -98,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lockstep-duration", type=float, default=60.0)
     parser.add_argument("--realtime-duration", type=float, default=120.0)
     parser.add_argument("--skip-realtime", action="store_true")
+    parser.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO (realtime runs)")
     parser.add_argument("--bundle", type=Path, default=ROOT / "out/controller_bundle.npz")
     parser.add_argument("--out", type=Path, default=ROOT / "out")
     args = parser.parse_args(argv)
@@ -113,11 +123,15 @@ def main(argv: list[str] | None = None) -> int:
         if not args.skip_realtime:
             modes.append(("realtime", args.realtime_duration))
         for mode, duration in modes:
-            r = run_once(config, mode, duration, work, args.bundle)
+            prio = args.rt_priority if mode == "realtime" else 0
+            r = run_once(config, mode, duration, work, args.bundle, prio)
             runs.append(r)
             print(json.dumps({k: v for k, v in r.items() if k != "messages"}), flush=True)
-    report = {"machine": machine(), "targets": TARGETS, "runs": runs}
-    (args.out / "bench_graph.json").write_text(json.dumps(report, indent=2) + "\n")
+    path = args.out / "bench_graph.json"
+    earlier = json.loads(path.read_text()).get("runs", []) if path.is_file() else []
+    kept = [r for r in earlier if r["config"] not in configs]
+    report = {"machine": machine(), "targets": TARGETS, "runs": kept + runs}
+    path.write_text(json.dumps(report, indent=2) + "\n")
 
     def keys_of(config: str) -> dict:
         out: dict = {"graph_config": config}
@@ -137,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
                     realtime_deadline_misses=r["deadline_misses"],
                     realtime_substeps=r["latency_samples"],
                     realtime_load_average=r["load_before"],
+                    realtime_sched=f"SCHED_FIFO {r['rt_priority']}"
+                    if r["rt_priority"]
+                    else "SCHED_OTHER",
                 )
         return out
 

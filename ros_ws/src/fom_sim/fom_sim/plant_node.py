@@ -100,6 +100,8 @@ class PlantNode(GraphNode):
         self.truth_pub = self.create_graph_publisher(Odometry, topics.GROUND_TRUTH)
         self.applied_pub = self.create_graph_publisher(WrenchStamped, topics.APPLIED_COMMAND)
         self.clock_pub = self.create_graph_publisher(Clock, topics.CLOCK) if self.lockstep else None
+        # pre-allocated messages, filled in per publication (rclpy serialises in publish)
+        self._odometry, self._wrench = Odometry(), WrenchStamped()
         self.create_subscription(
             WrenchStamped, topics.COMMAND, self._on_command, self.qos(topics.COMMAND)
         )
@@ -226,7 +228,8 @@ class PlantNode(GraphNode):
     def _step(self, tau) -> None:
         k = self.loop.k
         self._applied = tau
-        self.publish(self.applied_pub, convert.wrench_msg, tau, self.cfg.times.ns(k))
+        ns = self.cfg.times.ns(k)
+        self.publish(self.applied_pub, convert.wrench_msg, tau, ns, out=self._wrench)
         self.loop.advance(tau - self.cfg.trim)
         self._publish_step()
 
@@ -235,13 +238,18 @@ class PlantNode(GraphNode):
         self._last_progress = time.monotonic()
         if repeat and k > 0:
             previous = ns - self.cfg.times.h_ns
-            self.publish(self.applied_pub, convert.wrench_msg, self._applied, previous)
+            self.publish(
+                self.applied_pub, convert.wrench_msg, self._applied, previous, out=self._wrench
+            )
         y = self.loop.measurement()  # first: the estimator waits for it
-        sent = y is not None and self.publish(self.measurement_pub, convert.odometry_msg, y, ns)
+        odom = self._odometry
+        sent = y is not None and self.publish(
+            self.measurement_pub, convert.odometry_msg, y, ns, out=odom
+        )
         if sent and not repeat:
             self._sent[k] = time.monotonic()
         if not repeat:
-            self.publish(self.truth_pub, convert.odometry_msg, self.loop.truth(), ns)
+            self.publish(self.truth_pub, convert.odometry_msg, self.loop.truth(), ns, out=odom)
         if self.clock_pub is not None:
             self.clock_pub.publish(convert.clock_msg(ns))
         if self.loop.done and not repeat:

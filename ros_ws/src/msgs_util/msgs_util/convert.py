@@ -216,11 +216,20 @@ def _pitch_of(q, name: str) -> float:
 
 # ------------------------------------------------------------------ odometry
 def odometry_msg(
-    xi, ns: int, frame_id: str = FRAME_GLIDESLOPE, child_frame_id: str = FRAME_BODY
+    xi,
+    ns: int,
+    frame_id: str = FRAME_GLIDESLOPE,
+    child_frame_id: str = FRAME_BODY,
+    out: Odometry | None = None,
 ) -> Odometry:
-    """``nav_msgs/Odometry`` of the rigid-body state ``xi`` (6) stamped ``ns``."""
+    """``nav_msgs/Odometry`` of the rigid-body state ``xi`` (6) stamped ``ns``.
+
+    ``out``: a message made by this function, filled in again instead of a new one (a
+    publisher's pre-allocated message; rclpy serialises it in ``publish``). Every field
+    this function writes is written again; the others stay 0.
+    """
     xi = _finite_vector("rigid-body state", xi, N_RIGID)
-    msg = Odometry()
+    msg = Odometry() if out is None else out
     msg.header.stamp = stamp_msg(ns)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
@@ -251,10 +260,15 @@ def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
 
 
 # -------------------------------------------------------------------- wrench
-def wrench_msg(tau, ns: int, frame_id: str = FRAME_BODY) -> WrenchStamped:
-    """``geometry_msgs/WrenchStamped`` of the absolute command ``tau = [T_c, M_c]``."""
+def wrench_msg(
+    tau, ns: int, frame_id: str = FRAME_BODY, out: WrenchStamped | None = None
+) -> WrenchStamped:
+    """``geometry_msgs/WrenchStamped`` of the absolute command ``tau = [T_c, M_c]``.
+
+    ``out``: a message made by this function, filled in again (as in :func:`odometry_msg`).
+    """
     tau = _finite_vector("command [T_c, M_c]", tau, N_INPUT)
-    msg = WrenchStamped()
+    msg = WrenchStamped() if out is None else out
     msg.header.stamp = stamp_msg(ns)
     msg.header.frame_id = frame_id
     msg.wrench.force.x = -float(tau[0])

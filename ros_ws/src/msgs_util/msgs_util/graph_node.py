@@ -190,10 +190,10 @@ class GraphNode(Node):
             throttle_duration_sec=5.0,
         )
 
-    def publish(self, publisher, encode: Callable[..., Any], *args: Any) -> bool:
-        """Publish ``encode(*args)``; refuse (count, log) when it does not encode."""
+    def publish(self, publisher, encode: Callable[..., Any], *args: Any, **kwargs: Any) -> bool:
+        """Publish ``encode(*args, **kwargs)``; refuse (count, log) when it does not encode."""
         try:
-            msg = encode(*args)
+            msg = encode(*args, **kwargs)
         except ConversionError as exc:
             self.refused += 1
             self.get_logger().error(
@@ -308,6 +308,12 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
             with profiled(name):
                 while rclpy.ok() and not any(n.finished for n in graph) and not signals:
                     executor.spin_once(timeout_sec=0.1)
+            if rclpy.ok() and len(graph) > 1 and not signals:
+                # composed, one node finished (the plant): the others still have its
+                # last messages queued on this executor; let them handle those first
+                drain = time.monotonic() + FINISH_GRACE
+                while rclpy.ok() and time.monotonic() < drain and not signals:
+                    executor.spin_once(timeout_sec=0.05)
             if rclpy.ok():
                 for node in graph:
                     node.publish_status(final=True)

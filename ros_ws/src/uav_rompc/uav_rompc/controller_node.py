@@ -39,6 +39,7 @@ class ControllerNode(GraphNode):
         self.loop = self._make_loop()
         self.n, self.m = self.loop.law.n, self.loop.law.m
         self.command_pub = self.create_graph_publisher(WrenchStamped, topics.COMMAND)
+        self._command = WrenchStamped()  # pre-allocated, filled in per command
         self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
         self.create_subscription(
             Float64MultiArray, topics.ESTIMATE, self._on_estimate, self.qos(topics.ESTIMATE)
@@ -78,7 +79,8 @@ class ControllerNode(GraphNode):
         for kind, k, value in outputs:
             ns = self.cfg.times.ns(k)
             if kind == "command":
-                self.publish(self.command_pub, convert.wrench_msg, self.cfg.trim + value, ns)
+                tau = self.cfg.trim + value
+                self.publish(self.command_pub, convert.wrench_msg, tau, ns, out=self._command)
             else:
                 self.publish(self.nominal_pub, convert.nominal_state_msg, ns, value)
 
