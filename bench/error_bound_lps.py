@@ -7,8 +7,9 @@ interior point of ``offline.synthesis.banded_lp`` against HiGHS, side by side.
 Builds the LPs exactly as the controller stage does (cached CFD model and ROM, fluid
 kernel, closed-loop impulse responses; tau = 1000 MPC steps, so 28,000 variables and
 25,974 equality rows each), then solves each output's LP with every solver in turn.
-Reported per LP: seconds, iterations and the rigorous (weak-duality) bound; the bounds
-of the two solvers must agree to 1e-6 relative.  Writes ``out/bench_lps.json`` and the
+Reported per LP: seconds, iterations and the rigorous (weak-duality) bound, and
+``(banded - HiGHS) / HiGHS``: both are valid upper bounds, so the smaller is the better;
+the banded one must not be looser by more than 1e-6 relative.  Writes ``out/bench_lps.json`` and the
 ``error_bound_lp_seconds`` / ``error_bound_lp_peers`` keys of ``out/bench.json``.
 """
 
@@ -96,10 +97,14 @@ def main(argv: list[str] | None = None) -> int:
                 "iterations": lp.last_info.get("iterations"),
             }
         if "ipm" in row:
-            rel = abs(row["banded"]["bound"] - row["ipm"]["bound"]) / abs(row["ipm"]["bound"])
+            # both are valid upper bounds; the banded one must not be the looser
+            rel = (row["banded"]["bound"] - row["ipm"]["bound"]) / abs(row["ipm"]["bound"])
             row["rel_difference"] = rel
             if rel > AGREE_REL:
-                print(f"bounds disagree for {row['output']}: {rel:.2e}", file=sys.stderr)
+                print(
+                    f"banded bound looser than HiGHS's for {row['output']}: {rel:.2e}",
+                    file=sys.stderr,
+                )
                 return 1
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -126,13 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     if highs:
         keys["error_bound_lp_peers"] = {"HiGHS interior point": result["highs_ipm_seconds"]}
     merge_bench_json(args.bench_json, keys)
-    print("| output | banded s (iter) | HiGHS ipm s | bound | rel. difference |")
+    print("| output | banded s (iter) | HiGHS ipm s | banded bound | (banded - HiGHS) / HiGHS |")
     print("|---|---|---|---|---|")
     for r in rows:
         h = r.get("ipm")
         print(
             f"| {r['output']} | {r['banded']['seconds']:.2f} ({r['banded']['iterations']}) | "
-            f"{h['seconds']:.2f} | {r['banded']['bound']:.6g} | {r['rel_difference']:.1e} |"
+            f"{h['seconds']:.2f} | {r['banded']['bound']:.6g} | {r['rel_difference']:+.1e} |"
             if h
             else f"| {r['output']} | {r['banded']['seconds']:.2f} ({r['banded']['iterations']}) "
             f"| – | {r['banded']['bound']:.6g} | – |"
