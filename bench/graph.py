@@ -24,7 +24,7 @@ and carries the load average before and after the run. Writes ``out/bench_graph.
 (the runs, keeping earlier runs of configurations not run this time) and merges into ``out/bench.json`` (DESIGN.md section 8): the first
 configuration listed with ``events`` (the default, ``events-all``) gives
 ``lockstep_realtime_factor``, ``lockstep_seconds``, ``realtime_latency_ms``,
-``realtime_deadline_misses``; the others go under ``peers`` as ``graph_<config>``.
+``realtime_deadline_misses``; the other configurations go under ``graph_peers``.
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
 
     main_config = next((c for c in configs if c.startswith("events")), configs[0])
     keys = keys_of(main_config)
-    keys["peers"] = {f"graph_{c}": keys_of(c) for c in configs if c != main_config}
+    keys["graph_peers"] = {c: keys_of(c) for c in configs if c != main_config}
     merge_bench_json(args.out / "bench.json", keys)
     failed = [r for r in runs if r["exit_status"] != 0 or not r.get("recording_complete", True)]
     return 1 if failed else 0
