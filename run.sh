@@ -3,7 +3,7 @@
 # (CFD model, ROM, error bounds, controller bundle, reference scenarios), then fly
 # scenario A on the ROS 2 node graph with every topic recorded to MCAP: in lockstep
 # (the `graph` section: plots and equivalence read back from the recording), then 60 s
-# in realtime at 100 Hz with disturbances and noise (the `graph_realtime` section:
+# in realtime at 100 Hz with disturbances and noise, composed (the `graph_realtime` section:
 # deadline misses and measurement-to-command latency). Writes into out/ unless --out DIR
 # is given; other arguments go to `python -m offline.cli run`.
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
@@ -39,9 +39,13 @@ python -m offline.reports.graph_report --bag "$OUT/graph_A_lockstep" \
 
 if [ "${UAV_ROMPC_SKIP_REALTIME:-0}" != "1" ]; then
     REALTIME_SECONDS=60
-    "$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \
+    # plant and uav_rompc nodes composed in one process (recorder apart), SCHED_FIFO
+    # when the system permits it (a note otherwise): the configuration that met the
+    # deadline and p99 targets (docs/benchmarks.md, "Graph performance")
+    UAV_ROMPC_RT_PRIORITY="${UAV_ROMPC_RT_PRIORITY:-50}" \
+        "$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \
         --scenario A --mode realtime --duration "$REALTIME_SECONDS" --disturbances on \
-        --out "$OUT"
+        --compose all --out "$OUT"
     python -m offline.reports.graph_report --bag "$OUT/graph_A_realtime" \
         --bundle "$OUT/controller_bundle.npz" --report "$OUT/report.json" \
         --scenario A --duration "$REALTIME_SECONDS" --draws uniform --mode realtime \
