@@ -45,7 +45,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 import gc
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -53,6 +52,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from bench.common import machine as common_machine
 from bench.common import merge_bench_json
 from offline.control.assembly import mpc_data
 from offline.control.mpc import ROMPC, MPCData
@@ -350,31 +350,8 @@ def set_normal() -> None:
 
 
 def machine() -> dict:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import daqp  # noqa: F401
-    import osqp
-
-    versions = {"python": platform.python_version(), "numpy": np.__version__}
-    for mod in ("daqp", "osqp", "clarabel", "do_mpc", "casadi"):
-        try:
-            versions[mod] = __import__("importlib.metadata").metadata.version(mod.replace("_", "-"))
-        except Exception:  # noqa: BLE001 (a missing package is reported, not fatal)
-            versions[mod] = None
-    del osqp
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "versions": versions,
-        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
-    }
+    """:func:`bench.common.machine` with the versions of the solvers compared here."""
+    return common_machine(("numpy", "daqp", "osqp", "clarabel", "do-mpc", "casadi"))
 
 
 def main(argv: list[str] | None = None) -> int:
