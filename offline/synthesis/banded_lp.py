@@ -131,17 +131,22 @@ class BandedBoxLP:
         delta = 0.1 * scale + 1e-300
         zl = np.maximum(f, 0.0) + delta
         zu = np.maximum(-f, 0.0) + delta
-        best, best_y, gap, it = np.inf, y, np.inf, 0
+        best, best_y, gap, it = self.dual_bound(coeff, y), y, np.inf, 0
         n_var = 2 * rho.size
         for it in range(1, max_iter + 1):
             mu = (float(np.vdot(sl, zl)) + float(np.vdot(su, zu))) / n_var
             rp = -self._a(rho)
             rd = f - self._at(y) - zl + zu
             dinv = 1.0 / (zl / sl + zu / su)
-            try:
-                chol = self._factor(dinv, 1e-14 * float(dinv.max()))
-            except np.linalg.LinAlgError:
-                chol = self._factor(dinv, 1e-10 * float(dinv.max()))
+            chol = None
+            for reg in (1e-14, 1e-10, 1e-6):
+                try:
+                    chol = self._factor(dinv, reg * float(dinv.max()))
+                    break
+                except np.linalg.LinAlgError:
+                    continue
+            if chol is None:  # keep the best bound so far; the caller sees the gap
+                break
 
             def direction(rl, ru, state=(chol, dinv, rp, rd, sl, su, zl, zu)):
                 return self._direction(*state, rl, ru)
