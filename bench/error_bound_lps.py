@@ -36,7 +36,7 @@ from offline.synthesis.tightening import (
     OUTPUT_NAMES,
     RPartLP,
     closed_loop_responses,
-    fluid_state_box,
+    r_part_box,
 )
 
 AGREE_REL = 1e-6
@@ -55,8 +55,7 @@ def build_lps(cache: Path) -> tuple[dict, np.ndarray]:
     resp = closed_loop_responses(
         kernel, rom.Ar, rom.Br, rom.Cr, g.K, g.L, cs.substep, cs.substeps, cs.tau
     )
-    fbox = fluid_state_box(g.Ad, g.Bd, cons.state_burn_in, cons.input)
-    r_box = np.concatenate([cons.state_burn_in, fbox, cons.input])
+    _, r_box = r_part_box(g.Ad, g.Bd, cons.state_burn_in, cons.input)
     coeffs = np.stack(
         [np.ascontiguousarray(resp.c_r[0, ::-1, o, :]) for o in range(len(OUTPUT_NAMES))]
     )

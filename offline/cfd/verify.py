@@ -184,8 +184,9 @@ def fluid_eigenvalues(
     real part.
 
     ``grid = (ni, nj)``: factorise ``J - i w I`` in the mesh's nested-dissection order
-    (:func:`offline.cfd.ordering.grid_lu`, about 4x less fill than SuperLU's default
-    COLAMD on this stencil) instead of letting ARPACK call SuperLU itself.
+    (:func:`offline.cfd.ordering.grid_lu`; on the default mesh 109 s against 157 s
+    for letting ARPACK call SuperLU with COLAMD, same eigenvalues to 6e-8, one run at
+    load ~11) instead of letting ARPACK call SuperLU itself.
     """
     jac = (-sp.diags(1.0 / model.A0) @ model.H0).tocsc()
     found = []

@@ -227,6 +227,14 @@ def fluid_state_box(
     raise TighteningError("fluid state box did not converge")
 
 
+def r_part_box(
+    ad: np.ndarray, bd: np.ndarray, z_box_burn_in: np.ndarray, u_box: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(fluid box, r box)``: the half-widths of ``r_t = (x_bar_t, u_bar_t)`` in the LPs."""
+    fbox = fluid_state_box(ad, bd, z_box_burn_in, u_box)
+    return fbox, np.concatenate([z_box_burn_in, fbox, u_box])
+
+
 def _dynamics_matrix(ad: np.ndarray, bd: np.ndarray, window: int) -> sp.csc_matrix:
     """Equality rows ``x_{t+1} - A x_t - B u_t = 0`` (t = 0..J-2) over ``r_t = (x_t, u_t)``."""
     n, m = bd.shape
@@ -255,8 +263,8 @@ class RPartLP:
 
     Solvers: ``"banded"`` (default), the interior point of
     :mod:`offline.synthesis.banded_lp` that factorises the block-tridiagonal normal
-    equations by banded Cholesky (about 10x faster than HiGHS on the 28,000-variable
-    LPs of tau = 1000, and its bounds are as tight or tighter); ``"ipm"`` (HiGHS
+    equations by banded Cholesky (35-40x faster than HiGHS on the 28,000-variable
+    LPs of tau = 1000, and its bounds are as tight or tighter: bench.error_bound_lps); ``"ipm"`` (HiGHS
     interior point without crossover) and ``"simplex"`` (HiGHS dual simplex).  When the
     banded method stops short of its gap tolerance, HiGHS's interior point is run as
     well and the smaller of the two (valid) bounds is kept.
@@ -278,7 +286,6 @@ class RPartLP:
         self.a_eq = _dynamics_matrix(ad, bd, window)
         self.a_eq_t = self.a_eq.T.tocsr()
         self.box = np.tile(r_box, window)
-        self._args = (ad, bd, r_box, window)
         self._banded = BandedBoxLP(ad, bd, r_box, window) if solver == "banded" else None
         self._h = None
         self.last_info: dict = {}
@@ -457,8 +464,7 @@ def tighten_constraints(
     t2 = time.perf_counter()
     w_box = np.concatenate([d_box, v_box])
     omega = omega_bound(resp.g_w, w_box)
-    fbox = fluid_state_box(ad, bd, z_box_burn_in, u_box)
-    r_box = np.concatenate([z_box_burn_in, fbox, u_box])
+    fbox, r_box = r_part_box(ad, bd, z_box_burn_in, u_box)
     n_out = N_RIGID + br.shape[1]
     # per output: coefficients in time order for every offset, (substeps, tau, n + m)
     offsets = substeps if intersample else 1
