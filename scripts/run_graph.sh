@@ -205,6 +205,7 @@ case "$COMPOSE" in
 esac
 FINISHER=plant
 [ "$COMPOSE" != all ] || FINISHER=container
+# shellcheck disable=SC2054  # the values are comma-separated lists, split where used
 declare -A CONTAINER_NODES=([loop]=estimator,mpc,controller [all]=controller,mpc,estimator,plant)
 declare -A PKG=([plant]=fom_sim [estimator]=uav_rompc [mpc]=uav_rompc [controller]=uav_rompc [recorder]=uav_rompc [container]=uav_rompc)
 
@@ -337,30 +338,33 @@ group_alive() { kill -0 -- "-$1" 2>/dev/null; }
 
 # stop_nodes GRACE EXE...: SIGINT to each group, SIGTERM after GRACE s, SIGKILL KILL_GRACE
 # s later; returns when every group is gone.
+# groups_gone SECONDS PID...: wait up to SECONDS for every process group to end
+groups_gone() {
+    local seconds="$1" pid _
+    shift
+    for _ in $(seq 1 $((seconds * 10))); do
+        local alive=0
+        for pid in "$@"; do group_alive "$pid" && alive=1; done
+        [ $alive = 1 ] || return 0
+        sleep 0.1
+    done
+    return 1
+}
+
 stop_nodes() {
-    local grace="$1" exe pid _
+    local grace="$1" exe pid
     shift
     local pids=()
     for exe in "$@"; do pids+=("${PID[$exe]}"); done
     for pid in "${pids[@]}"; do kill -INT -- "-$pid" 2>/dev/null; done
-    for _ in $(seq 1 $((grace * 10))); do
-        local alive=0
-        for pid in "${pids[@]}"; do group_alive "$pid" && alive=1; done
-        [ $alive = 1 ] || return 0
-        sleep 0.1
-    done
+    groups_gone "$grace" "${pids[@]}" && return 0
     for pid in "${pids[@]}"; do
         if group_alive "$pid"; then
             note "process group $pid did not stop on SIGINT within ${grace} s; sending SIGTERM"
             kill -TERM -- "-$pid" 2>/dev/null
         fi
     done
-    for _ in $(seq 1 $((KILL_GRACE * 10))); do
-        local alive=0
-        for pid in "${pids[@]}"; do group_alive "$pid" && alive=1; done
-        [ $alive = 1 ] || return 0
-        sleep 0.1
-    done
+    groups_gone "$KILL_GRACE" "${pids[@]}" && return 0
     for pid in "${pids[@]}"; do
         if group_alive "$pid"; then
             note "process group $pid still running; sending SIGKILL"

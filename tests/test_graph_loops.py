@@ -14,29 +14,14 @@ import pytest
 
 from fom_sim.plant_loop import PlantLoop
 from offline.control.assembly import loop_parts, scenario_from_bundle
-from offline.control.simulator import simulate
+from offline.reports.scenario_report import fly
 from uav_rompc.loops import ControllerLoop, EstimatorLoop, MPCLoop, PlannerFailure
 
 SEED = 11
 
 
-def _reference(b, name, duration, draws, wrap=lambda planner: planner):
-    p = loop_parts(b)
-    return simulate(
-        p.plant,
-        p.estimator,
-        p.nominal,
-        p.law,
-        wrap(p.planner),
-        scenario_from_bundle(b, name),
-        duration,
-        steps_per_solve=b.substeps,
-        disturbance=draws,
-        noise=draws,
-        d_max=b.d_box,
-        v_max=b.v_box,
-        rng=SEED,
-    )
+def _reference(b, name, duration, draws, wrap=None):
+    return fly(b, name, draws, duration, SEED, wrap_planner=wrap)
 
 
 class _Graph:

@@ -232,23 +232,9 @@ def test_a_small_campaign_keeps_the_guarantee(tmp_path, bundle_level1, bundle_fi
     """Both scenarios, uniform and vertex draws: no violation of the original
     constraints and every row's observed error below its bound, through the command."""
     out = tmp_path / "out"
-    code = cli.main(
-        [
-            "montecarlo",
-            "--bundle",
-            str(bundle_file),
-            "--out",
-            str(out),
-            "--runs",
-            "2",
-            "--duration",
-            "5",
-            "--vertex-fraction",
-            "0.5",
-            "--workers",
-            "0",
-        ]
-    )
+    argv = ["montecarlo", "--bundle", str(bundle_file), "--out", str(out), "--runs", "2"]
+    argv += ["--duration", "5", "--vertex-fraction", "0.5", "--workers", "0"]
+    code = cli.main(argv)
     summary = json.loads((out / "montecarlo.json").read_text())
     assert code == 0, summary
     assert summary["runs"] == 4 and summary["errors"] == 0
@@ -267,23 +253,7 @@ def test_a_small_campaign_keeps_the_guarantee(tmp_path, bundle_level1, bundle_fi
     md = (out / "montecarlo.md").read_text()
     assert "| \\|dT_c\\| |" in md and "holds" in md
     # the same command again reuses every run
-    cli.main(
-        [
-            "montecarlo",
-            "--bundle",
-            str(bundle_file),
-            "--out",
-            str(out),
-            "--runs",
-            "2",
-            "--duration",
-            "5",
-            "--vertex-fraction",
-            "0.5",
-            "--workers",
-            "0",
-        ]
-    )
+    assert cli.main(argv) == 0
     again = json.loads((out / "montecarlo.json").read_text())
     assert again["meta"]["executed"] == 0 and again["meta"]["reused"] == 4
     assert again["rows"] == summary["rows"]

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,18 +38,25 @@ def plan_violation(result: SimulationResult, b: ControllerBundle) -> float:
 
 
 def fly(
-    b: ControllerBundle, scenario: str, draws: str, duration: float, seed: int
+    b: ControllerBundle,
+    scenario: str,
+    draws: str,
+    duration: float,
+    seed: int,
+    wrap_planner: Callable[[Any], Any] | None = None,
 ) -> SimulationResult:
     """The reference run of ``scenario`` on the bundle's numbers; ``draws`` is the mode of
-    both the disturbance and the noise draws (``"off"``, ``"uniform"``, ``"vertices"``)."""
+    both the disturbance and the noise draws (``"off"``, ``"uniform"``, ``"vertices"``).
+    ``wrap_planner`` replaces the planner by ``wrap_planner(planner)`` (fault injection)."""
     parts = loop_parts(b)
+    planner = parts.planner if wrap_planner is None else wrap_planner(parts.planner)
     mode = draws
     return simulate(
         parts.plant,
         parts.estimator,
         parts.nominal,
         parts.law,
-        parts.planner,
+        planner,
         scenario_from_bundle(b, scenario),
         duration,
         steps_per_solve=b.substeps,
