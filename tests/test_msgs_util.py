@@ -1,5 +1,6 @@
 """Unit tests of msgs_util: topic names of the node graph and its QoS profiles."""
 
+import os
 import re
 from pathlib import Path
 
@@ -167,17 +168,76 @@ def test_unknown_mode_is_rejected_by_name():
 @pytest.mark.ros
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_every_topic_has_a_profile_that_the_recorder_can_read(mode):
-    from rclpy.qos import QoSCompatibility, ReliabilityPolicy, qos_check_compatible
+    from rclpy.qos import (
+        DurabilityPolicy,
+        QoSCompatibility,
+        ReliabilityPolicy,
+        qos_check_compatible,
+    )
 
     from msgs_util import qos
 
     for name in topics.ALL_TOPICS:
-        writer = qos.topic_qos(name, mode)
-        compatibility, reason = qos_check_compatible(writer, qos.recorder_qos(mode))
-        assert compatibility != QoSCompatibility.ERROR, f"{mode} {name}: {reason}"
+        writer = qos.writer_qos(name, mode)
+        for reader in (qos.recorder_qos(mode, name), qos.topic_qos(name, mode)):
+            compatibility, reason = qos_check_compatible(writer, reader)
+            assert compatibility != QoSCompatibility.ERROR, f"{mode} {name}: {reason}"
+        # the graph's readers never ask for history (a restarted node gets no backlog)
+        assert qos.topic_qos(name, mode).durability == DurabilityPolicy.VOLATILE
+        if writer.reliability == ReliabilityPolicy.RELIABLE:
+            assert writer.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        if mode == "lockstep":  # the recorder gets what was sent before it matched
+            assert qos.recorder_qos(mode, name).durability == DurabilityPolicy.TRANSIENT_LOCAL
+            assert qos.recorder_qos(mode, "/" + name.lstrip("/")).durability == (
+                DurabilityPolicy.TRANSIENT_LOCAL
+            )
+    # a topic of somebody else's: VOLATILE, which matches any writer
+    assert qos.recorder_qos(mode, "other_topic").durability == DurabilityPolicy.VOLATILE
+    assert qos.recorder_qos(mode).durability == DurabilityPolicy.VOLATILE
     # the MPC's plans are solved ahead and published back to back: never lost
     for name in (topics.PLAN, topics.NOMINAL_INPUT):
         assert qos.topic_qos(name, mode).reliability == ReliabilityPolicy.RELIABLE
         assert qos.topic_qos(name, mode).depth >= 2
     with pytest.raises(ValueError, match="unknown topic"):
         qos.topic_qos("no_such_topic", mode)
+    with pytest.raises(ValueError, match="unknown topic"):
+        qos.writer_qos("no_such_topic", mode)
+
+
+@pytest.mark.ros
+def test_a_recorder_that_matches_late_still_gets_every_lockstep_sample():
+    """The CI failure of session 3: samples sent before the recorder's reader matched."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from msgs_util import qos
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() + 67) % 100 + 1)
+    try:
+        talker = rclpy.create_node("late_talker", context=context)
+        listener = rclpy.create_node("late_recorder", context=context)
+        pub = talker.create_publisher(
+            Float64MultiArray, "late_topic_estimate", qos.writer_qos(topics.ESTIMATE, "lockstep")
+        )
+        for i in range(50):  # nobody listens yet
+            pub.publish(Float64MultiArray(data=[float(i)]))
+        got: list[float] = []
+        late = qos.recorder_qos("lockstep", topics.ESTIMATE)
+        listener.create_subscription(
+            Float64MultiArray, "late_topic_estimate", lambda m: got.append(m.data[0]), late
+        )
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(listener)
+        deadline = time.monotonic() + 20.0
+        while len(got) < 50 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert got == [float(i) for i in range(50)]
+        executor.shutdown()
+        talker.destroy_node()
+        listener.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

@@ -141,11 +141,7 @@ def _check_decoded(type_name: str, msg, i: int) -> None:
 def _publisher_qos(topic: str):
     from msgs_util import qos
 
-    if topic == topics.CLOCK:
-        return qos.CLOCK
-    if topic == topics.DIAGNOSTICS:
-        return qos.DIAGNOSTICS
-    return qos.stream_qos("lockstep")
+    return qos.writer_qos(topic, "lockstep")
 
 
 # ---------------------------------------------------------------------------------------
@@ -288,7 +284,7 @@ def test_recorder_writes_every_topic_with_its_message_count_and_rosbag2_layout(r
         offered = yaml.safe_load(channel.metadata["offered_qos_profiles"])
         assert isinstance(offered, list) and len(offered) == 1, channel.metadata
         assert offered[0]["reliability"] == "reliable"
-        assert offered[0]["durability"] == "volatile"
+        assert offered[0]["durability"] == "transient_local"  # qos.writer_qos
         assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
         assert summary.statistics.channel_message_counts[channel.id] == N_MESSAGES
 

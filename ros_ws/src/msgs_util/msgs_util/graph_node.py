@@ -102,11 +102,16 @@ class GraphNode(Node):
         )
 
     def qos(self, topic: str) -> QoSProfile:
+        """The profile of this node's readers of a graph topic (VOLATILE)."""
         return qos.topic_qos(topic, self.cfg.mode)
 
     def create_graph_publisher(self, msg_type: type, topic: str):
-        """A publisher of a graph topic with its QoS, watched by the start gate."""
-        publisher = self.create_publisher(msg_type, topic, self.qos(topic))
+        """A publisher of a graph topic with its writer QoS, watched by the start gate.
+
+        ``msgs_util.qos.writer_qos``: reliable writers are TRANSIENT_LOCAL, so a reader
+        that matches after the writer counted it (the recorder) still gets every sample.
+        """
+        publisher = self.create_publisher(msg_type, topic, qos.writer_qos(topic, self.cfg.mode))
         self._writers[topic] = publisher
         return publisher
 

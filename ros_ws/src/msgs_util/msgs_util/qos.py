@@ -34,13 +34,26 @@ CLOCK
 DIAGNOSTICS
     ``/diagnostics``: RELIABLE, KEEP_LAST(10), VOLATILE (the ROS default profile).
 
-``stream_qos(mode)`` and ``recorder_qos(mode)`` pick the profile for a run mode;
-``topic_qos(topic, mode)`` is the writers' (and the graph's readers') profile of each
-topic of :mod:`msgs_util.topics`: ``/clock`` CLOCK, ``/diagnostics`` DIAGNOSTICS, the
-MPC's two 20 Hz topics (``plan``, ``nominal_input``) LOCKSTEP in both modes (they are
+``stream_qos(mode)`` picks the profile of the per-step streams for a run mode;
+``topic_qos(topic, mode)`` is the graph's readers' profile of each topic of
+:mod:`msgs_util.topics`: ``/clock`` CLOCK, ``/diagnostics`` DIAGNOSTICS, the MPC's
+two 20 Hz topics (``plan``, ``nominal_input``) LOCKSTEP in both modes (they are
 solved ahead of time and must not be lost or overwritten: the MPC publishes two
-plans back to back at the hand-over), every other topic ``stream_qos(mode)``. A
-BEST_EFFORT recorder reader matches all of them.
+plans back to back at the hand-over), every other topic ``stream_qos(mode)``.
+
+Writers and the recorder: ``writer_qos(topic, mode)`` is ``topic_qos`` with
+TRANSIENT_LOCAL durability wherever it is RELIABLE, and ``recorder_qos(mode, topic)``
+asks for TRANSIENT_LOCAL on those topics in lockstep. The start gate
+(``msgs_util.graph_node``) counts the subscriptions a *writer* has matched, but a
+VOLATILE reader that matches the writer a moment later, on its side, drops what was
+sent in between: seen in CI at load, where the recorder missed the first 219 of 301
+``/clock`` and ``/command`` samples although both writers counted it. (``/clock`` has
+one more hole: every node with ``use_sim_time`` has a time-source reader on it, so the
+count is reached before the recorder's reader exists.) A TRANSIENT_LOCAL reader gets
+the writer's history (``depth`` samples) whenever it matches, so the recording of a
+lockstep run is complete. The graph's own readers stay VOLATILE: a node that joins
+late, or restarts, must not be handed a backlog of old samples. A VOLATILE reader
+matches a TRANSIENT_LOCAL writer; the time source's BEST_EFFORT ``/clock`` reader too.
 """
 
 from rclpy.qos import (
@@ -104,25 +117,40 @@ def stream_qos(mode: str) -> QoSProfile:
     return LOCKSTEP if mode == "lockstep" else REALTIME
 
 
-def recorder_qos(mode: str) -> QoSProfile:
-    """Return the recorder's subscription profile for a run mode.
+def recorder_qos(mode: str, topic: str | None = None) -> QoSProfile:
+    """Return the recorder's subscription profile for a run mode (and topic).
 
     Same reliability as ``stream_qos(mode)`` (so it matches the writers and, in
-    lockstep, records every message), with a ``RECORDER_DEPTH`` deep queue.
+    lockstep, records every message), with a ``RECORDER_DEPTH`` deep queue. In
+    lockstep, a graph ``topic`` is read TRANSIENT_LOCAL, so samples sent before the
+    reader matched are delivered from the writer's history (module docstring); any
+    other topic (or ``topic`` None) VOLATILE, which matches every writer.
 
     Parameters
     ----------
     mode : {"lockstep", "realtime"}
         Run mode of the graph.
+    topic : str, optional
+        The topic to record.
     """
     _check_mode(mode)
+    durable = mode == "lockstep" and topic is not None and _graph_topic(topic) is not None
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=RECORDER_DEPTH,
         reliability=stream_qos(mode).reliability,
-        durability=DurabilityPolicy.VOLATILE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE,
         liveliness=LivelinessPolicy.AUTOMATIC,
     )
+
+
+def _graph_topic(topic: str) -> str | None:
+    """The name of :data:`msgs_util.topics.ALL_TOPICS` that ``topic`` is (a leading
+    ``/`` or not), or None."""
+    for name in topics.ALL_TOPICS:
+        if topic.lstrip("/") == name.lstrip("/"):
+            return name
+    return None
 
 
 def topic_qos(topic: str, mode: str) -> QoSProfile:
@@ -145,3 +173,16 @@ def topic_qos(topic: str, mode: str) -> QoSProfile:
     if topic not in topics.ALL_TOPICS:
         raise ValueError(f"unknown topic {topic!r}; expected one of {topics.ALL_TOPICS}")
     return stream_qos(mode)
+
+
+def writer_qos(topic: str, mode: str) -> QoSProfile:
+    """Return the profile of the graph's writer of ``topic`` in a run mode.
+
+    ``topic_qos(topic, mode)`` with TRANSIENT_LOCAL durability where that is RELIABLE
+    (the lockstep streams, ``/clock``, ``/diagnostics``, the plans): a reader that
+    matches late, the recorder, still gets every sample (module docstring).
+    """
+    profile = topic_qos(topic, mode)
+    if profile.reliability != ReliabilityPolicy.RELIABLE:
+        return profile
+    return _profile(profile.depth, profile.reliability, DurabilityPolicy.TRANSIENT_LOCAL)

@@ -31,7 +31,8 @@ types : string array
     Extra or overriding ``topic=pkg/msg/Type`` entries on top of
     ``msgs_util.topics.TOPIC_TYPES``.
 mode : str
-    ``lockstep`` or ``realtime``: subscription QoS ``msgs_util.qos.recorder_qos(mode)``.
+    ``lockstep`` or ``realtime``: subscription QoS ``msgs_util.qos.recorder_qos(mode, topic)``
+    (TRANSIENT_LOCAL on the graph's topics in lockstep).
 compression : str
     Chunk compression: ``zstd`` (default), ``lz4`` or ``none``.
 overwrite : bool
@@ -166,7 +167,6 @@ class RecorderNode(Node):
         )
         self._types: dict[str, str] = {}
         self._stamped: dict[str, bool] = {}
-        qos = recorder_qos(mode)
         for name in names:
             resolved = self.resolve_topic_name(name)
             type_name = types[name]
@@ -176,7 +176,7 @@ class RecorderNode(Node):
                 message_class(type_name),
                 name,
                 self._callback(resolved),
-                qos,
+                recorder_qos(mode, name),
                 raw=True,
             )
         self.get_logger().info(
