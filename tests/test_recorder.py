@@ -7,7 +7,8 @@ pattern of test_ros_smoke.py). What is checked against the rosbag2 conventions:
   the complete definition that rosbag2's LocalMessageDefinitionSource builds from the
   installed ``.msg`` files; ``cdr`` channels with ``offered_qos_profiles`` (YAML list) and
   ``topic_type_hash`` metadata; the payloads decode with ``mcap_ros2``;
-- the summary (statistics, indexes) is there, also after SIGINT and SIGTERM;
+- the summary (statistics, indexes) is there, also after SIGINT and SIGTERM; after
+  SIGKILL, ``recover`` gets at least 99 % of the messages back into a finished bag;
 - ``metadata.yaml`` (rosbag2 version 9) parses and agrees with the file;
 - ``scripts/run_graph.sh`` rejects bad input before starting anything, and stops every
   node it started when one fails, on success and on Ctrl-C.
@@ -462,6 +463,117 @@ def test_recorder_process_finishes_an_indexed_bag_on_signal(tmp_path, sig):
         assert meta_counts[_absolute(name)] == expected, (name, meta_counts)
         assert counts.get(_absolute(name), 0) == expected, (name, counts)
     assert "wrote 100 messages" in err, err
+
+
+KILL_TOPICS = (topics.MEASUREMENT, topics.COMMAND, topics.ESTIMATE)
+KILL_RATE_HZ = 200  # per topic: 600 messages a second in all
+KILL_AFTER_S = 10.0
+
+
+def test_recorder_killed_with_sigkill_leaves_a_bag_recover_gets_99_percent_of(tmp_path):
+    """SIGKILL while messages stream in: the file is unfinished (no summary, no
+    metadata.yaml: nothing takes it for a finished bag), and ``recover`` writes a finished
+    bag with at least 99 % of what was published, each topic a gap-free prefix."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uav_rompc.mcap_bag import BagError, recover_bag
+    from uav_rompc.mcap_bag import main as bag_main
+    from uav_rompc.recorder import message_class
+
+    domain = _domain_id(61)
+    bag_dir = tmp_path / "killed_bag"
+    params = tmp_path / "recorder.yaml"
+    params.write_text(
+        yaml.safe_dump(
+            {
+                "recorder": {
+                    "ros__parameters": {
+                        "output_dir": str(bag_dir),
+                        "topics": list(KILL_TOPICS),
+                        "mode": "lockstep",
+                    }
+                }
+            }
+        )
+    )
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uav_rompc.recorder", "--ros-args", "--params-file", str(params)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    executor = SingleThreadedExecutor(context=context)
+    node = rclpy.create_node("kill_talker", context=context)
+    published = dict.fromkeys(KILL_TOPICS, 0)
+    try:
+        pubs = {
+            n: node.create_publisher(message_class(EXPECTED_TYPES[n]), n, _publisher_qos(n))
+            for n in KILL_TOPICS
+        }
+        executor.add_node(node)
+        matched = _spin_until(
+            executor,
+            lambda: (
+                proc.poll() is not None
+                or all(p.get_subscription_count() >= 1 for p in pubs.values())
+            ),
+        )
+        assert matched and proc.poll() is None, "recorder did not subscribe (or exited)"
+        start = time.monotonic()
+        i = 0
+        while (now := time.monotonic()) - start < KILL_AFTER_S:
+            if i < (now - start) * KILL_RATE_HZ:
+                for n, pub in pubs.items():
+                    pub.publish(_make_message(EXPECTED_TYPES[n], i))
+                    published[n] += 1
+                i += 1
+            else:
+                time.sleep(0.001)
+        proc.kill()  # SIGKILL in the middle of the stream
+        proc.wait(timeout=10)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    total = sum(published.values())
+    assert total >= 0.9 * KILL_AFTER_S * KILL_RATE_HZ * len(KILL_TOPICS), published
+
+    # the unfinished bag does not pass for a finished one
+    assert not (bag_dir / "metadata.yaml").exists()
+    with pytest.raises(BagError, match="no summary"):
+        read_bag(bag_dir)
+
+    out = tmp_path / "recovered"
+    assert bag_main(["recover", str(bag_dir), "-o", str(out)]) == 0
+    rec = read_bag(out)  # finished: summary, indexes
+    meta = read_metadata(out)
+    assert meta["custom_data"]["recovered_from"].endswith("killed_bag_0.mcap")
+    recovered = 0
+    for name in KILL_TOPICS:
+        msgs = rec[_absolute(name)]
+        # a gap-free prefix of what was published, in order, payloads intact
+        assert [m.sequence for m in msgs] == list(range(1, len(msgs) + 1)), name
+        for j in (0, len(msgs) // 2, len(msgs) - 1):
+            _check_decoded(EXPECTED_TYPES[name], msgs[j].message, j)
+        recovered += len(msgs)
+    assert sum(meta_t["message_count"] for meta_t in meta["topics_with_message_count"]) == recovered
+    print(f"SIGKILL after {KILL_AFTER_S} s: recovered {recovered} of {total} published")
+    assert recovered >= 0.99 * total, (recovered, total, published)
+    # nothing to recover in a finished bag, and the source was left as it was
+    with pytest.raises(BagError, match="finished"):
+        recover_bag(out)
+    assert bag_main(["recover", str(tmp_path / "no_such_bag")]) == 2
+    assert not (bag_dir / "metadata.yaml").exists()
 
 
 # ---------------------------------------------------------------------------------------

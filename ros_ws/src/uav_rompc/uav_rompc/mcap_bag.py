@@ -43,6 +43,14 @@ A directory ``<name>/`` holding ``<name>_0.mcap`` and ``metadata.yaml``.
 The file is complete only after :meth:`BagWriter.close`: the summary and the footer are
 written there, and ``metadata.yaml`` appears last (atomically), so its presence means the
 recording was finished.
+
+An unfinished file (the recorder killed with SIGKILL, a crash, a full disk) has no summary,
+no footer and no ``metadata.yaml``, so no tool takes it for a finished recording. The
+writer closes a chunk and hands it to the operating system at least every
+``flush_period`` seconds (0.05 s), so such a file holds every message but those of the
+last ``flush_period``; :func:`recover_bag` (``python -m uav_rompc.mcap_bag recover BAG``,
+like ``mcap recover``) reads its complete records in order with MCAP's stream reader and
+writes them to a new, finished bag.
 """
 
 from __future__ import annotations
@@ -53,14 +61,17 @@ import re
 import struct
 import sys
 import threading
+import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
 import yaml
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Schema
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
@@ -357,8 +368,12 @@ class BagWriter:
     compression : {"zstd", "lz4", "none"}
         Chunk compression inside the MCAP file (rosbag2's storage config ``compression``).
     chunk_size : int
-        Uncompressed bytes per chunk. A chunk is written when full, so an abnormal exit
-        loses at most one chunk plus the summary.
+        Uncompressed bytes per chunk at most; a chunk is written when full.
+    flush_period : float
+        Seconds: a chunk with messages is also written, and the file flushed to the
+        operating system, once it is this old (:meth:`write`, :meth:`flush_if_due`), so an
+        abnormal exit loses at most the messages of the last ``flush_period`` (and the
+        summary, which :func:`recover_bag` rebuilds). ``0`` writes a chunk per message.
     custom_data : mapping of str to str, optional
         Stored as ``custom_data`` in the metadata (run mode, scenario, ...).
     prefixes : sequence of Path, optional
@@ -371,10 +386,13 @@ class BagWriter:
         *,
         compression: str = "zstd",
         chunk_size: int = 1024 * 1024,
+        flush_period: float = 0.05,
         custom_data: Mapping[str, str] | None = None,
         overwrite: bool = False,
         prefixes: Sequence[Path] | None = None,
     ) -> None:
+        if not (isinstance(flush_period, int | float) and 0.0 <= flush_period < float("inf")):
+            raise BagError(f"flush_period must be a number of seconds >= 0, got {flush_period!r}")
         if compression not in _COMPRESSION:
             raise BagError(
                 f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}"
@@ -394,6 +412,9 @@ class BagWriter:
         self._end: int | None = None
         self._message_count = 0
         self._closed = False
+        self._flush_period = float(flush_period)
+        self._unflushed = 0  # messages in the open chunk
+        self._chunk_opened = time.monotonic()
         self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = McapWriter(
             self._stream,
@@ -421,6 +442,7 @@ class BagWriter:
         type_name: str,
         qos_profiles: Sequence[Mapping[str, Any]] = (),
         type_hash: str | None = None,
+        definition: str | None = None,
     ) -> None:
         """Register the schema (once per type) and the channel of a topic.
 
@@ -434,6 +456,9 @@ class BagWriter:
             The publishers' offered QoS (:func:`qos_dict` layout); may be empty.
         type_hash : str, optional
             ``RIHS01_...``; looked up with :func:`type_description_hash` if not given.
+        definition : str, optional
+            The complete message definition to store (default :func:`message_definition`
+            from the installed ``.msg`` files; :func:`recover_bag` passes the original).
         """
         _split_type_name(type_name)
         with self._lock:
@@ -445,7 +470,7 @@ class BagWriter:
                 return
             schema_id = self._schemas.get(type_name)
             if schema_id is None:
-                text = message_definition(type_name, self._prefixes)
+                text = definition or message_definition(type_name, self._prefixes)
                 schema_id = self._writer.register_schema(
                     name=type_name, encoding=SchemaEncoding.ROS2, data=text.encode("utf-8")
                 )
@@ -505,12 +530,35 @@ class BagWriter:
             self._message_count += 1
             self._start = log_time if self._start is None else min(self._start, log_time)
             self._end = log_time if self._end is None else max(self._end, log_time)
+            self._unflushed += 1
+            self._flush_if_due()
+
+    def flush_if_due(self) -> None:
+        """Write the open chunk if it is ``flush_period`` old (the recorder calls this when
+        idle, so the last messages of a run do not wait for the next one)."""
+        with self._lock:
+            if not self._closed:
+                self._flush_if_due()
+
+    def _flush_if_due(self) -> None:
+        now = time.monotonic()
+        if self._unflushed and now - self._chunk_opened >= self._flush_period:
+            self._writer.flush()  # finishes the chunk, writes it, flushes the stream
+            self._unflushed = 0
+            self._chunk_opened = now
+        elif not self._unflushed:
+            self._chunk_opened = now
 
     @property
     def message_counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
         with self._lock:
             return {name: t.message_count for name, t in self._topics.items()}
+
+    @property
+    def flush_period(self) -> float:
+        """Seconds after which an open chunk is written (constructor)."""
+        return self._flush_period
 
     @property
     def closed(self) -> bool:
@@ -703,10 +751,17 @@ def read_bag(
     the recorded, fully qualified ones (``/measurement``, ``/clock``).
     """
     file = mcap_file(path)
+    unfinished = (
+        f"{file} has no summary section (recording not finished properly; "
+        f"python -m uav_rompc.mcap_bag recover {file.parent} gets its messages back)"
+    )
     with open(file, "rb") as stream:
-        summary = make_reader(stream).get_summary()
+        try:
+            summary = make_reader(stream).get_summary()
+        except McapError:  # no footer at the end: the seeking reader finds garbage there
+            raise BagError(unfinished) from None
     if summary is None:
-        raise BagError(f"{file} has no summary section (recording not finished properly)")
+        raise BagError(unfinished)
     wanted = set(topics) if topics is not None else None
     result: dict[str, list[BagMessage]] = {
         ch.topic: [] for ch in summary.channels.values() if wanted is None or ch.topic in wanted
@@ -714,3 +769,120 @@ def read_bag(
     for topic, _, msg in iter_bag(file, topics=topics):
         result[topic].append(msg)
     return result
+
+
+def recover_bag(
+    path: str | os.PathLike,
+    out_dir: str | os.PathLike | None = None,
+    overwrite: bool = False,
+) -> tuple[Path, dict[str, int]]:
+    """Write the complete records of an unfinished bag to a new, finished bag.
+
+    ``path`` is a bag directory (or its ``.mcap`` file) whose recorder never closed it:
+    killed, crashed, out of disk. MCAP's stream reader reads its records in file order
+    until the first one that is cut off; every schema, channel and message read so far
+    (the messages of every chunk that was written whole) goes into ``out_dir`` (default:
+    the bag directory's name with ``_recovered``), through :class:`BagWriter`, so the
+    result has the summary, the indexes and ``metadata.yaml`` of any finished bag. The
+    original schemas (message definitions), channel metadata (offered QoS, type hash),
+    log and publish times and sequence numbers are kept; ``custom_data`` (written only at
+    close) is lost, ``recovered_from`` names the source. The source is not changed.
+
+    Returns the new bag directory and the messages recovered per topic. Raises
+    :class:`BagError` when ``path`` is not an MCAP file at all, or already finished
+    (then there is nothing to recover: read it).
+    """
+    file = mcap_file(path)
+    source_dir = file.parent
+    if (source_dir / METADATA_FILE).is_file():
+        raise BagError(
+            f"{source_dir} is a finished bag ({METADATA_FILE} exists): nothing to recover"
+        )
+    out = (
+        Path(out_dir)
+        if out_dir is not None
+        else source_dir.with_name(source_dir.name + "_recovered")
+    )
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    complete = True
+    with open(file, "rb") as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    messages.append(record)
+        except McapError as exc:
+            if not (schemas or channels or messages):
+                raise BagError(f"{file} is not a readable MCAP file ({exc})") from None
+            complete = False  # the expected end of a killed recording: the last record is cut
+        except Exception:  # noqa: BLE001 - a cut-off compressed chunk (zstd/lz4 errors)
+            complete = False
+    if complete:
+        raise BagError(f"{file} ends with a footer: it is finished, nothing to recover")
+    counts: dict[str, int] = {}
+    with BagWriter(
+        out, custom_data={"recovered_from": str(file)}, overwrite=overwrite, flush_period=1.0
+    ) as bag:
+        for message in messages:
+            channel = channels.get(message.channel_id)
+            if channel is None:
+                continue  # its channel record was cut off: cannot be decoded
+            if channel.topic not in counts:
+                schema = schemas.get(channel.schema_id)
+                if schema is None:
+                    continue
+                profiles = yaml.safe_load(channel.metadata.get("offered_qos_profiles", "")) or []
+                bag.add_topic(
+                    channel.topic,
+                    schema.name,
+                    profiles if isinstance(profiles, list) else [],
+                    type_hash=channel.metadata.get("topic_type_hash") or "",
+                    definition=schema.data.decode("utf-8"),
+                )
+                counts[channel.topic] = 0
+            bag.write(
+                channel.topic,
+                message.data,
+                log_time=message.log_time,
+                publish_time=message.publish_time,
+                sequence=message.sequence,
+            )
+            counts[channel.topic] += 1
+    return out, counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m uav_rompc.mcap_bag recover BAG [-o OUT] [--overwrite]`` (:func:`recover_bag`)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m uav_rompc.mcap_bag",
+        description="Tools for the recorder's rosbag2 MCAP bags.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    rec = sub.add_parser(
+        "recover", help="write the complete records of an unfinished bag to a new bag"
+    )
+    rec.add_argument("bag", help="bag directory (or its .mcap file) of an unfinished recording")
+    rec.add_argument("-o", "--out", help="new bag directory (default: BAG_recovered)")
+    rec.add_argument("--overwrite", action="store_true", help="replace an earlier bag in OUT")
+    args = parser.parse_args(argv)
+    try:
+        out, counts = recover_bag(args.bag, args.out, overwrite=args.overwrite)
+    except BagError as exc:
+        print(f"recover: {exc}", file=sys.stderr)
+        return 2
+    total = sum(counts.values())
+    print(
+        f"recovered {total} messages to {out}: " + ", ".join(f"{t} {n}" for t, n in counts.items())
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -35,6 +35,11 @@ mode : str
     (TRANSIENT_LOCAL on the graph's topics in lockstep).
 compression : str
     Chunk compression: ``zstd`` (default), ``lz4`` or ``none``.
+flush_period : float
+    Seconds: the open chunk is written and handed to the operating system at least
+    this often (default 0.05), so a recorder killed with SIGKILL leaves a file from which
+    ``python -m uav_rompc.mcap_bag recover`` gets back all but the last ``flush_period``
+    of messages (``uav_rompc.mcap_bag.recover_bag``).
 overwrite : bool
     Replace an earlier bag in ``output_dir`` (default false: refuse a non-empty directory).
 custom_data : string array
@@ -138,6 +143,7 @@ class RecorderNode(Node):
         self.declare_parameter("types", [""])
         self.declare_parameter("mode", "lockstep")
         self.declare_parameter("compression", "zstd")
+        self.declare_parameter("flush_period", 0.05)
         self.declare_parameter("overwrite", False)
         self.declare_parameter("custom_data", [""])
 
@@ -162,6 +168,7 @@ class RecorderNode(Node):
         self.bag = BagWriter(
             self.get_parameter("output_dir").value,
             compression=self.get_parameter("compression").value,
+            flush_period=self.get_parameter("flush_period").value,
             overwrite=self.get_parameter("overwrite").value,
             custom_data=custom,
         )
@@ -253,7 +260,8 @@ def spin_draining(node: Node, timeout_sec: float = 0.1) -> None:
     keeping up with a fast lockstep run (docs/benchmarks.md, "Graph performance"); its
     ``EventsExecutor`` cannot pass the message info (the sequence numbers). Only
     subscriptions are served (the recorder has no timers; parameter services stay
-    unanswered while it records).
+    unanswered while it records). After every wake-up the bag writes its open chunk if
+    it is due (``BagWriter.flush_if_due``); the wait is at most the bag's flush period.
     """
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from rclpy.subscription import Subscription
@@ -262,7 +270,9 @@ def spin_draining(node: Node, timeout_sec: float = 0.1) -> None:
     subs = list(node.subscriptions)
     with_info = [s._callback_type is not Subscription.CallbackType.MessageOnly for s in subs]
     wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, context.handle)
-    timeout_ns = int(timeout_sec * 1e9)
+    bag = getattr(node, "bag", None)
+    period = getattr(bag, "flush_period", timeout_sec) or timeout_sec
+    timeout_ns = int(min(timeout_sec, period) * 1e9)
     while context.ok():
         with contextlib.ExitStack() as stack:
             for sub in subs:
@@ -283,6 +293,8 @@ def spin_draining(node: Node, timeout_sec: float = 0.1) -> None:
                     continue
                 while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
                     sub.callback(*taken) if info else sub.callback(taken[0])
+        if bag is not None:
+            bag.flush_if_due()
 
 
 def main(args: list[str] | None = None) -> None:
