@@ -37,6 +37,9 @@ class Bundle:
     arrays: dict[str, np.ndarray | sp.csr_matrix]
     config: dict[str, Any]
     meta: dict[str, Any] = field(default_factory=dict)
+    #: SHA-256 of the header's configuration hash, meta and per-array digests (what the
+    #: file holds, not only what it was built from); "" for a bundle not loaded from a file
+    content_hash: str = ""
 
     @property
     def config_hash(self) -> str:
@@ -51,6 +54,13 @@ class Bundle:
 
 def _config_hash(config: dict) -> str:
     text = json.dumps(jsonable(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _content_hash(header: dict) -> str:
+    """Digest of what a bundle file holds: config hash, meta and every array's SHA-256."""
+    keys = ("config_hash", "meta", "sha256")
+    text = json.dumps({k: header.get(k) for k in keys}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -134,4 +144,9 @@ def load_bundle(
     missing = [name for name in required if name not in arrays]
     if missing:
         raise BundleError(f"{path}: missing field(s) {', '.join(missing)}")
-    return Bundle(arrays=arrays, config=header["config"], meta=header["meta"])
+    return Bundle(
+        arrays=arrays,
+        config=header["config"],
+        meta=header["meta"],
+        content_hash=_content_hash(header),
+    )

@@ -170,6 +170,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
+    if summary["waveoffs"]:
+        print(
+            f"montecarlo: {summary['waveoffs']} runs waved off (counted apart from the "
+            f"{summary['flown'] - summary['waveoffs']} that stayed on the approach; "
+            f"{summary['first_qp_infeasible']} with the first QP infeasible); see "
+            f"{args.out}/montecarlo.md",
+            file=sys.stderr,
+        )
     if summary["guarantee_holds"] and summary["all_runs_flown"]:
         return 0
     print(

@@ -89,6 +89,13 @@ class ControllerBundle:
     meta: dict[str, Any]
     config: dict[str, Any]
     config_hash: str
+    content_hash: str = ""  # offline.bundle.Bundle.content_hash of the file it came from
+
+    @property
+    def bundle_id(self) -> str:
+        """Short content digest (12 hex digits of :attr:`content_hash`): the bundle's identity
+        on the graph's messages (msgs_util.convert, "bundle tag"); "" when not from a file."""
+        return self.content_hash[:12]
 
     def __getattr__(self, name: str):
         arrays = self.__dict__.get("arrays", {})
@@ -164,5 +171,9 @@ def load_controller_bundle(
             f"expected {expected_config_hash[:12]})"
         )
     return ControllerBundle(
-        arrays=dict(b.arrays), meta=dict(b.meta), config=b.config, config_hash=b.config_hash
+        arrays=dict(b.arrays),
+        meta=dict(b.meta),
+        config=b.config,
+        config_hash=b.config_hash,
+        content_hash=b.content_hash,
     )

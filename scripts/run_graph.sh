@@ -5,7 +5,7 @@
 #   scripts/run_graph.sh [--bundle PATH] [--scenario A|B] [--mode lockstep|realtime]
 #                        [--duration S] [--out DIR] [--seed N] [--disturbances on|off]
 #                        [--noise on|off] [--config-hash HASH] [--timeout S]
-#                        [--compose none|loop|all]
+#                        [--compose none|loop|all] [--respawn NODES] [--params FILE]
 #
 #   --bundle PATH         controller bundle (default out/controller_bundle.npz)
 #   --scenario A|B        initial condition of paper V.C (default A)
@@ -24,6 +24,14 @@
 #                         plant and the recorder apart; all: plant, estimator, mpc and
 #                         controller in one container, the recorder apart. The nodes,
 #                         topics and recording are the same (docs/graph.md, composed mode)
+#   --respawn NODES       comma-separated nodes among estimator, mpc, controller (with
+#                         --compose none) to start again when they exit before the run
+#                         ends (a crash, a kill), like `respawn=True` in ros2 launch; each
+#                         restart is noted on stderr and in the node's log, and the run
+#                         goes on (docs/graph.md, "Crashed nodes")
+#   --params FILE         one more ROS parameter file for every node, given last (e.g.
+#                         fault injection: measurement_drop_probability, blackout_start,
+#                         blackout_duration, inject_qp_failures, ...; docs/graph.md, "Faults")
 #
 # Each node runs as `ros2 run <pkg> <exe>` when a ROS 2 installation provides `ros2`,
 # else as the same console entry point from the project's virtual environment
@@ -85,6 +93,8 @@ NOISE=""
 CONFIG_HASH=""
 TIMEOUT=""
 COMPOSE="none"
+RESPAWN=""
+EXTRA_PARAMS=""
 
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -93,7 +103,7 @@ while [ $# -gt 0 ]; do
             exit 0
             ;;
         --bundle | --scenario | --mode | --duration | --out | --seed | --disturbances | \
-            --noise | --config-hash | --timeout | --compose)
+            --noise | --config-hash | --timeout | --compose | --respawn | --params)
             [ $# -ge 2 ] || die "$1 needs a value"
             case "$1" in
                 --bundle) BUNDLE="$2" ;;
@@ -107,6 +117,8 @@ while [ $# -gt 0 ]; do
                 --config-hash) CONFIG_HASH="$2" ;;
                 --timeout) TIMEOUT="$2" ;;
                 --compose) COMPOSE="$2" ;;
+                --respawn) RESPAWN="$2" ;;
+                --params) EXTRA_PARAMS="$2" ;;
             esac
             shift 2
             ;;
@@ -145,6 +157,17 @@ case "$COMPOSE" in
     none | loop | all) ;;
     *) die "unknown --compose '$COMPOSE' (expected none, loop or all)" ;;
 esac
+declare -A RESPAWNS=() # node -> restarts so far (the nodes --respawn names)
+if [ -n "$RESPAWN" ]; then
+    [ "$COMPOSE" = none ] || die "--respawn needs --compose none (a container holds several nodes)"
+    IFS=, read -r -a respawn_list <<<"$RESPAWN"
+    for exe in "${respawn_list[@]}"; do
+        case "$exe" in
+            estimator | mpc | controller) RESPAWNS[$exe]=0 ;;
+            *) die "--respawn: unknown node '$exe' (expected a comma-separated list of estimator, mpc, controller)" ;;
+        esac
+    done
+fi
 if ! is_number "$DURATION" || ! awk -v d="$DURATION" 'BEGIN { exit !(d > 0) }'; then
     die "--duration must be a positive number of seconds, got '$DURATION'"
 fi
@@ -163,6 +186,10 @@ fi
 [ -e "$BUNDLE" ] || die "bundle not found: $BUNDLE (build it with ./run.sh)"
 [ -f "$BUNDLE" ] || die "bundle is not a file: $BUNDLE"
 [ -r "$BUNDLE" ] || die "bundle is not readable: $BUNDLE"
+if [ -n "$EXTRA_PARAMS" ]; then
+    { [ -f "$EXTRA_PARAMS" ] && [ -r "$EXTRA_PARAMS" ]; } || die "--params: cannot read $EXTRA_PARAMS"
+    EXTRA_PARAMS="$(cd "$(dirname "$EXTRA_PARAMS")" && pwd)/$(basename "$EXTRA_PARAMS")"
+fi
 BUNDLE="$(cd "$(dirname "$BUNDLE")" && pwd)/$(basename "$BUNDLE")"
 # The configuration check before any node starts (each node checks it again): the
 # bundle's header only (offline/bundle.py layout), with numpy.
@@ -282,7 +309,6 @@ cat >"$PARAMS" <<EOF
     expected_config_hash: "$CONFIG_HASH"
     scenario: "$SCENARIO"
     mode: "$MODE"
-    use_sim_time: $SIM_TIME
     # the recorder runs: no node starts the run before it has matched every writer
     wait_for_recorder: true
 /**/plant:
@@ -294,6 +320,10 @@ cat >"$PARAMS" <<EOF
     shutdown_when_done: true
 /**/recorder:
   ros__parameters:
+    # log times in run time, as ros2 bag record --use-sim-time; the graph's nodes keep
+    # time by their messages' stamps and need no time source (one callback per node
+    # and substep less, graph.yaml)
+    use_sim_time: $SIM_TIME
     output_dir: $(yaml_str "$RUN_DIR")
     overwrite: true
     custom_data: ["scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", $(yaml_str "bundle=$BUNDLE")]
@@ -308,8 +338,8 @@ STARTED=() # in start order
 STOPPING=0
 export PYTHONUNBUFFERED=1 # node output reaches the logs as it happens
 
-start_node() { # start_node EXE
-    local exe="$1" pkg="${PKG[$1]}"
+start_node() { # start_node EXE [respawn]
+    local exe="$1" pkg="${PKG[$1]}" again="${2:-}"
     local args=()
     [ "$exe" != container ] || args+=(--nodes "${CONTAINER_NODES[$COMPOSE]}")
     args+=(--ros-args --params-file "$GRAPH_YAML")
@@ -318,6 +348,9 @@ start_node() { # start_node EXE
         args+=(--params-file "$PLANT_YAML")
     fi
     args+=(--params-file "$PARAMS")
+    [ -z "$EXTRA_PARAMS" ] || args+=(--params-file "$EXTRA_PARAMS")
+    # started again in flight: the first message it gets says where the run is
+    [ -z "$again" ] || args+=(-p join_in_flight:=true)
     local cmd
     if [ "$LAUNCHER" = ros2 ]; then cmd=(ros2 run "$pkg" "$exe"); else cmd=("$BIN_DIR/$exe"); fi
     # setsid: own session and process group (pgid = pid), so the node and any children
@@ -325,7 +358,7 @@ start_node() { # start_node EXE
     # the terminal reaches this script only, which then stops the nodes in order.
     # `trap - INT QUIT`: bash starts background commands with SIGINT and SIGQUIT ignored,
     # which a Python node would inherit (no KeyboardInterrupt, no clean shut-down).
-    echo "+ ${cmd[*]} ${args[*]}" >"$LOG_DIR/$exe.log"
+    echo "+ ${cmd[*]} ${args[*]}" >>"$LOG_DIR/$exe.log"
     (
         trap - INT QUIT
         exec setsid "${cmd[@]}" "${args[@]}" </dev/null >>"$LOG_DIR/$exe.log" 2>&1
@@ -458,6 +491,15 @@ while :; do
         exited "$exe" || continue
         if [ "$exe" = "$FINISHER" ] && [ "$STATUS" = 0 ]; then
             break 2
+        fi
+        if [ -n "${RESPAWNS[$exe]:-}" ]; then
+            RESPAWNS[$exe]=$((RESPAWNS[$exe] + 1))
+            note "node '$exe' exited with status $STATUS before the run ended; respawning it (restart ${RESPAWNS[$exe]})"
+            echo "---- $PROG: exited with status $STATUS; respawned ----" >>"$LOG_DIR/$exe.log"
+            unset "EXIT_STATUS[$exe]"
+            start_node "$exe" respawn
+            STARTED=("${STARTED[@]:0:${#STARTED[@]}-1}") # already listed once
+            continue
         fi
         fail "node '$exe' exited with status $STATUS before the run ended" "$exe"
     done

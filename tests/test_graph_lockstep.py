@@ -195,6 +195,84 @@ def test_realtime_plant_alone_holds_the_trim_command_and_counts_every_missed_dea
     assert final.level == convert.WARN
 
 
+def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_safe_command(
+    bundle_path,
+):
+    """A controller that stops (crashed): its last command is held for 0.2 s (20
+    substeps), then the plant flies trim + safe_command until the end, and says so."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from fom_sim.plant_node import PlantNode
+    from msgs_util import convert, qos, topics
+
+    k_stop, delta, safe = 30, np.array([5.0, 0.5]), [-2.0, 0.1]
+    context = Context()
+    rclpy.init(context=context, domain_id=_domain_id(64))
+    params = {"bundle_path": str(bundle_path), "mode": "realtime", "duration": 1.0}
+    params.update(wait_for_graph=False, diagnostics_period=0.2, safe_command=safe)
+    plant = PlantNode(
+        context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]
+    )
+    command = plant.cfg.trim + delta
+    applied: dict[int, np.ndarray] = {}
+    statuses: dict = {}
+    listener = _diagnostics_listener(context, statuses)
+    talker = listener.create_publisher(
+        WrenchStamped, topics.COMMAND, qos.writer_qos(topics.COMMAND, "realtime")
+    )
+    h_ns = plant.cfg.times.h_ns
+
+    def on_measurement(msg):  # the scripted controller: answers until substep k_stop
+        ns = convert.odometry_state(msg)[0]
+        if ns // h_ns < k_stop:
+            talker.publish(convert.wrench_msg(command, ns))
+
+    def on_applied(msg):
+        ns, tau = convert.wrench_command(msg)
+        applied[ns // h_ns] = tau
+
+    listen = qos.recorder_qos("realtime")
+    listener.create_subscription(Odometry, topics.MEASUREMENT, on_measurement, listen)
+    listener.create_subscription(WrenchStamped, topics.APPLIED_COMMAND, on_applied, listen)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(plant)
+    executor.add_node(listener)
+    try:
+        start = time.monotonic()
+        while not plant.loop.done and time.monotonic() - start < 20.0:
+            executor.spin_once(timeout_sec=0.02)
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.02)
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        listener.destroy_node()
+        rclpy.shutdown(context=context)
+    steps = plant.loop.n_steps
+    assert plant.loop.done and sorted(applied) == list(range(steps))
+    safe_tau = plant.cfg.trim + np.array(safe)
+    # the command was flown (or, before the first one arrived, the trim) ...
+    early = np.array([applied[k] for k in range(5, k_stop)])
+    assert np.all(early == command) or np.all((early == command) | (early == plant.cfg.trim))
+    assert np.sum(np.all(early == command, axis=1)) >= k_stop - 10
+    # ... held after the controller stopped (< 20 substeps after its last one) ...
+    for k in range(k_stop, k_stop + 16):
+        np.testing.assert_array_equal(applied[k], command, err_msg=f"substep {k}")
+    # ... then the safe command, exactly, to the end
+    for k in range(k_stop + 20, steps):
+        np.testing.assert_array_equal(applied[k], safe_tau, err_msg=f"substep {k}")
+    flown_safe = sum(np.array_equal(applied[k], safe_tau) for k in range(steps))
+    assert plant.safe_command_steps == flown_safe >= steps - k_stop - 20
+    final = statuses["/plant"][-1]
+    assert final.number("safe_command_steps") == flown_safe
+    assert final.level == convert.WARN
+
+
 def test_realtime_graph_publishes_latency_and_deadline_misses_on_diagnostics(bundle_path):
     graph = _InProcessGraph(
         bundle_path, _domain_id(70), mode="realtime", duration=2.0, diagnostics_period=0.5

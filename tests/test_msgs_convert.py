@@ -79,9 +79,9 @@ def test_command_round_trips_bit_for_bit_through_wrench_in_body_axes():
 @pytest.mark.parametrize(
     ("encode", "decode", "shapes"),
     [
-        ("estimate_msg", lambda m: convert.estimate_of(m, 26), [(26,)]),
+        ("estimate_msg", lambda m: convert.estimate_of(m, 26)[:2], [(26,)]),
         ("nominal_state_msg", lambda m: convert.nominal_state_of(m, 14), [(14,)]),
-        ("nominal_input_msg", lambda m: convert.nominal_input_of(m, 2, 26), [(2,), (26,)]),
+        ("nominal_input_msg", lambda m: convert.nominal_input_of(m, 2, 26)[:3], [(2,), (26,)]),
         ("plan_msg", lambda m: convert.plan_of(m, 26, 2, 20), [(26,), (20, 2), (21, 26)]),
     ],
 )
@@ -170,11 +170,11 @@ def test_malformed_wrench_is_rejected_naming_the_field():
 
 def test_malformed_arrays_are_rejected_saying_what_differs():
     good = convert.estimate_msg(10, np.arange(4.0))
-    with pytest.raises(convert.ConversionError, match=r"must have 6 entries .* got 5"):
-        convert.estimate_of(good, 5)  # the wrong size for this ROM
+    with pytest.raises(convert.ConversionError, match=r"must have 7 entries .* got 6"):
+        convert.estimate_of(good, 5)  # the wrong size for this ROM (x_hat, age)
     wrong_label = convert.nominal_state_msg(10, np.arange(4.0))
     with pytest.raises(
-        convert.ConversionError, match=r"blocks must be \['x_hat'\], got \['x_bar'\]"
+        convert.ConversionError, match=r"blocks must be \['x_hat', 'age'\], got \['x_bar'\]"
     ):
         convert.estimate_of(wrong_label, 4)
     no_offset = convert.estimate_msg(10, np.arange(4.0))

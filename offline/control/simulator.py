@@ -48,6 +48,12 @@ from offline.control.control_law import ControlLaw
 from offline.control.estimator import ReducedOrderEstimator, check_vector
 from offline.control.nominal import NominalROM
 from offline.control.scenarios import Scenario
+from offline.control.waveoff import (
+    DEFAULT_MAX_FALLBACKS,
+    NoPlan,
+    PlanSupervisor,
+    WaveOff,
+)
 from offline.fom import INPUTS, N_RIGID, RIGID_STATES
 from offline.synthesis.settings import ConstraintBounds, DisturbanceBounds, NoiseBounds
 
@@ -105,6 +111,14 @@ class SimulationResult:
     solve_seconds: np.ndarray  # (J,) wall time of each planner.solve
     wall_seconds: float
     meta: dict = field(default_factory=dict)
+    # (J,) offline.control.waveoff mode of each MPC step: 0 plan, 1 fallback, 2 wave-off
+    plan_mode: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+    @property
+    def waveoff_step(self) -> int | None:
+        """Substep where the wave-off began (None: the run stayed on the approach)."""
+        step = self.meta.get("waveoff_step")
+        return None if step is None else int(step)
 
     @property
     def n_steps(self) -> int:
@@ -183,11 +197,12 @@ class _Shifted:
     status: str
 
 
-def _fallback(planner: Planner, last: Any, on_failure: str, k: int, status: str) -> Any:
+def _failed(k: int, status: str, why: str) -> RuntimeError:
+    return RuntimeError(f"simulate: planner.solve failed at substep {k} ({status}); {why}")
+
+
+def _fallback(planner: Planner, last: Any) -> Any:
     """The previous ok plan shifted by one MPC step (see ``simulate``'s ``on_failure``)."""
-    if on_failure == "raise" or last is None:
-        why = "on_failure='raise'" if on_failure == "raise" else "no earlier ok plan to shift"
-        raise RuntimeError(f"simulate: planner.solve failed at substep {k} ({status}); {why}")
     if hasattr(planner, "shifted_plan"):
         sol = planner.shifted_plan(last)
     else:
@@ -213,6 +228,8 @@ def simulate(
     v_max: np.ndarray = NOISE_BOX,
     rng: np.random.Generator | int | None = None,
     on_failure: str = "shift",
+    waveoff: WaveOff | None = None,
+    max_fallbacks: int = DEFAULT_MAX_FALLBACKS,
     progress: bool = False,
 ) -> SimulationResult:
     """Run the closed loop of paper V.C from ``scenario.t_start`` to ``duration`` s after t = 0.
@@ -230,6 +247,10 @@ def simulate(
     argument, consistent with ``x_bar``, which followed that plan), ``"raise"`` stops
     with RuntimeError.  The first solve has no fallback.  ``plan_ok`` records the
     solver's verdict and ``plan_status`` what was used.
+    ``waveoff`` (with ``"shift"``): the climb-out law of :mod:`offline.control.waveoff`,
+    flown for good from the first failed QP, a shifted plan outside the tightened sets,
+    or a failure after ``max_fallbacks`` fallback plans in a row (instead of raising);
+    ``plan_mode`` and ``meta["waveoff_step"]`` record it.
     """
     dt = estimator.dt
     for name, obj in (("nominal", nominal), ("plant", plant)):
@@ -299,7 +320,11 @@ def simulate(
         xhat = np.array(scenario.xhat0, dtype=float)
         xbar = np.array(scenario.xbar0, dtype=float)
     ubar_j = np.zeros(m)
-    last_ok = None
+    horizon = int(getattr(getattr(planner, "data", None), "N", 1))
+    supervisor = PlanSupervisor(
+        lambda last: _fallback(planner, last), horizon, waveoff, max_fallbacks
+    )
+    plan_mode: list[int] = []
 
     steps = range(n_steps)
     if progress:
@@ -321,22 +346,28 @@ def simulate(
         if k >= n_pre:
             # (1) planner on the nominal state at the MPC grid time
             if (k - n_pre) % s == 0:
-                t0 = time.perf_counter()
-                sol = planner.solve(xbar)
-                solve_s.append(time.perf_counter() - t0)
-                ok = bool(getattr(sol, "ok", True))
-                status = str(getattr(sol, "status", ""))
-                if ok:
-                    last_ok = sol
+                if supervisor.waved_off:  # latched: no QP any more
+                    dec = supervisor.decide(k, xbar)
+                    solve_s.append(0.0)
                 else:
-                    sol = last_ok = _fallback(planner, last_ok, on_failure, k, status)
-                    status = f"failed ({status}); using {sol.status}"
-                ubar_j = check_vector(f"planner.solve(...).u0 at substep {k}", sol.u0, m)
+                    t0 = time.perf_counter()
+                    sol = planner.solve(xbar)
+                    solve_s.append(time.perf_counter() - t0)
+                    ok = bool(getattr(sol, "ok", True))
+                    status = str(getattr(sol, "status", ""))
+                    if not ok and on_failure == "raise":
+                        raise _failed(k, status, "on_failure='raise'")
+                    try:
+                        dec = supervisor.decide(k, xbar, sol, None if ok else status)
+                    except NoPlan:
+                        raise _failed(k, status, "no earlier ok plan to shift") from None
+                ubar_j = check_vector(f"planner.solve(...).u0 at substep {k}", dec.u0, m)
                 plan_k.append(k)
-                x_plans.append(np.asarray(sol.x_plan, dtype=float))
-                u_plans.append(np.asarray(sol.u_plan, dtype=float))
-                plan_ok.append(ok)
-                plan_status.append(status)
+                x_plans.append(np.asarray(dec.x_plan, dtype=float))
+                u_plans.append(np.asarray(dec.u_plan, dtype=float))
+                plan_ok.append(dec.ok)
+                plan_status.append(dec.status)
+                plan_mode.append(dec.mode)
             ubar = ubar_j
             # (3) eq. (16)
             u = law.compute(ubar, xhat, xbar)
@@ -383,7 +414,12 @@ def simulate(
             "noise": noise,
             "duration": float(duration),
             "t_start": float(scenario.t_start),
+            "waveoff_step": supervisor.waveoff_step,
+            "waveoff_reason": supervisor.waveoff_reason,
+            "planner_failures": supervisor.failures,
+            "fallbacks": supervisor.fallbacks,
         },
+        plan_mode=np.asarray(plan_mode, dtype=int),
     )
 
 
@@ -424,12 +460,19 @@ def metrics(
       :meth:`SimulationResult.control_error_term` (inputs), at the MPC sample times
       (``bounds_at="samples"``, where the tightening's bounds hold by default) or at
       every substep (``"all"``).
+    * a run that waved off (``result.waveoff_step``, :mod:`offline.control.waveoff`) has
+      left the approach: its state margins cover ``t = 0`` up to the wave-off (the
+      glideslope's state constraints no longer apply after it), its input margins the
+      whole run (the original input bounds still do); it has not ``converged``;
+      ``waved_off``, ``waveoff_time`` (s) and ``waveoff_climb_m`` (``dp_z`` gained since)
+      say so.
     """
     if bounds_at not in ("samples", "all"):
         raise ValueError(f"metrics: bounds_at must be 'samples' or 'all', got {bounds_at!r}")
     cons = _check_named("constraints", constraints)
     k0 = result.mpc_start
-    states = result.xi[k0:]
+    kw = result.waveoff_step
+    states = result.xi[k0:] if kw is None else result.xi[k0 : kw + 1]
     inputs = result.u[k0:]
     values = {name: states[:, i] for i, name in enumerate(RIGID_STATES)}
     values.update({name: inputs[:, i] for i, name in enumerate(INPUTS)})
@@ -445,14 +488,21 @@ def metrics(
         raise ValueError(f"metrics: ball must have {N_RIGID} entries, got shape {ball.shape}")
     n_win = round(window / result.dt) + 1
     tail = result.xi[-min(n_win, states.shape[0]) :]
+    failures = result.meta.get("planner_failures")
     out: dict[str, Any] = {
-        "converged": bool(np.all(np.abs(tail) <= ball)),
+        "converged": kw is None and bool(np.all(np.abs(tail) <= ball)),
         "final_rigid_state": result.xi[-1].tolist(),
         "min_margin": margin,
         "violated": bool(any(v < 0.0 for v in margin.values())),
         "max_abs": max_abs,
-        "planner_failures": int(np.count_nonzero(~result.plan_ok)),
+        "planner_failures": int(
+            np.count_nonzero(~result.plan_ok) if failures is None else failures
+        ),
+        "waved_off": kw is not None,
     }
+    if kw is not None:
+        out["waveoff_time"] = float(result.t[kw])
+        out["waveoff_climb_m"] = float(result.xi[-1, 1] - result.xi[kw, 1])
     if bounds is not None:
         bnd = _check_named("bounds", bounds)
         step = result.steps_per_solve if bounds_at == "samples" else 1

@@ -95,9 +95,10 @@ def montecarlo(
     write_text(out / MD_NAME, "# uav-rompc Monte Carlo\n\n" + markdown(summary, meta))
     write_json(out / JSON_NAME, summary)
     log.info(
-        "monte carlo: %d runs, %d violations, worst row ratio %.3f; wrote %s",
+        "monte carlo: %d runs, %d violations, %d wave-offs, worst row ratio %.3f; wrote %s",
         summary["runs"],
         summary["violations"],
+        summary["waveoffs"],
         max((r["max_observed_over_bound"] or 0.0) for r in summary["rows"]),
         out / JSON_NAME,
     )

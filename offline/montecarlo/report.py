@@ -7,6 +7,12 @@ largest ``|H^f e|`` (states) or ``|K d|`` (inputs) seen at an MPC sample time in
 run, ``max_observed_over_bound`` that divided by the error bound ``Delta_i``; the
 guarantee holds if it is below 1 and ``violations`` (runs that left an original
 constraint) is 0.
+
+A run that waved off (``offline.control.waveoff``; for instance the first QP at t = 0 was
+infeasible, the precondition of the guarantee) is flown to the end on the climb-out
+law: it is counted in ``waveoffs`` and listed in ``waveoff_runs``, it is a violation
+only if it left an original input bound or a state constraint before the wave-off, and
+the per-row ratios, margins and ``converged`` cover the runs that stayed on the approach.
 """
 
 from __future__ import annotations
@@ -32,6 +38,10 @@ FIGURE = "montecarlo_margins.png"
 FIRST_QP_INFEASIBLE = "no earlier ok plan to shift"
 
 
+def _waved(r: dict[str, Any]) -> bool:
+    return bool(r["result"].get("waved_off", False))
+
+
 def error_kind(message: str) -> str:
     """``"first_qp_infeasible"`` or ``"simulation_error"`` for a failed run's message."""
     return "first_qp_infeasible" if FIRST_QP_INFEASIBLE in message else "simulation_error"
@@ -40,7 +50,21 @@ def error_kind(message: str) -> str:
 def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str, Any]:
     """Summary of ``records`` (one scenario or all); the checks cover the runs flown to
     the end (``flown``), the failed ones are counted by kind."""
-    ok = [r for r in records if "error" not in r["result"]]
+    flown = [r for r in records if "error" not in r["result"]]
+    ok = [r for r in flown if not _waved(r)]  # stayed on the approach
+    waved = [
+        {
+            "scenario": r["scenario"],
+            "index": r["index"],
+            "draws": r["result"]["draws"],
+            "time": r["result"]["waveoff_time"],
+            "reason": r["result"]["waveoff_reason"],
+            "climb_m": r["result"]["waveoff_climb_m"],
+            "violations": r["result"]["violations"],
+        }
+        for r in flown
+        if _waved(r)
+    ]
     errors = [
         {
             "scenario": r["scenario"],
@@ -54,13 +78,16 @@ def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str,
     ]
     out: dict[str, Any] = {
         "runs": len(records),
-        "flown": len(ok),
+        "flown": len(flown),
         "errors": len(errors),
-        "first_qp_infeasible": sum(1 for e in errors if e["kind"] == "first_qp_infeasible"),
+        "waveoffs": len(waved),
+        "waveoff_runs": waved,
+        "first_qp_infeasible": sum(1 for e in errors if e["kind"] == "first_qp_infeasible")
+        + sum(1 for w in waved if w["reason"].startswith("first QP failed")),
         "error_runs": errors,
-        "violations": sum(1 for r in ok if r["result"]["violations"]),
+        "violations": sum(1 for r in flown if r["result"]["violations"]),
         "violations_per_constraint": {
-            name: sum(1 for r in ok if name in r["result"]["violations"]) for name in NAMES
+            name: sum(1 for r in flown if name in r["result"]["violations"]) for name in NAMES
         },
         "converged": sum(1 for r in ok if r["result"]["converged"]),
         "planner_failures": sum(r["result"]["planner_failures"] for r in ok),
@@ -133,8 +160,8 @@ def plot_margins(records: list[dict[str, Any]], b: ControllerBundle, path: Path)
     """Per row, the histogram over runs of ``max observed / bound`` (log scale; the
     margin of the guarantee is the distance to 1, beyond which it would be broken), by
     scenario; last panel: each run's smallest margin to the original constraints, as a
-    fraction of the constraint."""
-    ok = [r for r in records if "error" not in r["result"]]
+    fraction of the constraint (the runs that stayed on the approach)."""
+    ok = [r for r in records if "error" not in r["result"] and not _waved(r)]
     scen = sorted({r["scenario"] for r in ok})
     original = named(np.concatenate([b.z_box, b.u_box]))
     fig, axes = plt.subplots(3, 3, figsize=(12, 9), constrained_layout=True)
@@ -205,6 +232,18 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
             f"runs flown: **{'holds' if summary['guarantee_holds'] else 'DOES NOT HOLD'}**"
         ),
     ]
+    if summary.get("waveoffs"):
+        runs = ", ".join(
+            f"{w['scenario']} {w['index']} ({w['draws']}, t = {w['time']:g} s, climbed "
+            f"{w['climb_m']:.0f} m{', VIOLATED ' + '/'.join(w['violations']) if w['violations'] else ''})"
+            for w in summary["waveoff_runs"]
+        )
+        lines.append(
+            f"- **waved off**: {summary['waveoffs']} runs abandoned the approach and flew the "
+            "climb-out law (offline.control.waveoff; mostly the first QP at t = 0 infeasible: the "
+            "nominal state handed over lies outside the QP's feasible set, the precondition of "
+            "the guarantee); counted apart, not in the ratios: " + runs
+        )
     if summary["errors"]:
         by_kind = {}
         for e in summary["error_runs"]:

@@ -10,7 +10,11 @@ The record holds only what the campaign checks (paper IV.E guarantees, DESIGN.md
   ``d = x_hat - x_bar``) at the MPC sample times, where the bounds hold;
   ``..._all_substeps`` the same at every 0.01 s substep, for information;
 * ``converged``, ``planner_failures`` and the largest violation of the tightened sets
-  by a nominal plan (<= 0: every plan inside them).
+  by a nominal plan (<= 0: every plan inside them);
+* ``waved_off``: the run abandoned the approach (``offline.control.waveoff``: the first
+  QP was infeasible, say), with ``waveoff_time``, ``waveoff_reason`` and
+  ``waveoff_climb_m``; its ``violations`` and margins cover the states up to the
+  wave-off and the inputs over the whole run (``simulator.metrics``).
 
 The fields under ``result`` depend on the spec and the key only (bit for bit, as
 JSON floats round-trip); ``wall_seconds`` is kept beside them.
@@ -70,7 +74,7 @@ def _fly_and_check(
     b: ControllerBundle, scenario: str, mode: str, duration: float, seed: int
 ) -> dict[str, Any]:
     try:
-        res = fly(b, scenario, mode, duration, seed)
+        res = fly(b, scenario, mode, duration, seed, waveoff=True)
     except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
         return {"error": f"{type(exc).__name__}: {exc}"}
     constraints = named(np.concatenate([b.z_box, b.u_box]))
@@ -87,4 +91,14 @@ def _fly_and_check(
         "planner_failures": m["planner_failures"],
         "nominal_plan_max_violation_of_tightened": plan_violation(res, b),
         "n_steps": res.n_steps,
+        "waved_off": m["waved_off"],
+        **(
+            {
+                "waveoff_time": m["waveoff_time"],
+                "waveoff_reason": res.meta["waveoff_reason"],
+                "waveoff_climb_m": m["waveoff_climb_m"],
+            }
+            if m["waved_off"]
+            else {}
+        ),
     }

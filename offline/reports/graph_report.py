@@ -69,11 +69,12 @@ def last_statuses(recording: dict) -> dict[str, dict[str, str]]:
     return last
 
 
-def recorded_result(xi: np.ndarray, u: np.ndarray, b, n_pre: int):
+def recorded_result(xi: np.ndarray, u: np.ndarray, b, n_pre: int, waveoff_step: int | None = None):
     """A :class:`~offline.control.simulator.SimulationResult` of a graph run for
     :func:`~offline.control.simulator.metrics`: ground truth ``xi`` (one row per substep
     from 0, ``n_pre`` of them before ``t = 0``) and the applied command deviations ``u``;
-    the fields the metrics do not read are empty."""
+    ``waveoff_step``: the substep where the MPC waved off (None: it did not); the fields
+    the metrics do not read are empty."""
     from offline.control.simulator import SimulationResult
 
     n = b.rom_Ar.shape[0]
@@ -98,16 +99,36 @@ def recorded_result(xi: np.ndarray, u: np.ndarray, b, n_pre: int):
         plan_status=[],
         solve_seconds=np.zeros(0),
         wall_seconds=0.0,
+        meta={"waveoff_step": waveoff_step},
     )
 
 
-def flight_metrics(xi: np.ndarray, u: np.ndarray, b, n_pre: int) -> dict:
-    """``converged``, ``violated``, ``min_margin`` (per original constraint) of a graph run."""
+def flight_metrics(
+    xi: np.ndarray, u: np.ndarray, b, n_pre: int, waveoff_step: int | None = None
+) -> dict:
+    """``converged``, ``violated``, ``min_margin`` (per original constraint), ``waved_off``
+    of a graph run (and ``waveoff_time``, ``waveoff_climb_m`` of one that waved off at
+    substep ``waveoff_step``: its state constraints count up to then, see ``metrics``)."""
     from offline.control.simulator import CONSTRAINT_NAMES, metrics
 
     limits = dict(zip(CONSTRAINT_NAMES, np.concatenate([b.z_box, b.u_box]), strict=True))
-    out = metrics(recorded_result(xi, u, b, n_pre), limits)
-    return {key: out[key] for key in ("converged", "violated", "min_margin")}
+    out = metrics(recorded_result(xi, u, b, n_pre, waveoff_step), limits)
+    keys = ("converged", "violated", "min_margin", "waved_off", "waveoff_time", "waveoff_climb_m")
+    return {key: out[key] for key in keys if key in out}
+
+
+def recorded_waveoff(recording: dict, b) -> int | None:
+    """The substep of the first ``nominal_input`` of mode 2 (wave-off), None if there is none."""
+    from msgs_util.convert import nominal_input_of
+    from offline.control.waveoff import WAVEOFF
+
+    m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
+    steps = []
+    for _, msg in recording.get("/nominal_input", []):
+        ns, _, _, mode = nominal_input_of(msg, m, n)
+        if mode == WAVEOFF:
+            steps.append(round(ns / (b.h * 1e9)))
+    return min(steps) if steps else None
 
 
 def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarray]:
@@ -145,7 +166,8 @@ def graph_section(
     _, applied = _series(rec, "/applied_command", wrench_command)
     trim = np.array([b.meta["trim"]["thrust0_N"], b.meta["trim"]["moment0_Nm"]])
     u = tau - trim
-    ref = fly(b, scenario, draws, duration, seed)
+    ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
+    waveoff_step = recorded_waveoff(rec, b)
     # the plant publishes the ground truth once per substep from the initial state on,
     # as the simulator records it: sample k of each is the state at substep k
     n = min(xi.shape[0], ref.xi.shape[0])
@@ -165,7 +187,7 @@ def graph_section(
         },
         "final_rigid_state": xi[-1].tolist(),
         # from the ground truth and the commands the plant integrated (realtime: held ones)
-        **flight_metrics(xi, applied - trim, b, ref.mpc_start),
+        **flight_metrics(xi, applied - trim, b, ref.mpc_start, waveoff_step),
         "node_status": health,
     }
     plant = health.get("/plant", {})
@@ -208,6 +230,15 @@ def graph_section(
             "",
             f"Max |ground truth - reference simulator| over the run: {diff:.3g}"
             + ("." if mode == "lockstep" else " (realtime: not an equivalence)."),
+            "",
+            (
+                f"**Waved off** at t = {section['waveoff_time']:.2f} s (the MPC abandoned the "
+                f"approach and flew its climb-out law; {section['waveoff_climb_m']:.1f} m "
+                "climbed since): the state constraints count up to the wave-off, the input "
+                "bounds over the whole run."
+                if section["waved_off"]
+                else "No wave-off."
+            ),
             "",
             f"Converged: {section['converged']}; an original constraint violated: "
             f"{section['violated']}; smallest margin "

@@ -13,6 +13,7 @@ import numpy as np
 
 from offline.control.assembly import loop_parts, scenario_from_bundle
 from offline.control.simulator import SimulationResult, metrics, simulate
+from offline.control.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
 from offline.controller_bundle import ControllerBundle
 from offline.reports.scenario_plots import plot_scenario
 from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
@@ -29,11 +30,14 @@ def named(values: np.ndarray) -> dict[str, float]:
 
 def plan_violation(result: SimulationResult, b: ControllerBundle) -> float:
     """Largest violation of the tightened sets by any nominal ROM plan (states i >= 1,
-    inputs i >= 0); <= 0 means every plan satisfied them."""
-    if result.plan_k.size == 0:
+    inputs i >= 0); <= 0 means every plan satisfied them. The climb-out trajectories of a
+    wave-off leave the approach on purpose and are not counted."""
+    mode = result.plan_mode if result.plan_mode.size else np.zeros(result.plan_k.size, int)
+    keep = mode != WAVEOFF
+    if not np.any(keep):
         return float("-inf")
-    z = np.abs(result.x_plan[:, 1:, : len(RIGID_NAMES)]) - b.z_tight
-    u = np.abs(result.u_plan) - b.u_tight
+    z = np.abs(result.x_plan[keep, 1:, : len(RIGID_NAMES)]) - b.z_tight
+    u = np.abs(result.u_plan[keep]) - b.u_tight
     return float(max(z.max(), u.max()))
 
 
@@ -44,11 +48,18 @@ def fly(
     duration: float,
     seed: int,
     wrap_planner: Callable[[Any], Any] | None = None,
+    waveoff: bool = False,
+    climb_rate: float = DEFAULT_CLIMB_RATE,
+    max_fallbacks: int = DEFAULT_MAX_FALLBACKS,
 ) -> SimulationResult:
     """The reference run of ``scenario`` on the bundle's numbers; ``draws`` is the mode of
     both the disturbance and the noise draws (``"off"``, ``"uniform"``, ``"vertices"``).
-    ``wrap_planner`` replaces the planner by ``wrap_planner(planner)`` (fault injection)."""
+    ``wrap_planner`` replaces the planner by ``wrap_planner(planner)`` (fault injection).
+    ``waveoff``: fly the wave-off of :mod:`offline.control.waveoff` (climb at
+    ``climb_rate`` m/s) when the QP cannot be used, as the MPC node does; else a failure
+    of the first QP raises (RuntimeError)."""
     parts = loop_parts(b)
+    law = WaveOff.from_planner(parts.planner, b.dt, climb_rate) if waveoff else None
     planner = parts.planner if wrap_planner is None else wrap_planner(parts.planner)
     mode = draws
     return simulate(
@@ -65,6 +76,8 @@ def fly(
         d_max=b.d_box,
         v_max=b.v_box,
         rng=seed,
+        waveoff=law,
+        max_fallbacks=max_fallbacks,
     )
 
 

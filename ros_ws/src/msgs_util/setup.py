@@ -20,6 +20,8 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "hostile_traffic = msgs_util.hostile:main",
+        ],
     },
 )

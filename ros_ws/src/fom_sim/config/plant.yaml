@@ -25,3 +25,20 @@
     # many wall-clock seconds (a safety net: with the start gate nothing is lost; a
     # re-published step shows up twice in a recording).
     step_timeout: 5.0
+    # Realtime: a command is held at most this many seconds after the substep it was
+    # for; then, while no newer command comes (the controller or the estimator has
+    # stopped), the plant applies the safe command below.
+    command_timeout: 0.2
+    # Realtime: the safe command, [thrust N, moment N m] as a deviation from the bundle's
+    # trim. [0.0, 0.0] is the trim itself: the steady approach the model is linearised
+    # about, which holds the glideslope without feedback.
+    safe_command: [0.0, 0.0]
+    # Fault injection, realtime only (lockstep refuses them: the estimator would learn of
+    # a loss only from the next measurement, so two in a row would stall the loop).
+    # Probability that a measurement y_k is not published (one draw per substep from the
+    # seed above, a stream of its own: d and v stay those of a run without losses).
+    measurement_drop_probability: 0.0
+    # A blackout: no measurement at all for blackout_duration s from the scenario time
+    # blackout_start (s; t = 0 where the MPC takes over, scenario B starts at -50 s).
+    blackout_start: 0.0
+    blackout_duration: 0.0

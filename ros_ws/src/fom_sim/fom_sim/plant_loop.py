@@ -18,6 +18,14 @@ part:
 ``n_steps = n_pre + duration / h`` substeps: ``n_pre = -t_start / h`` of
 pre-intercept flight (scenario B) and ``duration`` seconds after ``t = 0``; after
 the last one, ``truth()`` is still the final state and ``measurement()`` is None.
+
+Lost measurements (fault injection): each ``y_k`` is lost with probability
+``drop_probability`` (one draw per substep, up front, from a third stream of the same
+seed, ``default_rng(seed).spawn(3)[2]``, so ``d`` and ``v`` are those of a run without
+losses), and every ``y_k`` whose scenario time ``t = t_start + k h`` lies in
+``[blackout_start, blackout_start + blackout_duration)`` is lost; ``measurement()``
+returns None for a lost one (the node does not publish it: a real loss), ``lost[k]``
+says which and ``dropped`` counts those up to the current substep.
 """
 
 from __future__ import annotations
@@ -53,6 +61,9 @@ class PlantLoop:
         d_max: np.ndarray,
         v_max: np.ndarray,
         seed: int = 0,
+        drop_probability: float = 0.0,
+        blackout_start: float = 0.0,
+        blackout_duration: float = 0.0,
     ) -> None:
         h = plant.dt
         for name, mode in (("disturbance", disturbance), ("noise", noise)):
@@ -67,10 +78,37 @@ class PlantLoop:
         rng_d, rng_v = np.random.default_rng(int(seed)).spawn(2)
         self.d = draw_box(rng_d, d_max, self.n_steps, disturbance)
         self.v = draw_box(rng_v, v_max, self.n_steps, noise)
+        self.lost = self._losses(
+            int(seed), h, scenario.t_start, drop_probability, blackout_start, blackout_duration
+        )
         self.use_d = disturbance != "off"
         self.plant = plant
         plant.reset(np.array(scenario.xf0, dtype=float))
         self.k = 0
+
+    def _losses(
+        self, seed: int, h: float, t_start: float, p: float, start: float, duration: float
+    ) -> np.ndarray:
+        """Which ``y_k`` are lost (module docstring)."""
+        if not (np.isfinite(p) and 0.0 <= p <= 1.0):
+            raise ValueError(f"measurement_drop_probability must be in [0, 1], got {p}")
+        if not (np.isfinite(start) and np.isfinite(duration) and duration >= 0.0):
+            raise ValueError(
+                f"the blackout must have a finite start and a duration >= 0 s, got start "
+                f"{start} s, duration {duration} s"
+            )
+        lost = np.zeros(self.n_steps, dtype=bool)
+        if p > 0.0:
+            lost |= np.random.default_rng(seed).spawn(3)[2].random(self.n_steps) < p
+        if duration > 0.0:
+            t = t_start + h * np.arange(self.n_steps)
+            lost |= (t >= start - 1e-9 * h) & (t < start + duration - 1e-9 * h)
+        return lost
+
+    @property
+    def dropped(self) -> int:
+        """Measurements lost up to the current substep."""
+        return int(np.count_nonzero(self.lost[: self.k + 1]))
 
     @property
     def done(self) -> bool:
@@ -81,8 +119,10 @@ class PlantLoop:
         return self.plant.measure()
 
     def measurement(self) -> np.ndarray | None:
-        """Noisy measurement ``y_k`` (None after the last substep)."""
+        """Noisy measurement ``y_k`` (None after the last substep, and when it is lost)."""
         if self.done:
+            return None
+        if self.lost[self.k]:
             return None
         return self.plant.measure() + self.v[self.k]
 

@@ -15,7 +15,8 @@ Parameters
     the graph's (``bundle_path``, ``expected_config_hash``, ``scenario``,
     ``initial_state``, ``mode``, ``diagnostics_period``) and ``duration``, ``seed``,
     ``disturbance``, ``noise``, ``wait_for_graph``, ``shutdown_when_done``,
-    ``step_timeout`` (fom_sim/config/plant.yaml says what each one does).
+    ``step_timeout``, ``command_timeout``, ``safe_command`` (fom_sim/config/plant.yaml
+    says what each one does).
 
 Lockstep: at substep k the plant publishes ``/clock`` = k h, ``ground_truth`` and
 ``measurement`` stamped k h, then waits for the ``command`` stamped k h; with it,
@@ -33,7 +34,14 @@ step (the other nodes answer a repeat with their latest output, ``uav_rompc.loop
 Realtime: a 100 Hz steady-clock timer. At tick k + 1 the plant integrates substep
 k with the newest command received so far: the one stamped k if it arrived in time,
 otherwise the previous one is held (a deadline miss). Then it publishes as above,
-without ``/clock``. Without misses this is exactly the lockstep loop.
+without ``/clock``. Without misses this is exactly the lockstep loop. A command is held
+for at most ``command_timeout`` seconds (0.2 s, 20 substeps) after the substep it was
+meant for; after that, with no newer command (the controller or the estimator has
+stopped), the plant applies the safe command ``trim + safe_command`` (default the trim
+itself: the steady approach the reduced model is linearised about, thrust and moment
+that hold the aircraft on the glideslope without feedback) until a command comes
+again. The substeps flown that way are counted (``safe_command_steps``; the status is
+WARN with the message "safe command" while it lasts).
 
 Both modes measure the latency from publishing ``measurement`` k to receiving
 ``command`` k (wall clock) and publish median, p99 and max on ``/diagnostics``
@@ -44,8 +52,10 @@ publishes the final ground truth and stops (and exits with ``shutdown_when_done`
 
 from __future__ import annotations
 
+import math
 import time
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
@@ -56,6 +66,7 @@ from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
 from msgs_util.graph_config import declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, run_node, summary
+from msgs_util.validate import InputBox, check_step
 
 PARAMETERS = {
     "duration": (60.0, "seconds to fly after t = 0 (a whole number of MPC steps)"),
@@ -68,6 +79,23 @@ PARAMETERS = {
     ),
     "shutdown_when_done": (False, "exit once the run is complete"),
     "step_timeout": (5.0, "lockstep: re-publish the current step after this many seconds"),
+    "command_timeout": (
+        0.2,
+        "realtime: seconds a command is held without a newer one before the safe command",
+    ),
+    "safe_command": (
+        [0.0, 0.0],
+        "realtime: [thrust, moment] deviation from trim applied after command_timeout",
+    ),
+    "measurement_drop_probability": (
+        0.0,
+        "fault injection (realtime): probability that a measurement is not published",
+    ),
+    "blackout_start": (0.0, "fault injection (realtime): scenario time t (s) of the blackout"),
+    "blackout_duration": (
+        0.0,
+        "fault injection (realtime): seconds without any measurement from blackout_start",
+    ),
 }
 
 
@@ -89,8 +117,13 @@ class PlantNode(GraphNode):
         self.retransmissions = 0
         self.ignored = 0
         self.latencies: list[float] = []
+        self.box = InputBox(self.cfg.bundle.u_box)  # original input bounds: never integrate more
+        # a command at the bound comes as trim + u: (trim + u) - trim is u within ulps of trim
+        self.box_tol = 1e-9 * (1.0 + float(np.max(np.abs(self.cfg.trim))))
         self._sent: dict[int, float] = {}  # substep -> wall time its measurement went out
         self._command = (-1, self.cfg.trim.copy())  # realtime: newest (substep, command)
+        self.safe_command_steps = 0
+        self._safe = False
         self._applied = self.cfg.trim.copy()  # absolute command of the last substep
         self._last_progress = time.monotonic()
         self._wall0 = 0.0
@@ -130,6 +163,27 @@ class PlantNode(GraphNode):
         p = self.params
         if p["step_timeout"] <= 0.0:
             raise ValueError(f"parameter 'step_timeout' must be > 0, got {p['step_timeout']}")
+        if not p["command_timeout"] > 0.0:
+            raise ValueError(
+                f"parameter 'command_timeout' must be > 0 s, got {p['command_timeout']}"
+            )
+        safe = p["safe_command"]
+        if len(safe) != 2 or not all(math.isfinite(float(v)) for v in safe):
+            raise ValueError(
+                "parameter 'safe_command' must be two finite numbers [thrust, moment] "
+                f"(deviation from trim), got {list(safe)}"
+            )
+        self._safe_tau = self.cfg.trim + np.asarray(safe, dtype=float)
+        self._hold_steps = max(1, round(p["command_timeout"] / self.cfg.bundle.h))
+        if not self.cfg.realtime and (
+            p["measurement_drop_probability"] > 0.0 or p["blackout_duration"] > 0.0
+        ):
+            raise ValueError(
+                "plant parameters: measurement_drop_probability and blackout_duration need "
+                "mode 'realtime': in lockstep the estimator learns of a lost measurement only "
+                "from the next one (DDS orders the samples of one writer, not of two), so two "
+                "losses in a row would stall the loop"
+            )
         b = self.cfg.bundle
         try:
             return PlantLoop(
@@ -142,6 +196,9 @@ class PlantNode(GraphNode):
                 d_max=b.d_box,
                 v_max=b.v_box,
                 seed=p["seed"],
+                drop_probability=p["measurement_drop_probability"],
+                blackout_start=p["blackout_start"],
+                blackout_duration=p["blackout_duration"],
             )
         except ValueError as exc:
             raise ValueError(f"plant parameters: {exc}") from None
@@ -159,7 +216,17 @@ class PlantNode(GraphNode):
     def _on_command(self, msg: WrenchStamped) -> None:
         try:
             ns, tau = convert.wrench_command(msg)
-            k = self.cfg.times.step(ns)
+            # the plant is the clock: no command can be for a later substep than its own
+            # (lockstep: one substep old is a repeat, ignored below; realtime: a late
+            # command is still the newest one to hold, unless older than the window)
+            behind = self.future_window if self.cfg.realtime else 1
+            k = check_step(self.cfg.times.step(ns), self.loop.k, behind, 0, "command")
+            if not self.box.contains(tau - self.cfg.trim, self.box_tol):
+                raise ConversionError(
+                    f"command for substep {k}: {self.box.violation(tau - self.cfg.trim)} "
+                    f"(the original input bounds, deviation from trim)",
+                    convert.OUT_OF_BOUNDS,
+                )
         except ConversionError as exc:
             return self.reject(topics.COMMAND, exc)
         if k in self._sent:
@@ -170,15 +237,35 @@ class PlantNode(GraphNode):
             elif k < self.loop.k or self.loop.done:
                 self.ignored += 1
             else:
-                self.reject(topics.COMMAND, ConversionError(f"command for future substep {k}"))
+                self.reject(
+                    topics.COMMAND,
+                    ConversionError(
+                        f"command for future substep {k} (the plant is at substep {self.loop.k})",
+                        convert.FUTURE_STAMP,
+                    ),
+                )
         elif k > self._command[0]:
             self._command = (k, tau)
 
     def _tick(self) -> None:
-        """Realtime: integrate the current substep with the newest command (held if late)."""
+        """Realtime: integrate the current substep with the newest command (held if late,
+        the safe command once it is ``command_timeout`` old)."""
         k_cmd, tau = self._command
         if k_cmd != self.loop.k:
             self.deadline_misses += 1
+        safe = self.loop.k - k_cmd >= self._hold_steps
+        if safe:
+            tau = self._safe_tau
+            self.safe_command_steps += 1
+        if safe != self._safe:
+            self._safe = safe
+            if safe:
+                self.get_logger().warning(
+                    f"no command since substep {k_cmd}: applying the safe command "
+                    f"{self._safe_tau.tolist()} from substep {self.loop.k}"
+                )
+            else:
+                self.get_logger().info(f"commands again from substep {k_cmd}")
         for k in [k for k in self._sent if k < self.loop.k - LATENCY_WINDOW]:
             del self._sent[k]  # its command never came: a miss, not a latency sample
         self._step(tau)
@@ -213,9 +300,8 @@ class PlantNode(GraphNode):
 
     def _start(self) -> None:
         self.started = True
-        if self._status_sub is not None:  # the gate is open: one callback less per status
-            self.destroy_subscription(self._status_sub)
-            self._status_sub = None
+        # The /diagnostics subscription stays after the gate opened: a node started again
+        # in flight (run_graph.sh --respawn) waits for this reader before it sends a status.
         self._wall0 = time.monotonic()
         self.get_logger().info(
             f"{self.cfg.mode} run of scenario {self.cfg.scenario.name}: "
@@ -289,14 +375,20 @@ class PlantNode(GraphNode):
             deadline_misses=self.deadline_misses,
             retransmissions=self.retransmissions,
             ignored_commands=self.ignored,
+            dropped_measurements=self.loop.dropped,
+            safe_command_steps=self.safe_command_steps,
+            safe_command=self._safe,
             latency_samples=len(self.latencies),
         )
         values.update(summary(self.latencies, "latency_ms"))
         st.values = values
         st.message = (
-            "run complete" if self.loop.done else ("running" if self.started else "waiting")
+            "run complete"
+            if self.loop.done
+            else ("safe command" if self._safe else ("running" if self.started else "waiting"))
         )
-        st.level = convert.WARN if self.deadline_misses or self.rejected else convert.OK
+        warn = self.deadline_misses or self.rejecting or self.safe_command_steps
+        st.level = convert.WARN if warn else convert.OK
         return st
 
 

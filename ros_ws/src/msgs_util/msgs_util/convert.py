@@ -52,12 +52,24 @@ Reduced states and plans -> ``std_msgs/Float64MultiArray``, labelled layout
     total length. The blocks of each topic:
 
     ===============  ==========================================================
-    estimate         ``x_hat`` (n)
+    estimate         ``x_hat`` (n), ``age`` (1): substeps since the last measurement
+                     the estimate used (0: fresh; an integer)
     nominal_state    ``x_bar`` (n)
-    nominal_input    ``u_bar`` (m), ``x_bar`` (n): the first input of the plan of
-                     MPC step j and the nominal state at that grid time
+    nominal_input    ``u_bar`` (m), ``x_bar`` (n), ``mode`` (1): the first input of the
+                     plan of MPC step j, the nominal state at that grid time, and
+                     the MPC's mode (0 plan, 1 fallback plan, 2 wave-off; an integer)
     plan             ``x_bar`` (n), ``u_plan`` (N x m), ``x_plan`` (N+1 x n)
     ===============  ==========================================================
+
+    Bundle tag: the nodes write, after the blocks, one more ``dim`` with ``label =
+    "bundle=<id>"`` and ``size = stride = 0`` (no data), ``<id>`` the bundle's short
+    content digest (``ControllerBundle.bundle_id``: 12 hex digits of the SHA-256 of its
+    config hash, meta and per-array digests, so two bundles of the same configuration
+    built by different code differ too). A reader given ``bundle=`` rejects a message
+    from another bundle, or one without a tag (reason ``wrong_bundle``).
+
+Rejections: every :class:`ConversionError` has a ``reason`` (:data:`REASONS`), which the
+nodes count per topic and per reason on ``/diagnostics`` (``msgs_util.graph_node``).
 
 Time -> ``builtin_interfaces/Time`` and ``rosgraph_msgs/Clock``
     Stamps are integer nanoseconds ``>= 0``. In the graph they are *run time*, the
@@ -96,8 +108,37 @@ ORIENTATION_TOL = 1e-9
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 
+# why a message is rejected (ConversionError.reason; the nodes count them per reason)
+NON_FINITE = "non_finite"  # NaN or Inf where a number is expected
+WRONG_SIZE = "wrong_size"  # a vector or block of the wrong length or shape
+WRONG_FRAME = "wrong_frame"  # header.frame_id / child_frame_id not the expected frame
+STALE_STAMP = "stale_stamp"  # older than what the node already handled (no repeat)
+FUTURE_STAMP = "future_stamp"  # further ahead of the node's substep than a window
+WRONG_BUNDLE = "wrong_bundle"  # computed with another controller bundle (or untagged)
+OUT_OF_BOUNDS = "out_of_bounds"  # a command outside the original input bounds
+MALFORMED = "malformed"  # anything else: layout, stamp, quaternion, type
+REASONS = (
+    NON_FINITE,
+    WRONG_SIZE,
+    WRONG_FRAME,
+    STALE_STAMP,
+    FUTURE_STAMP,
+    WRONG_BUNDLE,
+    OUT_OF_BOUNDS,
+    MALFORMED,
+)
+BUNDLE_TAG = "bundle="  # label prefix of the bundle-identity dimension (blocks_msg)
+
+
 class ConversionError(ValueError):
-    """A message (or a vector to encode) does not have the expected content."""
+    """A message (or a vector to encode) does not have the expected content.
+
+    ``reason``: one of :data:`REASONS` (what kind of fault; the message says the detail).
+    """
+
+    def __init__(self, message: str, reason: str = MALFORMED) -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 # --------------------------------------------------------------------------- time
@@ -158,16 +199,23 @@ def clock_ns(msg: Clock) -> int:
 def _finite_vector(name: str, x, size: int) -> np.ndarray:
     out = np.asarray(x, dtype=np.float64)
     if out.shape != (size,):
-        raise ConversionError(f"{name} must be a vector of {size} entries, got shape {out.shape}")
+        raise ConversionError(
+            f"{name} must be a vector of {size} entries, got shape {out.shape}", WRONG_SIZE
+        )
     if not np.all(np.isfinite(out)):
-        raise ConversionError(f"{name} has non-finite entries: {out}")
+        raise ConversionError(f"{name} has non-finite entries: {out}", NON_FINITE)
     return out
 
 
 def _finite(name: str, value: float) -> float:
     if not math.isfinite(value):
-        raise ConversionError(f"{name} is not finite ({value})")
+        raise ConversionError(f"{name} is not finite ({value})", NON_FINITE)
     return value
+
+
+def _frame(name: str, got: str, want: str) -> None:
+    if got != want:
+        raise ConversionError(f"{name} must be {want!r}, got {got!r}", WRONG_FRAME)
 
 
 # ---------------------------------------------------------------- pitch angle
@@ -245,6 +293,8 @@ def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
     """``(stamp_ns, xi)`` of an Odometry written by :func:`odometry_msg`."""
     if not isinstance(msg, Odometry):
         raise ConversionError(f"expected nav_msgs/Odometry, got {type(msg).__name__}")
+    _frame("header.frame_id", msg.header.frame_id, FRAME_GLIDESLOPE)
+    _frame("child_frame_id", msg.child_frame_id, FRAME_BODY)
     pose, twist = msg.pose.pose, msg.twist.twist
     xi = np.array(
         [
@@ -280,6 +330,7 @@ def wrench_command(msg: WrenchStamped) -> tuple[int, np.ndarray]:
     """``(stamp_ns, [T_c, M_c])`` of a WrenchStamped written by :func:`wrench_msg`."""
     if not isinstance(msg, WrenchStamped):
         raise ConversionError(f"expected geometry_msgs/WrenchStamped, got {type(msg).__name__}")
+    _frame("header.frame_id", msg.header.frame_id, FRAME_BODY)
     force, torque = msg.wrench.force, msg.wrench.torque
     for name, value in (
         ("force.y", force.y),
@@ -290,15 +341,23 @@ def wrench_command(msg: WrenchStamped) -> tuple[int, np.ndarray]:
         if value != 0.0:
             raise ConversionError(
                 f"wrench.{name} must be 0 (longitudinal command: force.x = -T_c, torque.y = "
-                f"M_c), got {value}"
+                f"M_c), got {value}",
+                MALFORMED if math.isfinite(value) else NON_FINITE,
             )
     tau = np.array([-_finite("wrench.force.x", force.x), _finite("wrench.torque.y", torque.y)])
     return stamp_ns(msg.header.stamp), tau
 
 
 # --------------------------------------------------------- labelled arrays
-def blocks_msg(ns: int, blocks: Sequence[tuple[str, np.ndarray]]) -> Float64MultiArray:
-    """Float64MultiArray in the labelled layout (module docstring) of ``blocks``."""
+def blocks_msg(
+    ns: int, blocks: Sequence[tuple[str, np.ndarray]], bundle: str | None = None
+) -> Float64MultiArray:
+    """Float64MultiArray in the labelled layout (module docstring) of ``blocks``.
+
+    ``bundle``: the identity of the controller bundle the blocks were computed with
+    (``ControllerBundle.bundle_id``), written as one more dimension after the blocks,
+    ``label = "bundle=<id>"``, ``size = stride = 0`` (no data); None: no tag.
+    """
     if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_ARRAY_STAMP_NS:
         raise ConversionError(
             f"array stamp must be an integer number of ns in [0, 2^53), got {ns!r}"
@@ -313,22 +372,40 @@ def blocks_msg(ns: int, blocks: Sequence[tuple[str, np.ndarray]]) -> Float64Mult
             raise ConversionError(f"block {label!r} has non-finite entries")
         msg.layout.dim.append(MultiArrayDimension(label=label, size=arr.shape[0], stride=arr.size))
         parts.append(arr.ravel())
+    if bundle is not None:
+        msg.layout.dim.append(MultiArrayDimension(label=BUNDLE_TAG + bundle, size=0, stride=0))
     msg.layout.data_offset = 1
     msg.data = array.array("d", np.concatenate(parts).tobytes())
     return msg
 
 
+def bundle_tag(msg: Float64MultiArray) -> str | None:
+    """The bundle identity a labelled Float64MultiArray carries (:func:`blocks_msg`), or None."""
+    dims = msg.layout.dim
+    if dims and dims[-1].label.startswith(BUNDLE_TAG) and dims[-1].size == 0:
+        return dims[-1].label[len(BUNDLE_TAG) :]
+    return None
+
+
 def blocks_of(
-    msg: Float64MultiArray, spec: Sequence[tuple[str, tuple[int, ...]]]
+    msg: Float64MultiArray,
+    spec: Sequence[tuple[str, tuple[int, ...]]],
+    bundle: str | None = None,
 ) -> tuple[int, list[np.ndarray]]:
     """``(stamp_ns, [block, ...])`` of a labelled Float64MultiArray.
 
     ``spec`` lists the expected ``(label, shape)`` in order; anything else is a
-    :class:`ConversionError` that says what differs.
+    :class:`ConversionError` that says what differs. ``bundle``: the identity of the
+    bundle this node runs; a message tagged with another one, or not tagged, is
+    rejected (``WRONG_BUNDLE``); None accepts any tag (the recorder, offline readers).
     """
     if not isinstance(msg, Float64MultiArray):
         raise ConversionError(f"expected std_msgs/Float64MultiArray, got {type(msg).__name__}")
-    dims = msg.layout.dim
+    tag = bundle_tag(msg)
+    if bundle is not None and tag != bundle:
+        origin = "carries no bundle id" if tag is None else f"is from bundle {tag!r}"
+        raise ConversionError(f"message {origin}, this node runs bundle {bundle!r}", WRONG_BUNDLE)
+    dims = msg.layout.dim[:-1] if tag is not None else msg.layout.dim
     want = [label for label, _ in spec]
     got = [d.label for d in dims]
     if got != want:
@@ -340,9 +417,11 @@ def blocks_of(
     data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
     total = 1 + sum(math.prod(shape) for _, shape in spec)
     if data.size != total:
-        raise ConversionError(f"data must have {total} entries for blocks {want}, got {data.size}")
+        raise ConversionError(
+            f"data must have {total} entries for blocks {want}, got {data.size}", WRONG_SIZE
+        )
     if not np.all(np.isfinite(data)):
-        raise ConversionError(f"data of blocks {want} has non-finite entries")
+        raise ConversionError(f"data of blocks {want} has non-finite entries", NON_FINITE)
     stamp = data[0]
     if stamp != math.floor(stamp) or not 0 <= stamp < MAX_ARRAY_STAMP_NS:
         raise ConversionError(f"data[0] must be the stamp in integer ns >= 0, got {stamp!r}")
@@ -352,50 +431,77 @@ def blocks_of(
         if d.size != shape[0] or d.stride != size:
             raise ConversionError(
                 f"block {label!r} must have size {shape[0]} and stride {size}, "
-                f"got size {d.size} and stride {d.stride}"
+                f"got size {d.size} and stride {d.stride}",
+                WRONG_SIZE,
             )
         out.append(data[pos : pos + size].reshape(shape).copy())
         pos += size
     return int(stamp), out
 
 
-def estimate_msg(ns: int, xhat) -> Float64MultiArray:
-    return blocks_msg(ns, [("x_hat", xhat)])
+def _count(name: str, value, top: int = MAX_ARRAY_STAMP_NS) -> float:
+    """An integer ``0 <= value < top`` as the float of a one-entry block."""
+    v = float(value) if not isinstance(value, bool) else math.nan
+    if not (math.isfinite(v) and v == math.floor(v) and 0 <= v < top):
+        raise ConversionError(f"{name} must be an integer in [0, {top}), got {value!r}")
+    return v
 
 
-def estimate_of(msg: Float64MultiArray, n: int) -> tuple[int, np.ndarray]:
-    ns, (xhat,) = blocks_of(msg, [("x_hat", (n,))])
-    return ns, xhat
+def estimate_msg(ns: int, xhat, age: int = 0, *, bundle: str | None = None) -> Float64MultiArray:
+    """``x_hat`` and its ``age``: substeps since the last measurement it used (0: fresh)."""
+    return blocks_msg(ns, [("x_hat", xhat), ("age", [_count("estimate age", age)])], bundle)
 
 
-def nominal_state_msg(ns: int, xbar) -> Float64MultiArray:
-    return blocks_msg(ns, [("x_bar", xbar)])
+def estimate_of(
+    msg: Float64MultiArray, n: int, *, bundle: str | None = None
+) -> tuple[int, np.ndarray, int]:
+    """``(stamp_ns, x_hat, age)`` of :func:`estimate_msg`."""
+    ns, (xhat, age) = blocks_of(msg, [("x_hat", (n,)), ("age", (1,))], bundle)
+    return ns, xhat, int(_count("block 'age'", age[0]))
 
 
-def nominal_state_of(msg: Float64MultiArray, n: int) -> tuple[int, np.ndarray]:
-    ns, (xbar,) = blocks_of(msg, [("x_bar", (n,))])
+def nominal_state_msg(ns: int, xbar, *, bundle: str | None = None) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_bar", xbar)], bundle)
+
+
+def nominal_state_of(
+    msg: Float64MultiArray, n: int, *, bundle: str | None = None
+) -> tuple[int, np.ndarray]:
+    ns, (xbar,) = blocks_of(msg, [("x_bar", (n,))], bundle)
     return ns, xbar
 
 
-def nominal_input_msg(ns: int, ubar, xbar) -> Float64MultiArray:
-    return blocks_msg(ns, [("u_bar", ubar), ("x_bar", xbar)])
+# the MPC's mode (offline.control.waveoff): 0 plan, 1 fallback plan, 2 wave-off
+N_MODES = 3
 
 
-def nominal_input_of(msg: Float64MultiArray, m: int, n: int) -> tuple[int, np.ndarray, np.ndarray]:
-    ns, (ubar, xbar) = blocks_of(msg, [("u_bar", (m,)), ("x_bar", (n,))])
-    return ns, ubar, xbar
+def nominal_input_msg(
+    ns: int, ubar, xbar, mode: int = 0, *, bundle: str | None = None
+) -> Float64MultiArray:
+    """``u_bar``, ``x_bar`` of one MPC step and the MPC's ``mode`` (0 plan, 1 fallback, 2 wave-off)."""
+    blocks = [("u_bar", ubar), ("x_bar", xbar), ("mode", [_count("mpc mode", mode, N_MODES)])]
+    return blocks_msg(ns, blocks, bundle)
 
 
-def plan_msg(ns: int, xbar, u_plan, x_plan) -> Float64MultiArray:
-    return blocks_msg(ns, [("x_bar", xbar), ("u_plan", u_plan), ("x_plan", x_plan)])
+def nominal_input_of(
+    msg: Float64MultiArray, m: int, n: int, *, bundle: str | None = None
+) -> tuple[int, np.ndarray, np.ndarray, int]:
+    """``(stamp_ns, u_bar, x_bar, mode)`` of :func:`nominal_input_msg`."""
+    spec = [("u_bar", (m,)), ("x_bar", (n,)), ("mode", (1,))]
+    ns, (ubar, xbar, mode) = blocks_of(msg, spec, bundle)
+    return ns, ubar, xbar, int(_count("block 'mode'", mode[0], N_MODES))
+
+
+def plan_msg(ns: int, xbar, u_plan, x_plan, *, bundle: str | None = None) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_bar", xbar), ("u_plan", u_plan), ("x_plan", x_plan)], bundle)
 
 
 def plan_of(
-    msg: Float64MultiArray, n: int, m: int, horizon: int
+    msg: Float64MultiArray, n: int, m: int, horizon: int, *, bundle: str | None = None
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """``(stamp_ns, x_bar, u_plan (N, m), x_plan (N+1, n))``."""
     spec = [("x_bar", (n,)), ("u_plan", (horizon, m)), ("x_plan", (horizon + 1, n))]
-    ns, (xbar, u_plan, x_plan) = blocks_of(msg, spec)
+    ns, (xbar, u_plan, x_plan) = blocks_of(msg, spec, bundle)
     return ns, xbar, u_plan, x_plan
 
 

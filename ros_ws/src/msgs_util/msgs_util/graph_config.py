@@ -46,6 +46,10 @@ GRAPH_PARAMETERS: dict[str, tuple[Any, str]] = {
         False,
         "a recorder records the run: it starts once the recorder matched every writer",
     ),
+    "join_in_flight": (
+        False,
+        "started again in flight (run_graph.sh --respawn): the first message gives the substep",
+    ),
 }
 
 
@@ -66,6 +70,7 @@ class GraphConfig:
     diagnostics_period: float
     trim: np.ndarray  # absolute [T_c0, M_c0] of the glideslope trim (N, N m)
     wait_for_recorder: bool = False  # every writer waits for the recorder before the run
+    join_in_flight: bool = False  # restarted in flight: the first message sets the substep
 
     @property
     def realtime(self) -> bool:
@@ -122,6 +127,7 @@ def make_graph_config(
     mode: str = "lockstep",
     diagnostics_period: float = 1.0,
     wait_for_recorder: bool = False,
+    join_in_flight: bool = False,
 ) -> GraphConfig:
     """:class:`GraphConfig` from parameter values (see :data:`GRAPH_PARAMETERS`)."""
     from offline.control.assembly import scenario_from_bundle
@@ -138,6 +144,10 @@ def make_graph_config(
     if not isinstance(wait_for_recorder, bool):
         raise GraphConfigError(
             f"parameter 'wait_for_recorder' must be true or false, got {wait_for_recorder!r}"
+        )
+    if not isinstance(join_in_flight, bool):
+        raise GraphConfigError(
+            f"parameter 'join_in_flight' must be true or false, got {join_in_flight!r}"
         )
     if not np.isfinite(diagnostics_period) or diagnostics_period <= 0.0:
         raise GraphConfigError(
@@ -179,4 +189,5 @@ def make_graph_config(
         diagnostics_period=float(diagnostics_period),
         trim=np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])]),
         wait_for_recorder=wait_for_recorder,
+        join_in_flight=join_in_flight,
     )

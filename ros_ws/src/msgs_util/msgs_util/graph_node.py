@@ -11,6 +11,15 @@ message inside ``try`` and hands a :class:`~msgs_util.convert.ConversionError` t
 and never stops the node; :meth:`GraphNode.publish` refuses to send what does not
 encode (a non-finite vector), so a node never publishes NaN.
 
+Validation (docs/graph.md, "Input validation"): :meth:`GraphNode.accept_step` checks a
+stamp against the node's own substep (:func:`msgs_util.validate.check_step`; in
+realtime also against wall time, :class:`msgs_util.validate.WallAnchor`), and the
+messages between our nodes carry the bundle id (:attr:`GraphNode.bundle_id`). Every
+rejection is counted per topic and per reason (``rejected_<topic>``,
+``rejected_<reason>``, ``rejected_messages`` in total, ``last_rejection`` its text), and a
+status sent while rejections happen (any since the previous status) has level WARN and
+says so in its message.
+
 Start gate. DDS delivers a sample only to the readers its writer has already matched
 (VOLATILE durability), so a message sent while discovery is still going on is lost to
 a reader that joins a moment later. Every node therefore watches its own writers
@@ -51,8 +60,9 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from msgs_util import qos, topics
-from msgs_util.convert import ConversionError, Status, diagnostics_msg
+from msgs_util.convert import WARN, ConversionError, Status, diagnostics_msg
 from msgs_util.graph_config import GraphConfig, declare_graph_parameters, graph_config
+from msgs_util.validate import FUTURE_WINDOW_S, REPEAT_WINDOW, Rejections, WallAnchor, check_step
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED = 0, 2, 3
 # Seconds a finished node keeps spinning, so that reliable readers (the recorder)
@@ -85,11 +95,15 @@ class GraphNode(Node):
         super().__init__(name, **kwargs)
         declare_graph_parameters(self)
         self.cfg: GraphConfig = graph_config(self)
-        self.rejected = 0
+        self.rejections = Rejections()
+        self.bundle_id: str = self.cfg.bundle.bundle_id  # the tag of our Float64MultiArrays
+        self.future_window = round(FUTURE_WINDOW_S / self.cfg.bundle.h)  # substeps
+        self.anchor = WallAnchor(self.cfg.bundle.h)
         self.refused = 0
         self.finished = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.writers_matched = False
+        self._joined = False  # join_in_flight: the first message was accepted
         # the plant without the rest of the graph sets this false: its gate is the recorder
         self.wait_for_graph_readers = True
         self.statuses_sent = 0
@@ -100,6 +114,16 @@ class GraphNode(Node):
         self._match_timer = self.create_timer(
             MATCH_POLL_PERIOD, self._check_writers, clock=self.steady
         )
+
+    @property
+    def rejected(self) -> int:
+        """Messages rejected so far (all topics, all reasons)."""
+        return self.rejections.total
+
+    @property
+    def rejecting(self) -> bool:
+        """Rejections since the previous status: the status is WARN."""
+        return self.rejections.recent > 0
 
     def qos(self, topic: str) -> QoSProfile:
         """The profile of this node's readers of a graph topic (VOLATILE)."""
@@ -161,6 +185,7 @@ class GraphNode(Node):
             "status_number": self.statuses_sent + 1,
             "final": self._final,
             "rejected_messages": self.rejected,
+            **self.rejections.counters(),
             "refused_publications": self.refused,
         }
 
@@ -184,16 +209,50 @@ class GraphNode(Node):
             return
         self._final = final
         stamp = self.cfg.times.ns(max(self.current_step(), 0))
-        self._diagnostics.publish(diagnostics_msg(stamp, [self.status()]))
+        st = self.status()
+        if self.rejecting:
+            st.level = max(st.level, WARN)
+            note = f"rejecting messages ({self.rejections.recent} since the last status)"
+            st.message = f"{st.message}; {note}" if st.message else note
+        self._diagnostics.publish(diagnostics_msg(stamp, [st]))
+        self.rejections.mark()
         self.statuses_sent += 1
 
     def reject(self, topic: str, exc: Exception) -> None:
-        """Count and log (throttled) a message that could not be used."""
-        self.rejected += 1
+        """Count (per topic and reason) and log (throttled) a message that could not be used."""
+        reason = self.rejections.add(topic, exc)
         self.get_logger().warning(
-            f"rejected a message on '{topic}' ({self.rejected} so far): {exc}",
+            f"rejected a message on '{topic}' ({reason}; {self.rejected} so far): {exc}",
             throttle_duration_sec=5.0,
         )
+
+    def accept_step(
+        self, ns: int, now: int, what: str, behind: int = REPEAT_WINDOW, ahead: int | None = None
+    ) -> int:
+        """The substep of stamp ``ns``, if within the window around ``now`` (module docstring).
+
+        ``now``: the node's own substep; ``behind``: how far back a legitimate repeat can
+        be; ``ahead``: substeps ahead (default :data:`FUTURE_WINDOW_S`), measured in
+        realtime from the later of ``now`` and the wall-clock substep. Raises
+        ConversionError (``malformed``, ``stale_stamp``, ``future_stamp``).
+        """
+        k = self.cfg.times.step(ns)
+        if self.cfg.join_in_flight and not self._joined:
+            # started again in flight (run_graph.sh --respawn): the run is wherever the
+            # graph is; the first message with a valid stamp says where
+            self._joined = True
+            if self.cfg.realtime:
+                self.anchor.note(k, time.monotonic())
+            return k
+        ahead = self.future_window if ahead is None else ahead
+        lead = now
+        if self.cfg.realtime:
+            wall = self.anchor.step(time.monotonic())
+            lead = now if wall is None else max(now, wall)
+        check_step(k, now, behind, ahead + (lead - now), what)
+        if self.cfg.realtime:
+            self.anchor.note(k, time.monotonic())
+        return k
 
     def publish(self, publisher, encode: Callable[..., Any], *args: Any, **kwargs: Any) -> bool:
         """Publish ``encode(*args, **kwargs)``; refuse (count, log) when it does not encode."""

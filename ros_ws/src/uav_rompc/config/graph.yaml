@@ -33,3 +33,20 @@
     # until the recorder has matched it before the plant starts, and no node sends a
     # status before its /diagnostics writer has, so the recording is complete.
     wait_for_recorder: false
+
+    # --- the MPC node's (the other nodes do not declare them) ---
+    # Realtime: a QP solved in more seconds than this is not used; the MPC flies the
+    # shifted previous plan completed by the terminal law instead (a fallback plan).
+    # Lockstep ignores it (the plant waits for the plan; timing would make runs differ).
+    qp_time_budget: 0.02
+    # Wave-off (docs/graph.md, "Faults"): when the QP fails after this many fallback plans
+    # in a row (or the first QP fails, or a shifted plan is infeasible), the MPC abandons
+    # the approach for good and flies the climb-out law at waveoff_climb_rate (m/s up,
+    # relative to the glideslope; its steady input must lie in the tightened input box).
+    waveoff_after_fallbacks: 10
+    waveoff_climb_rate: 2.0
+    # Fault injection: MPC steps (0 at t = 0) whose QP is reported failed, and whose QP
+    # takes inject_qp_delay s longer (over the realtime budget), e.g. [40, 41, 42].
+    inject_qp_failures: []
+    inject_qp_overruns: []
+    inject_qp_delay: 0.03

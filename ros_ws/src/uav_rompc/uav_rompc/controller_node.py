@@ -22,12 +22,15 @@ Parameters: the graph's (msgs_util.graph_config).
 
 from __future__ import annotations
 
+import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
 from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
 from msgs_util.graph_node import GraphNode, run_node
+from msgs_util.validate import InputBox
+from offline.control.waveoff import MODE_NAMES, NOMINAL, WAVEOFF
 from uav_rompc.loops import ControllerLoop
 
 
@@ -38,6 +41,8 @@ class ControllerNode(GraphNode):
         super().__init__("controller", **kwargs)
         self.loop = self._make_loop()
         self.n, self.m = self.loop.law.n, self.loop.law.m
+        self.box = InputBox(self.cfg.bundle.u_box)  # original input bounds of u
+        self.clamped = 0
         self.command_pub = self.create_graph_publisher(WrenchStamped, topics.COMMAND)
         self._command = WrenchStamped()  # pre-allocated, filled in per command
         self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
@@ -61,28 +66,57 @@ class ControllerNode(GraphNode):
 
     def _on_estimate(self, msg: Float64MultiArray) -> None:
         try:
-            ns, xhat = convert.estimate_of(msg, self.n)
-            k = self.cfg.times.step(ns)
+            ns, xhat, _age = convert.estimate_of(msg, self.n, bundle=self.bundle_id)
+            k = self.accept_step(ns, self.loop.k, "estimate")
         except ConversionError as exc:
             return self.reject(topics.ESTIMATE, exc)
         self._publish(self.loop.add_estimate(k, xhat))
 
     def _on_nominal_input(self, msg: Float64MultiArray) -> None:
         try:
-            ns, ubar, xbar = convert.nominal_input_of(msg, self.m, self.n)
-            k = self.cfg.times.step(ns)
+            ns, ubar, xbar, mode = convert.nominal_input_of(
+                msg, self.m, self.n, bundle=self.bundle_id
+            )
+            k = self.accept_step(ns, self.loop.k, "nominal input", behind=self._plan_slack())
         except ConversionError as exc:
             return self.reject(topics.NOMINAL_INPUT, exc)
-        self._publish(self.loop.add_plan(k, ubar, xbar))
+        was = self.loop.mode
+        self._publish(self.loop.add_plan(k, ubar, xbar, mode))
+        if self.loop.mode != was:
+            name = MODE_NAMES[self.loop.mode]
+            self.get_logger().warning(f"substep {self.loop.k}: the MPC's mode is now {name}")
+
+    def _plan_slack(self) -> int:
+        """Substeps behind ``loop.k`` a plan may be: down to one MPC step before the one in use."""
+        loop = self.loop
+        in_use = loop.n_pre if loop.plan_step is None else loop.plan_step
+        return loop.k - (in_use - loop.s)
+
+    def guard(self, k: int, u: np.ndarray) -> np.ndarray:
+        """``u`` if finite and inside the original input bounds, else clamped (counted, logged).
+
+        Under the tube guarantee a nominal command is inside already and goes out as is
+        (bit for bit); only a command outside is clamped to the nearest point of the box.
+        """
+        if self.box.contains(u):
+            return u
+        self.clamped += 1
+        self.get_logger().warning(
+            f"command for substep {k}: {self.box.violation(u)}; clamped ({self.clamped} so far)",
+            throttle_duration_sec=5.0,
+        )
+        return self.box.clamp(u)
 
     def _publish(self, outputs) -> None:
         for kind, k, value in outputs:
             ns = self.cfg.times.ns(k)
             if kind == "command":
-                tau = self.cfg.trim + value
+                tau = self.cfg.trim + self.guard(k, value)
                 self.publish(self.command_pub, convert.wrench_msg, tau, ns, out=self._command)
             else:
-                self.publish(self.nominal_pub, convert.nominal_state_msg, ns, value)
+                self.publish(
+                    self.nominal_pub, convert.nominal_state_msg, ns, value, bundle=self.bundle_id
+                )
 
     def current_step(self) -> int:
         return self.loop.k
@@ -95,9 +129,14 @@ class ControllerNode(GraphNode):
             "late_plans": self.loop.late_plans,
             "skipped_steps": self.loop.skipped,
             "repeats": self.loop.repeats,
+            "clamped_commands": self.clamped,
+            "flight_mode": MODE_NAMES[self.loop.mode],
         }
         st.message = "running" if self.loop.k else "waiting for the first estimate"
-        bad = self.loop.late_plans or self.loop.skipped or self.rejected
+        if self.loop.mode == WAVEOFF:
+            st.message = "wave-off: flying the MPC's climb-out law"
+        bad = self.loop.late_plans or self.loop.skipped or self.clamped or self.rejecting
+        bad = bad or self.loop.mode != NOMINAL
         st.level = convert.WARN if bad else convert.OK
         return st
 

@@ -6,12 +6,19 @@ A thin shell around :class:`uav_rompc.loops.EstimatorLoop` (with the bundle's
 Topics
     subscribes to ``measurement`` (Odometry, ``y_k``) and ``applied_command``
     (WrenchStamped, the absolute command the plant integrated over substep k; the
-    bundle's trim is subtracted); publishes ``estimate`` (Float64MultiArray, block
-    ``x_hat``, stamped k h) and ``/diagnostics``.
+    bundle's trim is subtracted); publishes ``estimate`` (Float64MultiArray, blocks
+    ``x_hat`` and ``age``, stamped k h) and ``/diagnostics``.
 
 ``x_hat_0`` (the scenario's, or ``[y_0; 0]``) goes out when ``y_0`` arrives;
 ``x_hat_{k+1} = estimator.step(x_hat_k, u_k, y_k)`` as soon as both ``y_k`` and ``u_k``
 are in, in either order. Event-driven in both modes: its rate is the plant's.
+
+A lost measurement (realtime: ``u_k`` came and ``y_k`` did not; lockstep: a later
+``y_j`` came first, which one reliable writer cannot do unless ``y_k`` was never sent)
+is replaced by the prediction ``C^r x_hat`` (open loop, no innovation); ``age`` says for
+how many substeps in a row that was so (0: fresh). ``/diagnostics``: ``lost_measurements``,
+``stale_estimates`` (estimates with age > 0), ``age`` (now), ``max_age``; level WARN
+while the estimate is stale.
 
 Parameters: the graph's (msgs_util.graph_config).
 """
@@ -49,12 +56,18 @@ class EstimatorNode(GraphNode):
         from offline.control.assembly import loop_parts
 
         b, sc = self.cfg.bundle, self.cfg.scenario
-        return EstimatorLoop(loop_parts(b).estimator, sc.xhat0, b.rom_Cr, self.cfg.realtime)
+        return EstimatorLoop(
+            loop_parts(b).estimator,
+            sc.xhat0,
+            b.rom_Cr,
+            self.cfg.realtime,
+            join_in_flight=self.cfg.join_in_flight,
+        )
 
     def _on_measurement(self, msg: Odometry) -> None:
         try:
             ns, y = convert.odometry_state(msg)
-            k = self.cfg.times.step(ns)
+            k = self.accept_step(ns, self.loop.k, "measurement")
         except ConversionError as exc:
             return self.reject(topics.MEASUREMENT, exc)
         self._publish(self.loop.add_measurement(k, y))
@@ -62,14 +75,17 @@ class EstimatorNode(GraphNode):
     def _on_applied(self, msg: WrenchStamped) -> None:
         try:
             ns, tau = convert.wrench_command(msg)
-            k = self.cfg.times.step(ns)
+            k = self.accept_step(ns, self.loop.k, "applied command")
         except ConversionError as exc:
             return self.reject(topics.APPLIED_COMMAND, exc)
         self._publish(self.loop.add_applied(k, tau - self.cfg.trim))
 
     def _publish(self, estimates) -> None:
         for k, xhat in estimates:
-            self.publish(self.estimate_pub, convert.estimate_msg, self.cfg.times.ns(k), xhat)
+            ns, age = self.cfg.times.ns(k), self.loop.age_of(k)
+            self.publish(
+                self.estimate_pub, convert.estimate_msg, ns, xhat, age, bundle=self.bundle_id
+            )
 
     def current_step(self) -> int:
         return self.loop.k
@@ -81,9 +97,16 @@ class EstimatorNode(GraphNode):
             "step": self.loop.k,
             "filled_samples": self.loop.filled,
             "repeats": self.loop.repeats,
+            "reinitialised": self.loop.reinitialised,
+            "lost_measurements": self.loop.lost,
+            "stale_estimates": self.loop.stale,
+            "age": self.loop.age,
+            "max_age": self.loop.max_age,
         }
         st.message = "running" if self.loop.started else "waiting for the first measurement"
-        st.level = convert.WARN if self.loop.filled or self.rejected else convert.OK
+        if self.loop.age:
+            st.message = f"stale: no measurement for {self.loop.age} substeps (open loop)"
+        st.level = convert.WARN if self.loop.age or self.rejecting else convert.OK  # stale now
         return st
 
 

@@ -27,9 +27,12 @@ Who owns what
   measurements, so plan ``j`` can be solved early: it is solved as soon as the
   graph is at most ``lookahead`` MPC steps before ``k_j``, which takes the QP off
   the critical path (in realtime mode, plan latency does not add to the loop).
-  A failed QP is replaced by the previous plan shifted by one step
-  (``planner.shifted_plan``), as ``simulate(on_failure="shift")`` does; a failure of
-  the very first QP is fatal (:class:`PlannerFailure`).
+  A failed QP (or, given a time budget, one solved too late) is replaced by the
+  previous plan shifted by one step (``planner.shifted_plan``), as
+  ``simulate(on_failure="shift")`` does; with a wave-off law, repeated failures, an
+  infeasible shifted plan or a failure of the first QP switch to the latched wave-off
+  (:mod:`offline.control.waveoff`, the same decisions as ``simulate(waveoff=...)``);
+  without one, a failure of the very first QP is fatal (:class:`PlannerFailure`).
 * :class:`ControllerLoop` owns ``x_bar`` at the substeps. Before ``t = 0`` it flies
   ``u_pre`` and drives the nominal ROM with ``u_bar = u - K (x_hat - x_bar)``; from
   ``t = 0`` on it applies eq. (16) with the plan of the current MPC step, adopting
@@ -39,8 +42,12 @@ Who owns what
 Lockstep and realtime
 ---------------------
 In lockstep (``realtime=False``) the loops wait for what they need, so nothing is
-ever skipped. In realtime mode nothing waits: a lost measurement is replaced by
-the prediction ``C^r x_hat`` and a lost applied command by the last one (counted in
+ever skipped; the one loss the estimator can tell there is a measurement overtaken by
+a later one (one reliable writer delivers in order, so ``y_k`` was never sent): it is
+replaced by the prediction, as in realtime mode. Every estimate has an ``age``
+(``EstimatorLoop.age_of``): the substeps in a row without a measurement. In
+realtime mode nothing waits: a lost measurement is replaced by the prediction
+``C^r x_hat`` and a lost applied command by the last one (counted in
 ``EstimatorLoop.filled``); the controller steps over a lost estimate and, when the
 plan of the current MPC step is late, keeps the previous one and adopts the new
 one when it arrives, propagated to the current substep (``late_plans``,
@@ -59,6 +66,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from offline.control.estimator import check_vector
+from offline.control.waveoff import (
+    DEFAULT_MAX_FALLBACKS,
+    NOMINAL,
+    NoPlan,
+    PlanSupervisor,
+    WaveOff,
+)
 
 
 class PlannerFailure(RuntimeError):
@@ -70,25 +84,44 @@ class EstimatorLoop:
     """Eq. (15) substep by substep from the plant's measurements and applied commands.
 
     ``xhat0`` None: initialise from the first measurement, ``x_hat = [y; 0]``.
+    ``join_in_flight``: a node started again in flight; if its first measurement is for a
+    substep after ``xhat0``'s, it starts from ``[y_k; 0]`` there, as scenario B does.
     ``cr``: the ROM's output matrix (the prediction that replaces a lost measurement).
     """
 
-    def __init__(self, estimator, xhat0: np.ndarray | None, cr: np.ndarray, realtime: bool):
+    def __init__(
+        self,
+        estimator,
+        xhat0: np.ndarray | None,
+        cr: np.ndarray,
+        realtime: bool,
+        join_in_flight: bool = False,
+    ):
         self.estimator = estimator
         self.cr = np.asarray(cr, dtype=float)
         self.realtime = realtime
         self.k = 0  # substep of self.xhat
         self.xhat = None if xhat0 is None else np.array(xhat0, dtype=float)
         self.started = False
+        self.join_in_flight = join_in_flight
+        self.reinitialised = False  # started from [y_k; 0] at k > 0 although xhat0 was given
         self.filled = 0
         self.repeats = 0
+        self.lost = 0  # measurements replaced by the prediction
+        self.age = 0  # of self.xhat: substeps since the last measurement it used
+        self.max_age = 0
+        self.stale = 0  # estimates output with age > 0
+        self._ages: dict[int, int] = {}
         self._y: dict[int, np.ndarray | None] = {}
         self._u: dict[int, np.ndarray | None] = {}
         self._last_u = np.zeros(estimator.m)
 
     def add_measurement(self, k: int, y: np.ndarray) -> list[tuple[int, np.ndarray]]:
         """``y_k`` arrived; returns the estimates ``(substep, x_hat)`` to publish."""
-        if self.xhat is None:
+        if self.xhat is None or (self.join_in_flight and not self.started and k > self.k):
+            # no x_hat to start from (scenario B), or a run that went on without this
+            # node (restarted mid-flight): x_hat_k = [y_k; 0], as scenario B starts
+            self.reinitialised = self.xhat is not None
             self.k = k
             self.xhat = np.zeros(self.estimator.n)
             self.xhat[: y.size] = y
@@ -97,11 +130,13 @@ class EstimatorLoop:
         self._y[k] = y
         if self.realtime:  # everything older than the previous tick is lost
             self._fill(k - 2, k - 2)
+        else:  # one reliable writer delivers in order: y_j, j < k, never sent
+            self._fill(k - 1, -1)
         return self._run()
 
     def add_applied(self, k: int, u: np.ndarray) -> list[tuple[int, np.ndarray]]:
         """The command the plant integrated over substep ``k`` arrived."""
-        if self.xhat is None:
+        if self.xhat is None or not self.started:  # wait for the first measurement
             return []
         if k < self.k or self._u.get(k) is not None:
             return self._repeat()
@@ -109,6 +144,10 @@ class EstimatorLoop:
         if self.realtime:  # y_k was published a tick before u_k
             self._fill(k, k - 1)
         return self._run()
+
+    def age_of(self, k: int) -> int:
+        """Age of the estimate of substep ``k`` output last (0 for one not kept)."""
+        return self._ages.get(k, 0)
 
     def _repeat(self) -> list[tuple[int, np.ndarray]]:
         self.repeats += 1
@@ -119,6 +158,7 @@ class EstimatorLoop:
             if j not in self._y:
                 self._y[j] = None
                 self.filled += 1
+                self.lost += 1
         for j in range(self.k, u_upto + 1):
             if j not in self._u:
                 self._u[j] = None
@@ -128,16 +168,24 @@ class EstimatorLoop:
         out = []
         if not self.started:
             self.started = True
+            self._ages[self.k] = 0
             out.append((self.k, self.xhat))
         while self.k in self._y and self.k in self._u:
             y, u = self._y.pop(self.k), self._u.pop(self.k)
-            if y is None:
+            if y is None:  # open loop: the innovation y - C x_hat is zero
                 y = self.cr @ self.xhat
+                self.age += 1
+            else:
+                self.age = 0
             if u is None:
                 u = self._last_u
             self._last_u = u
             self.xhat = self.estimator.step(self.xhat, u, y)
             self.k += 1
+            self.max_age = max(self.max_age, self.age)
+            self.stale += self.age > 0
+            self._ages[self.k] = self.age
+            self._ages.pop(self.k - 100, None)
             out.append((self.k, self.xhat))
         return out
 
@@ -152,15 +200,34 @@ class Plan:
     x_bar: np.ndarray
     u_plan: np.ndarray
     x_plan: np.ndarray
-    ok: bool  # the solver's verdict (False: a shifted earlier plan is used)
+    ok: bool  # the solver's verdict (False: a shifted earlier plan, or the wave-off, is used)
     status: str
     solve_seconds: float
+    mode: int = NOMINAL  # offline.control.waveoff: 0 plan, 1 fallback plan, 2 wave-off
+    solved: bool = True  # a QP was solved for it (not in wave-off)
 
 
 class MPCLoop:
-    """The ROMPC (eq. 14) on its own nominal state on the grid ``k_j = n_pre + s j``."""
+    """The ROMPC (eq. 14) on its own nominal state on the grid ``k_j = n_pre + s j``.
 
-    def __init__(self, planner, nominal, n_pre: int, steps_per_solve: int, lookahead: int = 1):
+    A QP that fails, or takes longer than ``time_budget`` s, is replaced by the shifted
+    plan, and repeated failures or an infeasible start wave off
+    (:class:`offline.control.waveoff.PlanSupervisor`); ``waveoff`` None: no wave-off, a
+    failure of the first QP raises :class:`PlannerFailure`.
+    """
+
+    def __init__(
+        self,
+        planner,
+        nominal,
+        n_pre: int,
+        steps_per_solve: int,
+        lookahead: int = 1,
+        *,
+        waveoff: WaveOff | None = None,
+        max_fallbacks: int = DEFAULT_MAX_FALLBACKS,
+        time_budget: float = float("inf"),
+    ):
         self.planner = planner
         self.nominal = nominal
         self.n_pre = n_pre
@@ -168,9 +235,21 @@ class MPCLoop:
         self.lookahead = lookahead
         self.step = n_pre  # grid substep of the next plan
         self.xbar: np.ndarray | None = None  # nominal state at self.step
-        self.solves = 0
-        self.failures = 0
-        self._last_ok = None
+        self.solves = 0  # plans made (QPs solved, or wave-off steps)
+        self.failures = 0  # QPs the solver did not solve
+        self.overruns = 0  # QPs solved over the time budget (not used)
+        self.time_budget = float(time_budget)
+        horizon = int(getattr(getattr(planner, "data", None), "N", 1))
+        self.supervisor = PlanSupervisor(planner.shifted_plan, horizon, waveoff, max_fallbacks)
+
+    @property
+    def mode(self) -> int:
+        """0 plans, 1 flying a fallback plan, 2 waved off (:mod:`offline.control.waveoff`)."""
+        return self.supervisor.mode
+
+    @property
+    def fallbacks(self) -> int:
+        return self.supervisor.fallbacks
 
     @property
     def started(self) -> bool:
@@ -179,11 +258,12 @@ class MPCLoop:
     def add_nominal_state(self, k: int, xbar: np.ndarray, realtime: bool = False) -> None:
         """The controller's ``x_bar_k``: taken once, at the hand-over ``k = n_pre``.
 
-        In realtime mode a later grid substep is accepted when that one was lost.
+        A later grid substep is accepted when this node missed that one: lost in realtime
+        mode, or a node restarted mid-flight, which so re-initialises from the
+        controller's nominal state, as at the hand-over of scenario B (``realtime`` is
+        kept for the callers; both modes accept it).
         """
-        if self.xbar is None and (
-            k == self.n_pre or (realtime and k > self.n_pre and (k - self.n_pre) % self.s == 0)
-        ):
+        if self.xbar is None and k >= self.n_pre and (k - self.n_pre) % self.s == 0:
             self.step = k
             self.xbar = np.array(xbar, dtype=float)
 
@@ -194,28 +274,40 @@ class MPCLoop:
     def solve(self) -> Plan:
         """Solve the next plan, then propagate ``x_bar`` to the next grid substep."""
         xbar, k = self.xbar, self.step
-        sol = self.planner.solve(xbar)
         self.solves += 1
-        ok, status = bool(getattr(sol, "ok", True)), str(getattr(sol, "status", ""))
-        seconds = float(getattr(sol, "solve_seconds", 0.0))
-        if ok:
-            self._last_ok = sol
+        seconds, solved = 0.0, not self.supervisor.waved_off
+        if not solved:  # latched: no QP any more
+            dec = self.supervisor.decide(k, xbar)
         else:
-            self.failures += 1
-            if self._last_ok is None:
-                raise PlannerFailure(f"mpc: the QP failed at substep {k} ({status}), no plan yet")
-            sol = self._last_ok = self.planner.shifted_plan(self._last_ok)
-            status = f"failed ({status}); using {sol.status}"
-        ubar = check_vector(f"planner.solve(...).u0 at substep {k}", sol.u0, self.nominal.m)
+            sol = self.planner.solve(xbar)
+            ok, status = bool(getattr(sol, "ok", True)), str(getattr(sol, "status", ""))
+            seconds = float(getattr(sol, "solve_seconds", 0.0))
+            failed = None if ok else status
+            if not ok:
+                self.failures += 1
+            elif seconds > self.time_budget:
+                self.overruns += 1
+                failed = (
+                    f"over the time budget: {1e3 * seconds:.1f} ms > {1e3 * self.time_budget:g} ms"
+                )
+            try:
+                dec = self.supervisor.decide(k, xbar, sol, failed)
+            except NoPlan:
+                raise PlannerFailure(
+                    f"mpc: the QP failed at substep {k} ({status}), no plan yet"
+                ) from None
+        ubar = check_vector(f"planner.solve(...).u0 at substep {k}", dec.u0, self.nominal.m)
         plan = Plan(
             k,
             ubar.copy(),
             xbar.copy(),
-            np.asarray(sol.u_plan, dtype=float),
-            np.asarray(sol.x_plan, dtype=float),
-            ok,
-            status,
+            np.asarray(dec.u_plan, dtype=float),
+            np.asarray(dec.x_plan, dtype=float),
+            dec.ok,
+            dec.status,
             seconds,
+            dec.mode,
+            solved,
         )
         for _ in range(self.s):
             xbar = self.nominal.step(xbar, ubar)
@@ -245,8 +337,9 @@ class ControllerLoop:
         self.late_plans = 0
         self.skipped = 0
         self.repeats = 0
+        self.mode = NOMINAL  # the MPC's mode of the plan in use (offline.control.waveoff)
         self._xhat: dict[int, np.ndarray] = {}
-        self._plans: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._plans: dict[int, tuple[np.ndarray, np.ndarray, int]] = {}
         self._sent = -1  # last substep whose x_bar was output
         self._last: list = []
 
@@ -261,10 +354,12 @@ class ControllerLoop:
         self._xhat[k] = xhat
         return self._run()
 
-    def add_plan(self, step: int, ubar: np.ndarray, xbar: np.ndarray) -> list:
+    def add_plan(self, step: int, ubar: np.ndarray, xbar: np.ndarray, mode: int = NOMINAL) -> list:
+        """The MPC's ``u_bar``, ``x_bar`` of grid substep ``step`` and its mode (0 plan,
+        1 fallback, 2 wave-off: eq. (16) is flown the same way in every mode)."""
         if (self.plan_step is not None and step <= self.plan_step) or step < self.n_pre:
             return []
-        self._plans[step] = (ubar, xbar)
+        self._plans[step] = (ubar, xbar, mode)
         return self._run()
 
     # the loop
@@ -319,13 +414,13 @@ class ControllerLoop:
                 return True
             if g not in self._plans:
                 return False
-        ubar, xbar = self._plans.pop(g)
+        ubar, xbar, mode = self._plans.pop(g)
         for old in [j for j in self._plans if j < g]:
             del self._plans[old]
         xbar = np.array(xbar, dtype=float)
         for _ in range(k - g):  # realtime: a late plan, propagated to now
             xbar = self.nominal.step(xbar, ubar)
-        self.plan_step, self.ubar, self.xbar = g, ubar, xbar
+        self.plan_step, self.ubar, self.xbar, self.mode = g, ubar, xbar, mode
         return True
 
     def _skip(self) -> None:

@@ -11,29 +11,68 @@ Topics
     step j, ``nominal_input`` (``u_bar``, ``x_bar``) and ``plan`` (``x_bar``,
     ``u_plan``, ``x_plan``), both stamped with the grid time ``k_j h``, and
     ``/diagnostics`` (QP solve time median/p99/max, failures, ``deadline_misses`` =
-    solves longer than the 0.05 s MPC period).
+    solves longer than the 0.05 s MPC period, ``qp_overruns``, ``fallback_plans``,
+    ``flight_mode``).
+
+Faults (docs/graph.md, "Faults"): a QP that fails, or in realtime mode takes longer than
+``qp_time_budget``, is replaced by the shifted previous plan completed by the terminal
+law (``nominal_input`` mode 1, logged); the first QP failing, an infeasible shifted
+plan, or a failure after ``waveoff_after_fallbacks`` fallback plans in a row start the
+wave-off (mode 2, latched, logged once as an error): the climb-out law of
+``offline.control.waveoff.WaveOff`` at ``waveoff_climb_rate``. ``inject_qp_failures``,
+``inject_qp_overruns`` (MPC steps from t = 0) and ``inject_qp_delay`` inject solver
+faults (``offline.control.faults.FaultyPlanner``).
 
 Pacing: plan j is solved once the graph is within one MPC step of ``k_j``: in
 lockstep when ``/clock`` reaches ``k_j - 5`` (the node stops listening to the
 nominal state after the hand-over); in realtime on a 20 Hz steady-clock timer, at most two plans per tick,
 never more than one MPC step ahead of the controller. Solving ahead is exact
 (the nominal trajectory does not depend on the measurements) and keeps the QP off
-the critical path. If the very first QP fails the node exits with code 3.
+the critical path.
 
-Parameters: the graph's (msgs_util.graph_config).
+Parameters: the graph's (msgs_util.graph_config) and :data:`PARAMETERS`
+(uav_rompc/config/graph.yaml says what each one does).
 """
 
 from __future__ import annotations
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
+from msgs_util.graph_config import GraphConfigError, declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, NodeFailure, run_node, summary
+from offline.control.waveoff import (
+    DEFAULT_CLIMB_RATE,
+    DEFAULT_MAX_FALLBACKS,
+    FALLBACK,
+    MODE_NAMES,
+    NOMINAL,
+    WAVEOFF,
+)
 from uav_rompc.loops import MPCLoop, Plan, PlannerFailure
 
 MAX_SOLVES_PER_TICK = 2  # realtime: catch up by at most this many plans per timer tick
+
+PARAMETERS = {
+    "qp_time_budget": (
+        0.02,
+        "realtime: a QP solved in more seconds than this is not used (fallback plan)",
+    ),
+    "waveoff_after_fallbacks": (
+        DEFAULT_MAX_FALLBACKS,
+        "wave off when the QP fails after this many fallback plans in a row",
+    ),
+    "waveoff_climb_rate": (DEFAULT_CLIMB_RATE, "wave-off: climb rate over the glideslope, m/s"),
+    "inject_qp_delay": (0.03, "fault injection: seconds added to the QPs of inject_qp_overruns"),
+}
+# integer lists (an empty list has no type in ROS: declared with dynamic typing)
+FAULT_LISTS = {
+    "inject_qp_failures": "fault injection: MPC steps (0 at t = 0) whose QP is reported failed",
+    "inject_qp_overruns": "fault injection: MPC steps whose QP takes inject_qp_delay s longer",
+}
 
 
 class MPCNode(GraphNode):
@@ -62,14 +101,62 @@ class MPCNode(GraphNode):
 
     def _make_loop(self) -> MPCLoop:
         from offline.control.assembly import loop_parts
+        from offline.control.faults import FaultyPlanner
+        from offline.control.waveoff import WaveOff
 
-        parts = loop_parts(self.cfg.bundle)
-        return MPCLoop(parts.planner, parts.nominal, self.cfg.n_pre, self.cfg.steps_per_solve)
+        declare_parameters(self, PARAMETERS)
+        p = parameter_values(self, PARAMETERS)
+        for name, text in FAULT_LISTS.items():
+            self.declare_parameter(
+                name, [], ParameterDescriptor(description=text, dynamic_typing=True)
+            )
+            value = self.get_parameter(name).value
+            steps = [] if value is None or value == "" else value
+            if not isinstance(steps, list | tuple) or not all(
+                isinstance(j, int) and not isinstance(j, bool) and j >= 0 for j in steps
+            ):
+                raise GraphConfigError(
+                    f"parameter {name!r} must be a list of MPC steps (integers >= 0), got {value!r}"
+                )
+            p[name] = list(steps)
+        after = p["waveoff_after_fallbacks"]
+        if isinstance(after, bool) or not isinstance(after, int) or after < 0:
+            raise GraphConfigError(
+                f"parameter 'waveoff_after_fallbacks' must be an integer >= 0, got {after!r}"
+            )
+        if not p["qp_time_budget"] > 0.0:
+            raise GraphConfigError(
+                f"parameter 'qp_time_budget' must be a positive number of seconds, got "
+                f"{p['qp_time_budget']}"
+            )
+        b = self.cfg.bundle
+        parts = loop_parts(b)
+        try:
+            waveoff = WaveOff.from_planner(parts.planner, b.dt, p["waveoff_climb_rate"])
+            planner = parts.planner
+            if p["inject_qp_failures"] or p["inject_qp_overruns"]:
+                planner = FaultyPlanner(
+                    planner, p["inject_qp_failures"], p["inject_qp_overruns"], p["inject_qp_delay"]
+                )
+        except ValueError as exc:
+            raise GraphConfigError(f"mpc parameters: {exc}") from None
+        return MPCLoop(
+            planner,
+            parts.nominal,
+            self.cfg.n_pre,
+            self.cfg.steps_per_solve,
+            waveoff=waveoff,
+            max_fallbacks=after,
+            # lockstep: the plant waits for the plan, and a budget would make the run
+            # depend on the machine's load
+            time_budget=p["qp_time_budget"] if self.cfg.realtime else float("inf"),
+        )
 
     # ------------------------------------------------------------- callbacks
     def _on_clock(self, msg: Clock) -> None:
         try:
-            k = self.cfg.times.step(convert.clock_ns(msg))
+            now = max(self.k_clock, self.k_now, 0)
+            k = self.accept_step(convert.clock_ns(msg), now, "clock")
         except ConversionError as exc:
             return self.reject(topics.CLOCK, exc)
         if k <= self.k_clock:  # the plant repeats a step: re-send the latest plans
@@ -81,8 +168,8 @@ class MPCNode(GraphNode):
 
     def _on_nominal_state(self, msg: Float64MultiArray) -> None:
         try:
-            ns, xbar = convert.nominal_state_of(msg, self.loop.nominal.n)
-            k = self.cfg.times.step(ns)
+            ns, xbar = convert.nominal_state_of(msg, self.loop.nominal.n, bundle=self.bundle_id)
+            k = self.accept_step(ns, max(self.k_now, 0), "nominal state")
         except ConversionError as exc:
             return self.reject(topics.NOMINAL_STATE, exc)
         self.k_now = max(self.k_now, k - 1)
@@ -104,11 +191,14 @@ class MPCNode(GraphNode):
                 plan = self.loop.solve()
             except PlannerFailure as exc:
                 raise NodeFailure(str(exc)) from None
-            self.solve_seconds.append(plan.solve_seconds)
+            if plan.solved:
+                self.solve_seconds.append(plan.solve_seconds)
             if plan.solve_seconds > self.cfg.bundle.dt:
                 self.deadline_misses += 1
-            if not plan.ok:
-                self.get_logger().warning(f"substep {plan.step}: {plan.status}")
+            if plan.mode == FALLBACK:
+                self.get_logger().warning(f"substep {plan.step}: fallback plan: {plan.status}")
+            elif plan.mode == WAVEOFF and plan.solved:  # the step that started it
+                self.get_logger().error(f"substep {plan.step}: WAVE-OFF: {plan.status}")
             self._publish(plan)
             solved.append(plan)
         if solved:
@@ -116,8 +206,19 @@ class MPCNode(GraphNode):
 
     def _publish(self, plan: Plan) -> None:
         ns = self.cfg.times.ns(plan.step)
-        self.publish(self.input_pub, convert.nominal_input_msg, ns, plan.u_bar, plan.x_bar)
-        self.publish(self.plan_pub, convert.plan_msg, ns, plan.x_bar, plan.u_plan, plan.x_plan)
+        tag = self.bundle_id
+        self.publish(
+            self.input_pub,
+            convert.nominal_input_msg,
+            ns,
+            plan.u_bar,
+            plan.x_bar,
+            plan.mode,
+            bundle=tag,
+        )
+        self.publish(
+            self.plan_pub, convert.plan_msg, ns, plan.x_bar, plan.u_plan, plan.x_plan, bundle=tag
+        )
 
     def current_step(self) -> int:
         return self.k_now
@@ -130,10 +231,19 @@ class MPCNode(GraphNode):
             "solves": self.loop.solves,
             "failures": self.loop.failures,
             "deadline_misses": self.deadline_misses,
+            "qp_overruns": self.loop.overruns,
+            "fallback_plans": self.loop.fallbacks,
+            "flight_mode": MODE_NAMES[self.loop.mode],
             **summary(self.solve_seconds, "solve_ms"),
         }
         st.message = "planning" if self.loop.started else "waiting for the hand-over x_bar"
-        bad = self.loop.failures or self.deadline_misses or self.rejected
+        sup = self.loop.supervisor
+        if sup.waved_off:
+            st.message = f"wave-off since substep {sup.waveoff_step}: {sup.waveoff_reason}"
+            st.values["waveoff_step"] = sup.waveoff_step
+        elif self.loop.mode != NOMINAL:
+            st.message = f"flying a fallback plan ({sup.consecutive} in a row)"
+        bad = self.loop.failures or self.deadline_misses or self.rejecting or self.loop.overruns
         st.level = convert.WARN if bad else convert.OK
         return st
 

@@ -1,0 +1,191 @@
+"""Crashed nodes (issue 6, item 4): the MPC or the estimator killed with SIGKILL in
+flight, started again by ``scripts/run_graph.sh --respawn``, and the graph back to
+nominal. Real processes over DDS, the recorder on; the checks read its MCAP file.
+
+Lockstep: the plant waits for the command, so a dead MPC stalls the run (no simulated
+time passes) until the plant re-sends its step (``step_timeout``). The new MPC takes the
+controller's nominal state at the pending grid substep, as at scenario B's hand-over,
+solves the same QP from the same nominal state, and the flight matches the reference
+as if nothing had happened.
+
+Realtime: the flight goes on while a node is down. Without an estimator the controller
+has nothing to command with, so the plant holds the last command for ``command_timeout``
+(0.2 s) and then flies the safe command (the trim). The restarted estimator starts from
+``[y_k; 0]``, as scenario B does. The restarted MPC takes the controller's nominal state
+at the next grid substep. The test measures, from the recording, how long after the
+restarted node's first message the graph is nominal again: every substep commanded in
+time, plans on time.
+"""
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+
+ROOT = Path(__file__).resolve().parents[1]
+H_NS = 10_000_000  # substep, ns
+# "back to nominal": this many substeps in a row commanded in time, plans on time
+NOMINAL_RUN = 50
+RECOVERY_LIMIT_S = 2.0
+
+
+@pytest.fixture(scope="module")
+def bundle_file(bundle_level1, tmp_path_factory):
+    from offline.controller_bundle import save_controller_bundle
+
+    path = tmp_path_factory.mktemp("crash") / "controller_bundle.npz"
+    b = bundle_level1
+    save_controller_bundle(path, b.arrays, b.meta, b.config)
+    return path
+
+
+def _node_pid(exe: str, marker: str) -> int | None:
+    """PID of the node process ``exe`` of the run whose output folder is ``marker``."""
+    out = subprocess.run(
+        ["pgrep", "-f", f"bin/{exe} --ros-args .*{marker}"],
+        check=False,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    return int(out[0]) if out else None
+
+
+def _fly(bundle: Path, out: Path, mode: str, duration: float, kills: list[tuple[float, str]]):
+    """Run the graph with ``--respawn``; SIGKILL node ``exe`` ``t`` s after the plant
+    started for each ``(t, exe)``. Returns (the run's process, the bag, kill wall times)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 53) % 100))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    respawn = ",".join(sorted({exe for _, exe in kills}))
+    cmd = [
+        "bash",
+        str(ROOT / "scripts/run_graph.sh"),
+        *("--bundle", str(bundle), "--scenario", "A", "--mode", mode),
+        *("--duration", str(duration), "--out", str(out), "--respawn", respawn),
+    ]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    plant_log = out / f"graph_A_{mode}" / "logs" / "plant.log"
+    killed: list[tuple[str, float]] = []
+
+    def killer():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if plant_log.exists() and " run of scenario A" in plant_log.read_text():
+                break
+            time.sleep(0.05)
+        start = time.monotonic()
+        for t, exe in kills:
+            while time.monotonic() - start < t and proc.poll() is None:
+                time.sleep(0.01)
+            pid = _node_pid(exe, str(out))
+            if pid is not None:
+                os.killpg(pid, signal.SIGKILL)  # its own process group (setsid)
+                killed.append((exe, time.time()))
+
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    _, stderr = proc.communicate(timeout=280)
+    thread.join(timeout=5)
+    return proc.returncode, stderr, out / f"graph_A_{mode}", killed
+
+
+def _stamps_and_times(rec: dict, topic: str) -> tuple[np.ndarray, np.ndarray]:
+    """Substep of each message of ``topic`` (header stamp or data[0]) and its log time."""
+    k, t = [], []
+    for log_time, msg in rec[topic]:
+        if hasattr(msg, "header"):
+            ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        else:
+            ns = int(msg.data[0])
+        k.append(ns // H_NS)
+        t.append(log_time)
+    return np.array(k), np.array(t) * 1e-9
+
+
+def test_mpc_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
+    bundle_file, tmp_path
+):
+    from offline.reports.graph_report import graph_section, last_statuses, read_recording
+
+    duration = 10.0
+    code, stderr, bag, killed = _fly(bundle_file, tmp_path, "lockstep", duration, [(1.0, "mpc")])
+    assert code == 0, stderr[-3000:]
+    assert [exe for exe, _ in killed] == ["mpc"], stderr[-2000:]
+    assert "respawning it (restart 1)" in stderr
+    section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off")
+    # the crash stalled the run but did not change it
+    assert section["equivalence_max_abs_diff"] <= 1e-9, section["equivalence_max_abs_diff"]
+    assert not section["violated"], section["min_margin"]
+    plant = last_statuses(read_recording(bag))["/plant"]
+    assert int(plant["retransmissions"]) >= 1  # how the graph noticed
+
+
+def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2_s(
+    bundle_file, tmp_path
+):
+    from offline.reports.graph_report import graph_section, last_statuses, read_recording
+
+    duration = 20.0
+    kills = [(5.0, "estimator"), (12.0, "mpc")]
+    code, stderr, bag, killed = _fly(bundle_file, tmp_path, "realtime", duration, kills)
+    assert code == 0, stderr[-3000:]
+    assert [exe for exe, _ in killed] == ["estimator", "mpc"], stderr[-2000:]
+    rec = read_recording(bag)
+
+    k_est, t_est = _stamps_and_times(rec, "/estimate")
+    k_cmd, t_cmd = _stamps_and_times(rec, "/command")
+    k_app, _ = _stamps_and_times(rec, "/applied_command")
+    k_plan, t_plan = _stamps_and_times(rec, "/plan")
+    n_steps = round(duration / 0.01)
+    commanded = set(k_cmd.tolist())
+
+    def first_nominal(k_from: int, plans_too: bool) -> int | None:
+        """First substep >= k_from that starts NOMINAL_RUN substeps in a row each of
+        which the controller commanded (and, with plans_too, whose MPC step has a plan)."""
+        plans = set(k_plan.tolist())
+        run = 0
+        for k in range(k_from, n_steps):
+            ok = k in commanded and (not plans_too or (k - k % 5) in plans)
+            run = run + 1 if ok else 0
+            if run == NOMINAL_RUN:
+                return k - NOMINAL_RUN + 1
+        return None
+
+    recovery = {}
+    for exe, kill_time in killed:
+        if exe == "estimator":
+            after = t_est > kill_time
+            k_first, t_first = int(k_est[after][0]), float(t_est[after][0])
+        else:
+            after = t_plan > kill_time
+            k_first, t_first = int(k_plan[after][0]), float(t_plan[after][0])
+        k_nominal = first_nominal(k_first, plans_too=exe == "mpc")
+        assert k_nominal is not None, f"{exe}: never back to nominal"
+        t_nominal = float(t_cmd[np.searchsorted(k_cmd, k_nominal)])
+        recovery[exe] = {
+            "down_s": t_first - kill_time,
+            "back_to_nominal_s": t_nominal - t_first,
+        }
+    print(f"recovery: {recovery}")
+    for exe, r in recovery.items():
+        assert r["back_to_nominal_s"] <= RECOVERY_LIMIT_S, (exe, recovery)
+
+    statuses = last_statuses(rec)
+    plant = statuses["/plant"]
+    # while the estimator was down the plant held, then flew the safe command
+    assert int(plant["safe_command_steps"]) > 0
+    assert len(k_app) == n_steps
+    section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off", mode="realtime")
+    print(
+        f"converged {section['converged']}, violated {section['violated']}, "
+        f"min margin {min(section['min_margin'].values()):.4g}"
+    )
+    # measured, not guaranteed: the tube does not cover the held and safe commands; a
+    # 4 s outage can leave the approach not yet converged at 20 s, so only this is asserted
+    assert not section["violated"], section["min_margin"]

@@ -1,0 +1,757 @@
+"""Input validation in every node, and hostile traffic (issue 6, items 1 and 6).
+
+Unit tests of :mod:`msgs_util.validate` and of the bundle tag of :mod:`msgs_util.convert`,
+then real rclpy nodes over DDS in one process (like test_graph_lockstep.py): garbage of
+every fault class on every input topic while a lockstep flight runs (counted per topic
+and reason; the flight is the reference flight to 1e-9), the controller's output guard
+and the plant's command check with scripted partners; and a realtime graph of node
+processes under :mod:`msgs_util.hostile` traffic (fast here, 60 s marked slow).
+"""
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+GRAPH_YAML = ROOT / "ros_ws/src/uav_rompc/config/graph.yaml"
+REALTIME_YAML = ROOT / "ros_ws/src/uav_rompc/config/realtime.yaml"
+PLANT_YAML = ROOT / "ros_ws/src/fom_sim/config/plant.yaml"
+BIN = Path(sys.executable).parent
+SEED = 7
+# equivalence bound of the issue (test_graph_lockstep.py says what the 1e-14 rest is)
+EQUIVALENCE_TOL = 1e-9
+
+
+@pytest.fixture(autouse=True)
+def _loopback_only(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def _domain_id(offset: int) -> int:
+    return 1 + (os.getpid() + offset) % 100
+
+
+@pytest.fixture(scope="module")
+def bundle_file(bundle_level1, tmp_path_factory):
+    """The level-1 bundle as a file, as the nodes load it."""
+    from offline.controller_bundle import save_controller_bundle
+
+    path = tmp_path_factory.mktemp("validation") / "controller_bundle.npz"
+    b = bundle_level1
+    save_controller_bundle(path, b.arrays, b.meta, b.config)
+    return path
+
+
+# ------------------------------------------------------------------- unit tests
+def test_check_step_names_stale_and_future_stamps_and_accepts_the_window():
+    from msgs_util.convert import FUTURE_STAMP, STALE_STAMP, ConversionError
+    from msgs_util.validate import check_step
+
+    assert check_step(9, 10, 1, 50, "estimate") == 9  # a repeat
+    assert check_step(60, 10, 1, 50, "estimate") == 60  # early, inside the window
+    with pytest.raises(ConversionError, match="estimate for substep 8 is stale") as stale:
+        check_step(8, 10, 1, 50, "estimate")
+    assert stale.value.reason == STALE_STAMP
+    with pytest.raises(ConversionError, match="too far in the future") as future:
+        check_step(61, 10, 1, 50, "estimate")
+    assert future.value.reason == FUTURE_STAMP
+
+
+def test_wall_anchor_counts_substeps_from_the_first_accepted_message():
+    from msgs_util.validate import WallAnchor
+
+    anchor = WallAnchor(0.01)
+    assert anchor.step(5.0) is None
+    anchor.note(3, 100.0)
+    anchor.note(99, 100.5)  # only the first one anchors
+    assert anchor.step(100.0) == 3 and anchor.step(100.255) == 28 and anchor.step(90.0) == 3
+
+
+def test_input_box_leaves_a_command_inside_bit_for_bit_and_clamps_only_outside():
+    from msgs_util.validate import InputBox
+
+    box = InputBox([100.0, 50.0])
+    u = np.array([99.99999999, -50.0])
+    assert box.contains(u) and box.clamp(u) is not u
+    np.testing.assert_array_equal(box.clamp(u), u)
+    assert not box.contains([100.5, 0.0]) and not box.contains([np.nan, 0.0])
+    np.testing.assert_array_equal(box.clamp([250.0, -np.inf]), [100.0, 0.0])
+    np.testing.assert_array_equal(box.clamp([np.nan, -70.0]), [0.0, -50.0])
+    assert box.contains([100.0 + 1e-12, 0.0], tol=1e-9)
+    with pytest.raises(ValueError, match="positive numbers"):
+        InputBox([100.0, -1.0])
+
+
+def test_rejections_are_counted_per_topic_and_per_reason():
+    from msgs_util.convert import NON_FINITE, REASONS, WRONG_BUNDLE, ConversionError
+    from msgs_util.validate import Rejections
+
+    r = Rejections()
+    r.add("/clock", ConversionError("bad", NON_FINITE))
+    r.add("estimate", ConversionError("other bundle", WRONG_BUNDLE))
+    r.add("estimate", ValueError("no reason"))
+    out = r.counters()
+    assert out["rejected_clock"] == 1 and out["rejected_estimate"] == 2
+    assert out["rejected_non_finite"] == 1 and out["rejected_wrong_bundle"] == 1
+    assert out["rejected_malformed"] == 1
+    assert {f"rejected_{reason}" for reason in REASONS} <= set(out)
+    assert r.pairs[("estimate", WRONG_BUNDLE)] == 1
+    assert "estimate: malformed: no reason" in out["last_rejection"]
+    assert r.recent == 3
+    r.mark()
+    assert r.recent == 0
+
+
+def test_bundle_tag_round_trips_and_a_message_from_another_bundle_is_rejected():
+    from msgs_util import convert
+    from msgs_util.convert import WRONG_BUNDLE, ConversionError
+
+    x = np.arange(4.0)
+    msg = convert.nominal_state_msg(10_000_000, x, bundle="0123456789ab")
+    assert convert.bundle_tag(msg) == "0123456789ab"
+    ns, back = convert.nominal_state_of(msg, 4, bundle="0123456789ab")
+    assert ns == 10_000_000
+    np.testing.assert_array_equal(back, x)
+    assert convert.nominal_state_of(msg, 4)[0] == ns  # a reader without a bundle: any tag
+    with pytest.raises(ConversionError, match="from bundle '0123456789ab', this node runs") as e:
+        convert.nominal_state_of(msg, 4, bundle="ba9876543210")
+    assert e.value.reason == WRONG_BUNDLE
+    untagged = convert.nominal_state_msg(0, x)
+    with pytest.raises(ConversionError, match="carries no bundle id") as e:
+        convert.nominal_state_of(untagged, 4, bundle="ba9876543210")
+    assert e.value.reason == WRONG_BUNDLE
+
+
+def test_frames_of_measurements_and_commands_are_checked():
+    from msgs_util import convert
+    from msgs_util.convert import WRONG_FRAME, ConversionError
+
+    odom = convert.odometry_msg(np.zeros(6), 0, frame_id="map")
+    with pytest.raises(ConversionError, match="header.frame_id must be 'glideslope'") as e:
+        convert.odometry_state(odom)
+    assert e.value.reason == WRONG_FRAME
+    odom = convert.odometry_msg(np.zeros(6), 0, child_frame_id="imu")
+    with pytest.raises(ConversionError, match="child_frame_id must be 'base_link'"):
+        convert.odometry_state(odom)
+    wrench = convert.wrench_msg([120.0, 5.0], 0, frame_id="glideslope")
+    with pytest.raises(ConversionError, match="header.frame_id must be 'base_link'") as e:
+        convert.wrench_command(wrench)
+    assert e.value.reason == WRONG_FRAME
+
+
+def test_bundle_id_is_a_digest_of_the_content_not_only_of_the_configuration(
+    bundle_level1, tmp_path
+):
+    from offline.controller_bundle import load_controller_bundle, save_controller_bundle
+
+    b = bundle_level1
+    first, second, other = tmp_path / "a.npz", tmp_path / "b.npz", tmp_path / "c.npz"
+    save_controller_bundle(first, b.arrays, b.meta, b.config)
+    save_controller_bundle(second, b.arrays, b.meta, b.config)
+    changed = dict(b.arrays, K=np.asarray(b.arrays["K"]) * (1.0 + 1e-12))
+    save_controller_bundle(other, changed, b.meta, b.config)
+    ids = [load_controller_bundle(p).bundle_id for p in (first, second, other)]
+    assert len(ids[0]) == 12 and ids[0] == ids[1]
+    assert ids[2] != ids[0]  # same configuration (config hash), other content
+    assert load_controller_bundle(other).config_hash == load_controller_bundle(first).config_hash
+
+
+# the reasons each fault class of msgs_util.hostile can be rejected for, per message kind
+_EXPECTED = {
+    "odometry": {
+        "random": {"stale_stamp", "future_stamp"},
+        "non_finite": {"non_finite"},
+        "wrong_frame": {"wrong_frame"},
+        "bad_stamp": {"malformed"},
+        "lateral": {"malformed"},
+        "wrong_size": {"wrong_frame"},
+        "wrong_label": {"wrong_frame"},
+        "wrong_bundle": {"wrong_frame"},
+        "empty": {"wrong_frame"},
+    },
+    "wrench": {
+        "random": {"stale_stamp", "future_stamp"},
+        "non_finite": {"non_finite"},
+        "wrong_frame": {"wrong_frame"},
+        "bad_stamp": {"malformed"},
+        "lateral": {"malformed"},
+        "wrong_size": {"malformed"},
+        "wrong_label": {"malformed"},
+        "wrong_bundle": {"malformed"},
+        "empty": {"wrong_frame"},
+    },
+    "array": {
+        "random": {"stale_stamp", "future_stamp"},
+        "non_finite": {"non_finite"},
+        "wrong_size": {"wrong_size"},
+        "wrong_label": {"malformed"},
+        "bad_stamp": {"malformed", "stale_stamp", "future_stamp"},
+        "wrong_bundle": {"wrong_bundle"},
+        "empty": {"wrong_bundle"},
+        "wrong_frame": {"malformed"},
+        "lateral": {"malformed"},
+    },
+}
+
+
+def test_every_hostile_message_is_rejected_by_the_decoders_with_its_reason(bundle_file):
+    from msgs_util import convert, topics
+    from msgs_util.convert import ConversionError, StepTimes
+    from msgs_util.hostile import FAULTS, forger_for_bundle
+    from msgs_util.validate import check_step
+
+    forger = forger_for_bundle(np.random.default_rng(3), str(bundle_file))
+    n, m, tag = forger.n, forger.m, forger.bundle_id
+    times = StepTimes(forger.h_ns * 1e-9)
+    decoders = {
+        topics.MEASUREMENT: ("odometry", forger.odometry, lambda g: convert.odometry_state(g)[0]),
+        topics.COMMAND: ("wrench", forger.wrench, lambda g: convert.wrench_command(g)[0]),
+        topics.ESTIMATE: (
+            "array",
+            lambda f: forger.array(topics.ESTIMATE, f),
+            lambda g: convert.estimate_of(g, n, bundle=tag)[0],
+        ),
+        topics.NOMINAL_INPUT: (
+            "array",
+            lambda f: forger.array(topics.NOMINAL_INPUT, f),
+            lambda g: convert.nominal_input_of(g, m, n, bundle=tag)[0],
+        ),
+    }
+    for k_now in (0, 1000):
+        forger.k_now = k_now
+        for topic, (kind, forge, decode) in decoders.items():
+            for fault in FAULTS:
+                for _ in range(20):
+                    msg = forge(fault)
+                    with pytest.raises(ConversionError) as exc:
+                        check_step(times.step(decode(msg)), k_now, 1, 50, topic)
+                    assert exc.value.reason in _EXPECTED[kind][fault], (topic, fault, exc.value)
+
+
+# --------------------------------------------------------- in-process graph tests
+class _Graph:
+    """The four nodes (some of them), a garbage talker and listeners in one context."""
+
+    def __init__(
+        self,
+        bundle_file,
+        domain_id,
+        nodes=("plant", "estimator", "mpc", "controller"),
+        mode="lockstep",
+        **plant_parameters,
+    ):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        from fom_sim.plant_node import PlantNode
+        from uav_rompc.controller_node import ControllerNode
+        from uav_rompc.estimator_node import EstimatorNode
+        from uav_rompc.mpc_node import MPCNode
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        common = [
+            Parameter("bundle_path", value=str(bundle_file)),
+            Parameter("mode", value=mode),
+            Parameter("diagnostics_period", value=0.2),
+            Parameter("start_type_description_service", value=False),
+        ]
+        kwargs = {"context": self.context, "start_parameter_services": False}
+        kinds = {
+            "plant": PlantNode,
+            "estimator": EstimatorNode,
+            "mpc": MPCNode,
+            "controller": ControllerNode,
+        }
+        self.nodes = {}
+        for name in nodes:
+            extra = [Parameter(k, value=v) for k, v in plant_parameters.items()]
+            params = common + (extra if name == "plant" else [])
+            self.nodes[name] = kinds[name](parameter_overrides=params, **kwargs)
+        self.aux = []
+        self.executor = SingleThreadedExecutor(context=self.context)
+        for name, node in self.nodes.items():
+            if name != "plant":  # the plant is added by start(): garbage comes first
+                self.executor.add_node(node)
+
+    def node(self, name: str):
+        import rclpy
+
+        node = rclpy.create_node(name, context=self.context)
+        self.aux.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def start(self) -> None:
+        if "plant" in self.nodes:
+            self.executor.add_node(self.nodes["plant"])
+
+    def spin(self, seconds: float, until=lambda: False) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        for node in [*self.nodes.values(), *self.aux]:
+            node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _listen(node, topic, msg_type, decode, into: list, mode="lockstep"):
+    from msgs_util import qos
+
+    def on_msg(msg):
+        try:
+            into.append(decode(msg))
+        except Exception as exc:  # noqa: BLE001 (a listener records everything)
+            into.append(exc)
+
+    node.create_subscription(msg_type, topic, on_msg, qos.recorder_qos(mode))
+
+
+class _PlantStream:
+    """The plant's ground truth and applied commands, as a listener sees them.
+
+    The attacker publishes on ``applied_command`` too (an input of the estimator), and a
+    listener cannot tell writers apart; but ``ground_truth`` is no node's input, so the
+    attacker leaves it alone, and its well-formed commands are stamped at least
+    ``msgs_util.hostile.FAR_STEPS`` substeps away from the truth's current one. An
+    applied command that decodes, on the grid, within :attr:`NEAR` substeps of the newest
+    ground truth is the plant's.
+    """
+
+    NEAR = 50
+
+    def __init__(self, node, h_ns: int, mode: str = "lockstep") -> None:
+        from geometry_msgs.msg import WrenchStamped
+        from nav_msgs.msg import Odometry
+
+        from msgs_util import convert, qos, topics
+
+        self.h_ns = h_ns
+        self.k_truth = 0
+        self.truth: dict[int, np.ndarray] = {}
+        self.applied: dict[int, list[np.ndarray]] = {}
+        self.foreign = 0
+        listen = qos.recorder_qos(mode)
+
+        def on_truth(msg):
+            ns, xi = convert.odometry_state(msg)
+            self.truth[ns // h_ns] = xi
+            self.k_truth = max(self.k_truth, ns // h_ns)
+
+        def on_applied(msg):
+            try:
+                ns, tau = convert.wrench_command(msg)
+            except convert.ConversionError:
+                self.foreign += 1
+                return
+            k, rest = divmod(ns, h_ns)
+            if rest or abs(k - self.k_truth) > self.NEAR:
+                self.foreign += 1
+                return
+            self.applied.setdefault(k, []).append(tau)
+
+        node.create_subscription(Odometry, topics.GROUND_TRUTH, on_truth, listen)
+        node.create_subscription(WrenchStamped, topics.APPLIED_COMMAND, on_applied, listen)
+
+
+def _statuses(node, into: dict):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from msgs_util import convert, qos, topics
+
+    def on_diagnostics(msg):
+        try:
+            statuses = convert.diagnostics_of(msg)[1]
+        except convert.ConversionError:
+            return  # the attacker's
+        for st in statuses:
+            into.setdefault(st.name.strip("/"), []).append(st)
+
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS)
+
+
+# what each node reads (topic -> message kind), for the garbage talker
+_INPUTS = {
+    "plant": {"command": "wrench"},
+    "estimator": {"measurement": "odometry", "applied_command": "wrench"},
+    "mpc": {"nominal_state": "array", "/clock": "clock"},
+    "controller": {"estimate": "array", "nominal_input": "array"},
+}
+LOCKSTEP_SECONDS = 2.0
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_garbage_on_every_input_topic_is_counted_and_leaves_a_lockstep_flight_unchanged(
+    bundle_level1, bundle_file
+):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from msgs_util import convert, qos, topics
+    from msgs_util.hostile import FAULTS, forger_for_bundle
+    from offline.reports.scenario_report import fly
+
+    graph = _Graph(bundle_file, _domain_id(11), duration=LOCKSTEP_SECONDS, seed=SEED)
+    plant = graph.nodes["plant"]
+    forger = forger_for_bundle(np.random.default_rng(SEED), str(bundle_file))
+    talker = graph.node("garbage_talker")
+    types = {"wrench": WrenchStamped, "odometry": Odometry, "array": Float64MultiArray}
+    types["clock"] = Clock
+    pubs = {}
+    for inputs in _INPUTS.values():
+        for topic, kind in inputs.items():
+            pubs[topic] = talker.create_publisher(types[kind], topic, qos.LOCKSTEP)
+    pubs[topics.DIAGNOSTICS] = talker.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+    listener = graph.node("validation_listener")
+    b = bundle_level1
+    stream = _PlantStream(listener, round(b.h * 1e9))
+    statuses: dict = {}
+    _statuses(listener, statuses)
+    # 50 Hz per topic: the talker shares the executor with the four nodes (one thread);
+    # at 9 x that rate the executor fell behind and the readers' queues overflowed (a
+    # flood is a denial of service that validation cannot stop; docs/graph.md)
+    sent = {"n": 0, "tick": 0}
+
+    def garbage():  # one message per input topic, the fault classes in turn
+        forger.k_now = plant.loop.k
+        fault = FAULTS[sent["tick"] % len(FAULTS)]
+        sent["tick"] += 1
+        for topic, pub in pubs.items():
+            pub.publish(forger_message(topic, fault))
+            sent["n"] += 1
+
+    def forger_message(topic, fault):
+        if topic == topics.DIAGNOSTICS:
+            return forger.diagnostics(fault)
+        kind = next(i[topic] for i in _INPUTS.values() if topic in i)
+        return {
+            "wrench": forger.wrench,
+            "odometry": forger.odometry,
+            "clock": forger.clock,
+            "array": lambda f: forger.array(topic, f),
+        }[kind](fault)
+
+    talker.create_timer(0.02, garbage)
+    try:
+        graph.spin(1.5)  # garbage before the run: the MPC's hand-over topic, the start gate
+        graph.start()
+        graph.spin(120.0, until=lambda: plant.loop.done)
+        nodes = graph.nodes
+        where = {name: node.current_step() for name, node in nodes.items()}
+        where["plant_started"] = plant.started
+        assert plant.loop.done, f"stuck: {where}, last rejections " + "; ".join(
+            node.rejections.last for node in nodes.values()
+        )
+        graph.spin(0.6)  # the last messages and statuses
+        nodes = graph.nodes
+        counts = {name: node.rejections for name, node in nodes.items()}
+        final = {name: node.status().values for name, node in nodes.items()}
+    finally:
+        graph.close()
+    ref = fly(b, "A", "off", LOCKSTEP_SECONDS, SEED)
+    steps = len(ref.u)
+    assert sorted(stream.truth) == list(range(steps + 1))
+    xi = np.array([stream.truth[k] for k in range(steps + 1)])
+    diff = float(np.max(np.abs(xi - ref.xi)))
+    print(
+        f"\n{sent['n']} garbage messages during a {LOCKSTEP_SECONDS} s lockstep flight; "
+        f"max |xi - xi_fly| = {diff:.3g}; rejected: "
+        + ", ".join(f"{name} {c.total}" for name, c in counts.items())
+    )
+    assert diff <= EQUIVALENCE_TOL
+    # what the plant integrated: one command per substep, finite, in the original bounds,
+    # and the reference's (the trim round trip aside, test_graph_lockstep.py)
+    trim = nodes["plant"].cfg.trim
+    assert sorted(stream.applied) == list(range(steps))
+    assert all(len(v) == 1 for v in stream.applied.values())
+    u = np.array([stream.applied[k][0] for k in range(steps)]) - trim
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= b.u_box)
+    assert float(np.max(np.abs(u - ref.u))) <= EQUIVALENCE_TOL
+    # every node counted garbage on each of its input topics, under the right reasons
+    for name, inputs in _INPUTS.items():
+        assert final[name]["rejected_messages"] > 0, name
+        for topic, kind in inputs.items():
+            key = topic.strip("/")
+            assert final[name][f"rejected_{key}"] > 0, (name, topic)
+            # and on /diagnostics: the last status the listener got has the topic's count
+            assert int(statuses[name][-1].values[f"rejected_{key}"]) > 0, (name, topic)
+            reasons = {r for (t, r), c in counts[name].pairs.items() if t == key and c}
+            if kind == "clock":
+                assert {"malformed", "future_stamp"} <= reasons, (name, topic, reasons)
+            else:
+                want = set().union(*(_EXPECTED[kind][f] for f in FAULTS)) - {"stale_stamp"}
+                if kind == "array":
+                    want -= {"wrong_frame"}
+                assert want <= reasons | {"future_stamp"} and reasons <= want | {"stale_stamp"}, (
+                    name,
+                    topic,
+                    reasons,
+                    want,
+                )
+    # the published statuses say so: WARN while the garbage came, with the counts
+    for name in _INPUTS:
+        sts = statuses[name]
+        assert any(st.level == convert.WARN and "rejecting" in st.message for st in sts), name
+        assert int(sts[-1].values["rejected_messages"]) > 0
+    assert final["controller"]["clamped_commands"] == 0  # a nominal run needs no clamping
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_controller_clamps_a_command_outside_the_original_bounds_and_says_so(
+    bundle_level1, bundle_file
+):
+    from geometry_msgs.msg import WrenchStamped
+    from std_msgs.msg import Float64MultiArray
+
+    from msgs_util import convert, qos, topics
+
+    b = bundle_level1
+    graph = _Graph(bundle_file, _domain_id(12), nodes=("controller",))
+    controller = graph.nodes["controller"]
+    tag = controller.bundle_id
+    partner = graph.node("scripted_partner")
+    est = partner.create_publisher(Float64MultiArray, topics.ESTIMATE, qos.LOCKSTEP)
+    plan = partner.create_publisher(Float64MultiArray, topics.NOMINAL_INPUT, qos.LOCKSTEP)
+    commands = []
+    _listen(partner, topics.COMMAND, WrenchStamped, convert.wrench_command, commands)
+    statuses: dict = {}
+    _statuses(partner, statuses)
+    n = controller.n
+    # a well-formed plan from this bundle whose u_bar is 3x the original thrust bound
+    ubar = np.array([3.0 * b.u_box[0], -2.0 * b.u_box[1]])
+    try:
+        graph.spin(1.0)
+        plan.publish(convert.nominal_input_msg(0, ubar, np.zeros(n), bundle=tag))
+        est.publish(convert.estimate_msg(0, np.zeros(n), bundle=tag))
+        graph.spin(
+            5.0,
+            until=lambda: (
+                bool(commands)
+                and "controller" in statuses
+                and statuses["controller"][-1].number("clamped_commands") >= 1
+            ),
+        )
+    finally:
+        graph.close()
+    assert commands, "no command came"
+    _, tau = commands[0]
+    u = tau - controller.cfg.trim
+    np.testing.assert_allclose(u, [b.u_box[0], -b.u_box[1]], rtol=0, atol=1e-9)
+    last = statuses["controller"][-1]
+    assert last.number("clamped_commands") == 1 and last.level == convert.WARN
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_plant_never_integrates_a_bad_command(bundle_level1, bundle_file):
+    from geometry_msgs.msg import WrenchStamped
+
+    from msgs_util import convert, qos, topics
+
+    b = bundle_level1
+    graph = _Graph(
+        bundle_file, _domain_id(13), nodes=("plant",), duration=0.05, wait_for_graph=False
+    )
+    plant = graph.nodes["plant"]
+    trim = plant.cfg.trim
+    partner = graph.node("scripted_controller")
+    cmd = partner.create_publisher(WrenchStamped, topics.COMMAND, qos.LOCKSTEP)
+    applied = []
+    _listen(partner, topics.APPLIED_COMMAND, WrenchStamped, convert.wrench_command, applied)
+    ok = trim + np.array([0.5, -0.25]) * b.u_box
+    bad = [
+        convert.wrench_msg(trim + np.array([1.5, 0.0]) * b.u_box, 0),  # out of bounds
+        convert.wrench_msg(ok, 0, frame_id="glideslope"),  # wrong frame
+        convert.wrench_msg(ok, 10_000_000),  # the future
+        convert.wrench_msg(ok, 5_000_000),  # off the grid
+    ]
+    nan = convert.wrench_msg(ok, 0)
+    nan.wrench.torque.y = float("nan")
+    bad.append(nan)
+    try:
+        graph.start()
+        graph.spin(3.0, until=lambda: plant.started)
+        for msg in bad:
+            cmd.publish(msg)
+        graph.spin(1.0, until=lambda: plant.rejected >= len(bad))
+        assert plant.loop.k == 0 and not applied  # nothing integrated
+        cmd.publish(convert.wrench_msg(ok, 0))
+        graph.spin(3.0, until=lambda: bool(applied))
+        pairs = dict(plant.rejections.pairs)
+    finally:
+        graph.close()
+    assert len(applied) == 1 and applied[0][0] == 0
+    np.testing.assert_array_equal(applied[0][1], ok)
+    want = {"out_of_bounds": 1, "wrong_frame": 1, "future_stamp": 1, "malformed": 1}
+    want["non_finite"] = 1
+    assert {r: c for (t, r), c in pairs.items() if t == "command"} == want
+
+
+# ---------------------------------------------------------------- hostile traffic
+def _start(tmp_path, name, env, *args, module=None):
+    exe = [sys.executable, "-m", module] if module else [str(BIN / name)]
+    log = open(tmp_path / f"{name}.log", "w")  # noqa: SIM115 (closed by the caller)
+    proc = subprocess.Popen([*exe, *args], env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
+    return proc, log
+
+
+def _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, seconds, rate, offset):
+    """Scenario A in realtime, node processes, hostile traffic from the start to the end."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    domain = _domain_id(offset)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    ros = [
+        "--ros-args",
+        "--params-file",
+        str(GRAPH_YAML),
+        "--params-file",
+        str(REALTIME_YAML),
+        "-p",
+        f"bundle_path:={bundle_file}",
+        "-p",
+        "mode:=realtime",
+    ]
+    procs = {}
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    listener = rclpy.create_node("hostile_listener", context=context)
+    statuses: dict = {}
+    stream = _PlantStream(listener, round(bundle_level1.h * 1e9), mode="realtime")
+    _statuses(listener, statuses)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    stop = threading.Event()
+    spinner = threading.Thread(
+        target=lambda: [executor.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)]
+    )
+    spinner.start()
+    hostile_seconds = seconds + 30.0  # outlives the run; stopped at the end
+    try:
+        procs["hostile"] = _start(
+            tmp_path,
+            "hostile",
+            env,
+            "--bundle",
+            str(bundle_file),
+            "--rate",
+            str(rate),
+            "--duration",
+            str(hostile_seconds),
+            "--seed",
+            str(SEED),
+            module="msgs_util.hostile",
+        )
+        for name in ("estimator", "mpc", "controller"):
+            procs[name] = _start(tmp_path, name, env, *ros)
+        plant_args = [
+            *ros,
+            "--params-file",
+            str(PLANT_YAML),
+            "-p",
+            f"duration:={seconds}",
+            "-p",
+            "shutdown_when_done:=true",
+        ]
+        procs["plant"] = _start(tmp_path, "plant", env, *plant_args)
+        deadline = time.monotonic() + seconds + 90.0
+        while time.monotonic() < deadline and procs["plant"][0].poll() is None:
+            dead = [n for n, (p, _) in procs.items() if p.poll() is not None and n != "plant"]
+            assert not dead, f"{dead} exited early:\n" + (tmp_path / f"{dead[0]}.log").read_text()
+            time.sleep(0.2)
+        codes = {"plant": procs["plant"][0].wait(timeout=30)}
+        for name in ("hostile", "estimator", "mpc", "controller"):
+            procs[name][0].send_signal(2)  # SIGINT
+            codes[name] = procs[name][0].wait(timeout=30)
+    finally:
+        for proc, log in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            log.close()
+        stop.set()
+        spinner.join(timeout=5)
+        executor.shutdown()
+        listener.destroy_node()
+        rclpy.shutdown(context=context)
+    logs = {name: (tmp_path / f"{name}.log").read_text() for name in procs}
+    return codes, logs, stream, statuses
+
+
+def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses, converge: bool):
+    from offline.reports.graph_report import flight_metrics
+
+    b = bundle_level1
+    for name, code in codes.items():
+        assert code == 0, f"{name} exited {code}:\n{logs[name][-3000:]}"
+        assert "Traceback" not in logs[name], logs[name][-3000:]
+    trim = np.array([float(b.meta["trim"]["thrust0_N"]), float(b.meta["trim"]["moment0_Nm"])])
+    steps = round(seconds / b.h)
+    # best effort: the listener may lose a sample; the plant's are one per substep
+    have = [k for k in range(steps) if k in stream.applied and k + 1 in stream.truth]
+    assert len(have) >= 0.9 * steps, f"{len(have)} of {steps} substeps seen"
+    assert all(len(stream.applied[k]) == 1 for k in have)
+    u = np.array([stream.applied[k][0] for k in have]) - trim
+    assert np.all(np.isfinite(u))
+    assert np.all(np.abs(u) <= b.u_box + 1e-9), np.max(np.abs(u), axis=0)
+    xi = np.array([stream.truth[k + 1] for k in have])
+    out = flight_metrics(xi, u, b, 0)
+    finals = {name: sts[-1].values for name, sts in statuses.items()}
+    graph_nodes = ("plant", "estimator", "mpc", "controller")
+    rejected = {name: int(finals[name].get("rejected_messages", 0)) for name in graph_nodes}
+    misses = finals.get("plant", {}).get("deadline_misses")
+    print(
+        f"\nhostile realtime run of {seconds} s: exit codes {codes}; rejected {rejected}; "
+        f"plant deadline misses {misses}; converged {out['converged']}, violated "
+        f"{out['violated']}, min margins {out['min_margin']}; {stream.foreign} foreign "
+        f"applied commands; " + logs["hostile"].strip().splitlines()[-1]
+    )
+    for name in graph_nodes:
+        assert rejected[name] > 0, (name, finals[name])
+        assert finals[name]["final"] == "true", name  # the last status: a clean stop
+    assert not out["violated"], out["min_margin"]
+    if converge:
+        assert out["converged"], xi[-1]
+    return out
+
+
+HOSTILE_SECONDS = 12.0
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_hostile_traffic_on_every_input_topic_crashes_no_node_and_commands_stay_valid(
+    bundle_level1, bundle_file, tmp_path
+):
+    run = _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, HOSTILE_SECONDS, 200, 14)
+    _check_hostile_run(bundle_level1, HOSTILE_SECONDS, *run, converge=False)
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.timeout(600)
+def test_sixty_seconds_of_hostile_traffic_the_realtime_scenario_still_converges(
+    bundle_level1, bundle_file, tmp_path
+):
+    run = _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, 60.0, 300, 15)
+    _check_hostile_run(bundle_level1, 60.0, *run, converge=True)
