@@ -54,7 +54,8 @@ RUN source /opt/ros/jazzy/setup.bash \
     && colcon build --symlink-install --packages-select msgs_util fom_sim uav_rompc \
     && for exe in fom_sim/lib/fom_sim/plant uav_rompc/lib/uav_rompc/estimator \
         uav_rompc/lib/uav_rompc/mpc uav_rompc/lib/uav_rompc/controller \
-        uav_rompc/lib/uav_rompc/recorder; do \
+        uav_rompc/lib/uav_rompc/recorder uav_rompc/lib/uav_rompc/container \
+        msgs_util/lib/msgs_util/hostile_traffic; do \
         test -x "install/$exe" || { echo "missing install/$exe (setup.cfg script_dir?)" >&2; exit 1; }; \
     done
 
