@@ -206,7 +206,7 @@ def test_every_topic_has_a_profile_that_the_recorder_can_read(mode):
 
 @pytest.mark.ros
 def test_a_recorder_that_matches_late_still_gets_every_lockstep_sample():
-    """The CI failure of session 3: samples sent before the recorder's reader matched."""
+    """A reader that matches late (TRANSIENT_LOCAL) gets the samples sent before it."""
     import time
 
     import rclpy

@@ -94,7 +94,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 FRAME_GLIDESLOPE = "glideslope"
 FRAME_BODY = "base_link"
@@ -150,6 +150,14 @@ def stamp_msg(ns: int) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
+def set_stamp(stamp: Time, ns: int) -> None:
+    """Write ``ns`` into an existing ``builtin_interfaces/Time`` (as :func:`stamp_msg`,
+    without a new message: a pre-allocated message's header is filled in place)."""
+    if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_STAMP_NS:
+        raise ConversionError(f"stamp must be an integer number of ns >= 0, got {ns!r}")
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
 def stamp_ns(msg: Time) -> int:
     """Nanoseconds of a ``builtin_interfaces/Time``; rejects negative or unnormalised ones."""
     if msg.sec < 0 or not 0 <= msg.nanosec < 1_000_000_000:
@@ -202,7 +210,7 @@ def _finite_vector(name: str, x, size: int) -> np.ndarray:
         raise ConversionError(
             f"{name} must be a vector of {size} entries, got shape {out.shape}", WRONG_SIZE
         )
-    if not np.all(np.isfinite(out)):
+    if not np.isfinite(out).all():
         raise ConversionError(f"{name} has non-finite entries: {out}", NON_FINITE)
     return out
 
@@ -278,7 +286,7 @@ def odometry_msg(
     """
     xi = _finite_vector("rigid-body state", xi, N_RIGID)
     msg = Odometry() if out is None else out
-    msg.header.stamp = stamp_msg(ns)
+    set_stamp(msg.header.stamp, ns)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     pose, twist = msg.pose.pose, msg.twist.twist
@@ -319,7 +327,7 @@ def wrench_msg(
     """
     tau = _finite_vector("command [T_c, M_c]", tau, N_INPUT)
     msg = WrenchStamped() if out is None else out
-    msg.header.stamp = stamp_msg(ns)
+    set_stamp(msg.header.stamp, ns)
     msg.header.frame_id = frame_id
     msg.wrench.force.x = -float(tau[0])
     msg.wrench.torque.y = float(tau[1])
@@ -350,33 +358,65 @@ def wrench_command(msg: WrenchStamped) -> tuple[int, np.ndarray]:
 
 # --------------------------------------------------------- labelled arrays
 def blocks_msg(
-    ns: int, blocks: Sequence[tuple[str, np.ndarray]], bundle: str | None = None
+    ns: int,
+    blocks: Sequence[tuple[str, np.ndarray]],
+    bundle: str | None = None,
+    out: Float64MultiArray | None = None,
 ) -> Float64MultiArray:
     """Float64MultiArray in the labelled layout (module docstring) of ``blocks``.
 
     ``bundle``: the identity of the controller bundle the blocks were computed with
     (``ControllerBundle.bundle_id``), written as one more dimension after the blocks,
     ``label = "bundle=<id>"``, ``size = stride = 0`` (no data); None: no tag.
+    ``out``: a message made by this function, filled in again (a publisher's
+    pre-allocated message): its layout is kept when it is already the one of
+    ``blocks`` (compared entry by entry), else written anew; the data always.
     """
     if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_ARRAY_STAMP_NS:
         raise ConversionError(
             f"array stamp must be an integer number of ns in [0, 2^53), got {ns!r}"
         )
-    msg = Float64MultiArray()
-    parts = [np.array([float(ns)])]
+    arrays = []
+    want: list[tuple[str, int, int]] = []
+    total = 1
     for label, value in blocks:
         arr = np.asarray(value, dtype=np.float64)
         if arr.ndim not in (1, 2) or arr.size == 0:
             raise ConversionError(f"block {label!r} must be a non-empty vector or matrix")
-        if not np.all(np.isfinite(arr)):
-            raise ConversionError(f"block {label!r} has non-finite entries")
-        msg.layout.dim.append(MultiArrayDimension(label=label, size=arr.shape[0], stride=arr.size))
-        parts.append(arr.ravel())
+        arrays.append(arr)
+        want.append((label, arr.shape[0], arr.size))
+        total += arr.size
     if bundle is not None:
-        msg.layout.dim.append(MultiArrayDimension(label=BUNDLE_TAG + bundle, size=0, stride=0))
-    msg.layout.data_offset = 1
-    msg.data = array.array("d", np.concatenate(parts).tobytes())
+        want.append((BUNDLE_TAG + bundle, 0, 0))
+    buf = np.empty(total)
+    buf[0] = float(ns)
+    pos = 1
+    for arr in arrays:
+        buf[pos : pos + arr.size] = arr.ravel()
+        pos += arr.size
+    if not np.isfinite(buf).all():  # one check; then name the block
+        for (label, _, _), arr in zip(want, arrays, strict=False):
+            if not np.isfinite(arr).all():
+                raise ConversionError(f"block {label!r} has non-finite entries", NON_FINITE)
+    msg = Float64MultiArray() if out is None else out
+    if out is None or not _layout_is(out.layout, want):
+        msg.layout = MultiArrayLayout(
+            dim=[MultiArrayDimension(label=lb, size=n, stride=st) for lb, n, st in want],
+            data_offset=1,
+        )
+    msg.data = array.array("d", buf.tobytes())
     return msg
+
+
+def _layout_is(layout: MultiArrayLayout, want: list[tuple[str, int, int]]) -> bool:
+    """Whether ``layout`` has exactly the dimensions ``want`` and ``data_offset = 1``."""
+    dims = layout.dim
+    if layout.data_offset != 1 or len(dims) != len(want):
+        return False
+    for d, (label, size, stride) in zip(dims, want, strict=True):
+        if d.label != label or d.size != size or d.stride != stride:
+            return False
+    return True
 
 
 def bundle_tag(msg: Float64MultiArray) -> str | None:
@@ -420,7 +460,7 @@ def blocks_of(
         raise ConversionError(
             f"data must have {total} entries for blocks {want}, got {data.size}", WRONG_SIZE
         )
-    if not np.all(np.isfinite(data)):
+    if not np.isfinite(data).all():
         raise ConversionError(f"data of blocks {want} has non-finite entries", NON_FINITE)
     stamp = data[0]
     if stamp != math.floor(stamp) or not 0 <= stamp < MAX_ARRAY_STAMP_NS:
@@ -447,9 +487,12 @@ def _count(name: str, value, top: int = MAX_ARRAY_STAMP_NS) -> float:
     return v
 
 
-def estimate_msg(ns: int, xhat, age: int = 0, *, bundle: str | None = None) -> Float64MultiArray:
+def estimate_msg(
+    ns: int, xhat, age: int = 0, *, bundle: str | None = None, out=None
+) -> Float64MultiArray:
     """``x_hat`` and its ``age``: substeps since the last measurement it used (0: fresh)."""
-    return blocks_msg(ns, [("x_hat", xhat), ("age", [_count("estimate age", age)])], bundle)
+    blocks = [("x_hat", xhat), ("age", [_count("estimate age", age)])]
+    return blocks_msg(ns, blocks, bundle, out)
 
 
 def estimate_of(
@@ -460,8 +503,8 @@ def estimate_of(
     return ns, xhat, int(_count("block 'age'", age[0]))
 
 
-def nominal_state_msg(ns: int, xbar, *, bundle: str | None = None) -> Float64MultiArray:
-    return blocks_msg(ns, [("x_bar", xbar)], bundle)
+def nominal_state_msg(ns: int, xbar, *, bundle: str | None = None, out=None) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_bar", xbar)], bundle, out)
 
 
 def nominal_state_of(
@@ -476,11 +519,11 @@ N_MODES = 3
 
 
 def nominal_input_msg(
-    ns: int, ubar, xbar, mode: int = 0, *, bundle: str | None = None
+    ns: int, ubar, xbar, mode: int = 0, *, bundle: str | None = None, out=None
 ) -> Float64MultiArray:
     """``u_bar``, ``x_bar`` of one MPC step and the MPC's ``mode`` (0 plan, 1 fallback, 2 wave-off)."""
     blocks = [("u_bar", ubar), ("x_bar", xbar), ("mode", [_count("mpc mode", mode, N_MODES)])]
-    return blocks_msg(ns, blocks, bundle)
+    return blocks_msg(ns, blocks, bundle, out)
 
 
 def nominal_input_of(
@@ -492,8 +535,11 @@ def nominal_input_of(
     return ns, ubar, xbar, int(_count("block 'mode'", mode[0], N_MODES))
 
 
-def plan_msg(ns: int, xbar, u_plan, x_plan, *, bundle: str | None = None) -> Float64MultiArray:
-    return blocks_msg(ns, [("x_bar", xbar), ("u_plan", u_plan), ("x_plan", x_plan)], bundle)
+def plan_msg(
+    ns: int, xbar, u_plan, x_plan, *, bundle: str | None = None, out=None
+) -> Float64MultiArray:
+    blocks = [("x_bar", xbar), ("u_plan", u_plan), ("x_plan", x_plan)]
+    return blocks_msg(ns, blocks, bundle, out)
 
 
 def plan_of(

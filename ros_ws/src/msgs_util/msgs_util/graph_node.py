@@ -68,6 +68,9 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED = 0, 2, 3
 # Seconds a finished node keeps spinning, so that reliable readers (the recorder)
 # still get its last messages (the final ground truth and status) before it goes.
 FINISH_GRACE = 0.5
+# Seconds a stopping node waits at most for its reliable readers (the recorder) to
+# acknowledge every sample (GraphNode.wait_for_acks).
+ACK_TIMEOUT = 5.0
 # Seconds between two looks at the writers' matched subscriptions until all are matched.
 MATCH_POLL_PERIOD = 0.05
 
@@ -148,6 +151,29 @@ class GraphNode(Node):
         resolved = self.resolve_topic_name(topic)
         own = any(sub.topic_name == resolved for sub in self.subscriptions)
         return (graph + own) * self.wait_for_graph_readers + int(self.cfg.wait_for_recorder)
+
+    def wait_for_acks(self, deadline: float) -> bool:
+        """Wait (until ``deadline``, monotonic s) until every reliable reader has
+        acknowledged every sample of this node's writers; False (and a warning) if not.
+
+        A sample lost on the way (a full shared-memory queue of a busy reader) is sent
+        again only after the reader's next acknowledgement, which Fast DDS asks for by
+        a heartbeat every 3 s; a writer that exits before that takes the sample, and
+        every later one the reader holds back to deliver in order, with it. Seen in CI
+        at load: the recorder got the first 68 of 301 ``/clock`` samples of a 3 s run.
+        """
+        from rclpy.duration import Duration
+
+        late = []
+        for topic, publisher in self._writers.items():
+            left = max(0.0, deadline - time.monotonic())
+            if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                late.append(topic)
+        if late:
+            self.get_logger().warning(
+                f"stopping with samples not acknowledged by every reader on {', '.join(late)}"
+            )
+        return not late
 
     def unmatched_writers(self) -> dict[str, tuple[int, int]]:
         """``topic -> (matched, expected)`` of this node's writers still waiting for readers."""
@@ -385,6 +411,9 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
             # deliver the last messages
             while rclpy.ok() and time.monotonic() < linger and len(signals) < 2:
                 executor.spin_once(timeout_sec=0.05)
+            if rclpy.ok() and len(signals) < 2:
+                for node in graph:
+                    node.wait_for_acks(time.monotonic() + ACK_TIMEOUT)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except NodeFailure as exc:

@@ -11,13 +11,16 @@ Profiles
 --------
 LOCKSTEP
     Measurements, commands and every other per-step stream in lockstep mode.
-    RELIABLE, KEEP_LAST(1000), VOLATILE: the plant advances only when the command for
+    RELIABLE, KEEP_LAST(4000): the plant advances only when the command for
     the current step has arrived, so nothing may be dropped. The loop itself never
     has more than a step or two in flight, but a reliable KEEP_LAST writer drops its
     oldest sample once ``depth`` samples wait for a slow reader's acknowledgement, so
     the depth is the slack the recorder has (and any other listener that does not
-    pace the loop): 1000 samples, 4 s of a lockstep run at 2.5 x real time. KEEP_LAST
-    (not KEEP_ALL) means a stalled reader can never block a writer.
+    pace the loop): 4000 samples, 8 s of a lockstep run at 5 x real time. That also
+    covers the repair of a lost sample, which Fast DDS resends only after the reader's
+    next acknowledgement (its heartbeat period is 3 s); the reader meanwhile holds the
+    later samples back to deliver in order. KEEP_LAST (not KEEP_ALL) means a stalled
+    reader can never block a writer. Durability: ``writer_qos`` below.
 REALTIME
     The same streams in realtime mode. Like ``qos_profile_sensor_data``: BEST_EFFORT,
     VOLATILE, but KEEP_LAST(1), because a controller running on wall-clock timers
@@ -27,7 +30,7 @@ STATIC
     Data published once and needed by nodes that start later (bundle metadata,
     constraint sets): RELIABLE, KEEP_LAST(1), TRANSIENT_LOCAL (latched).
 CLOCK
-    ``/clock`` from the plant in lockstep mode: KEEP_LAST(1000), RELIABLE, VOLATILE.
+    ``/clock`` from the plant in lockstep mode: KEEP_LAST(4000), RELIABLE.
     rclpy's time source subscribes BEST_EFFORT with depth 1, which matches; a reliable
     writer also serves reliable readers, and its depth gives the recorder the same
     slack as on LOCKSTEP.
@@ -46,10 +49,10 @@ TRANSIENT_LOCAL durability wherever it is RELIABLE, and ``recorder_qos(mode, top
 asks for TRANSIENT_LOCAL on those topics in lockstep. The start gate
 (``msgs_util.graph_node``) counts the subscriptions a *writer* has matched, but a
 VOLATILE reader that matches the writer a moment later, on its side, drops what was
-sent in between: seen in CI at load, where the recorder missed the first 219 of 301
-``/clock`` and ``/command`` samples although both writers counted it. (``/clock`` has
-one more hole: every node with ``use_sim_time`` has a time-source reader on it, so the
-count is reached before the recorder's reader exists.) A TRANSIENT_LOCAL reader gets
+sent in between. (``/clock`` has one more hole: the recorder's ``use_sim_time``
+time-source reader on it can reach the count before its recording reader exists.)
+Samples lost at the end of a run, when a writer exits before a lost sample is sent
+again, are another matter: ``GraphNode.wait_for_acks``. A TRANSIENT_LOCAL reader gets
 the writer's history (``depth`` samples) whenever it matches, so the recording of a
 lockstep run is complete. The graph's own readers stay VOLATILE: a node that joins
 late, or restarts, must not be handed a backlog of old samples. A VOLATILE reader
@@ -84,9 +87,10 @@ def _profile(
     )
 
 
-#: Queue depth of the recorder's subscriptions: about 10 s of a 100 Hz stream, so
-#: a slow disk write does not drop messages; the lockstep writers keep as many.
-RECORDER_DEPTH = 1000
+#: Queue depth of the recorder's subscriptions and history of the lockstep writers:
+#: 8 s of a lockstep run at 5 x real time (500 samples a second per topic), so a slow
+#: disk write or a lost sample's repair (LOCKSTEP above) drops nothing.
+RECORDER_DEPTH = 4000
 
 LOCKSTEP = _profile(RECORDER_DEPTH, ReliabilityPolicy.RELIABLE)
 REALTIME = _profile(1, ReliabilityPolicy.BEST_EFFORT)

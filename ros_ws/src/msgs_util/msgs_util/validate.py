@@ -85,7 +85,8 @@ class InputBox:
     def contains(self, u: np.ndarray, tol: float = 0.0) -> bool:
         """``u`` is finite and inside the box (the bounds included), give or take ``tol``."""
         u = np.asarray(u, dtype=float)
-        return bool(np.all(np.isfinite(u)) and np.all(np.abs(u) <= self.hi + tol))
+        # NaN and +-inf fail the comparison, so this also says "finite"
+        return bool(u.shape == self.hi.shape and (np.abs(u) <= self.hi + tol).all())
 
     def clamp(self, u: np.ndarray) -> np.ndarray:
         """The point of the box nearest to ``u`` (a non-finite entry becomes 0, the trim)."""

@@ -46,6 +46,7 @@ class ControllerNode(GraphNode):
         self.command_pub = self.create_graph_publisher(WrenchStamped, topics.COMMAND)
         self._command = WrenchStamped()  # pre-allocated, filled in per command
         self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
+        self._nominal = Float64MultiArray()  # pre-allocated, filled in per nominal state
         self.create_subscription(
             Float64MultiArray, topics.ESTIMATE, self._on_estimate, self.qos(topics.ESTIMATE)
         )
@@ -115,7 +116,11 @@ class ControllerNode(GraphNode):
                 self.publish(self.command_pub, convert.wrench_msg, tau, ns, out=self._command)
             else:
                 self.publish(
-                    self.nominal_pub, convert.nominal_state_msg, ns, value, bundle=self.bundle_id
+                    self.nominal_pub,
+                    convert.nominal_state_msg,
+                    *(ns, value),
+                    bundle=self.bundle_id,
+                    out=self._nominal,
                 )
 
     def current_step(self) -> int:

@@ -42,6 +42,7 @@ class EstimatorNode(GraphNode):
         super().__init__("estimator", **kwargs)
         self.loop = self._make_loop()
         self.estimate_pub = self.create_graph_publisher(Float64MultiArray, topics.ESTIMATE)
+        self._estimate = Float64MultiArray()  # pre-allocated, filled in per estimate
         self.create_subscription(
             Odometry, topics.MEASUREMENT, self._on_measurement, self.qos(topics.MEASUREMENT)
         )
@@ -84,7 +85,11 @@ class EstimatorNode(GraphNode):
         for k, xhat in estimates:
             ns, age = self.cfg.times.ns(k), self.loop.age_of(k)
             self.publish(
-                self.estimate_pub, convert.estimate_msg, ns, xhat, age, bundle=self.bundle_id
+                self.estimate_pub,
+                convert.estimate_msg,
+                *(ns, xhat, age),
+                bundle=self.bundle_id,
+                out=self._estimate,
             )
 
     def current_step(self) -> int:

@@ -88,6 +88,8 @@ class MPCNode(GraphNode):
         self._last_published: list[Plan] = []
         self.input_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_INPUT)
         self.plan_pub = self.create_graph_publisher(Float64MultiArray, topics.PLAN)
+        # pre-allocated, filled in per plan (publish serialises at once)
+        self._input_msg, self._plan_msg = Float64MultiArray(), Float64MultiArray()
         self.nominal_sub = self.create_subscription(
             Float64MultiArray,
             topics.NOMINAL_STATE,
@@ -215,9 +217,14 @@ class MPCNode(GraphNode):
             plan.x_bar,
             plan.mode,
             bundle=tag,
+            out=self._input_msg,
         )
         self.publish(
-            self.plan_pub, convert.plan_msg, ns, plan.x_bar, plan.u_plan, plan.x_plan, bundle=tag
+            self.plan_pub,
+            convert.plan_msg,
+            *(ns, plan.x_bar, plan.u_plan, plan.x_plan),
+            bundle=tag,
+            out=self._plan_msg,
         )
 
     def current_step(self) -> int:
