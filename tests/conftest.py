@@ -40,3 +40,14 @@ def bundle_level1(cfd_level1, rom_level1, tmp_path_factory):
         cfd_level1, rom_level1, SynthesisConfig(rom=ROMSettings(order=8)), None, path
     )
     return load_controller_bundle(path)
+
+
+@pytest.fixture(scope="session")
+def bundle_level1_file(bundle_level1, tmp_path_factory):
+    """The level-1 bundle saved as a file, as the graph's nodes load it."""
+    from offline.controller_bundle import save_controller_bundle
+
+    path = tmp_path_factory.mktemp("bundle_file") / "controller_bundle.npz"
+    b = bundle_level1
+    save_controller_bundle(path, b.arrays, b.meta, b.config)
+    return path

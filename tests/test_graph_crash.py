@@ -37,13 +37,9 @@ RECOVERY_LIMIT_S = 2.0
 
 
 @pytest.fixture(scope="module")
-def bundle_file(bundle_level1, tmp_path_factory):
-    from offline.controller_bundle import save_controller_bundle
-
-    path = tmp_path_factory.mktemp("crash") / "controller_bundle.npz"
-    b = bundle_level1
-    save_controller_bundle(path, b.arrays, b.meta, b.config)
-    return path
+def bundle_file(bundle_level1_file):
+    """The level-1 bundle as a file (conftest)."""
+    return bundle_level1_file
 
 
 def _node_pid(exe: str, marker: str) -> int | None:

@@ -43,14 +43,9 @@ def _domain_id(offset: int) -> int:
 
 
 @pytest.fixture(scope="module")
-def bundle_path(bundle_level1, tmp_path_factory):
-    """The level-1 bundle as a file, as the nodes load it."""
-    from offline.controller_bundle import save_controller_bundle
-
-    path = tmp_path_factory.mktemp("graph") / "controller_bundle.npz"
-    b = bundle_level1
-    save_controller_bundle(path, b.arrays, b.meta, b.config)
-    return path
+def bundle_path(bundle_level1_file):
+    """The level-1 bundle as a file (conftest)."""
+    return bundle_level1_file
 
 
 class _InProcessGraph:

@@ -370,6 +370,24 @@ def test_an_independent_rosbag2_reader_opens_the_bag_and_decodes_every_message(r
 # ---------------------------------------------------------------------------------------
 
 
+def _start_recorder(
+    tmp_path: Path, bag_dir: Path, names: list[str], domain: int, types: list[str] | None = None
+) -> subprocess.Popen:
+    """The recorder as a process (lockstep QoS) recording ``names`` into ``bag_dir``."""
+    parameters = {"output_dir": str(bag_dir), "topics": names, "mode": "lockstep"}
+    if types:
+        parameters["types"] = types
+    params = tmp_path / "recorder.yaml"
+    params.write_text(yaml.safe_dump({"recorder": {"ros__parameters": parameters}}))
+    return subprocess.Popen(
+        [sys.executable, "-m", "uav_rompc.recorder", "--ros-args", "--params-file", str(params)],
+        env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_recorder_process_finishes_an_indexed_bag_on_signal(tmp_path, sig):
     import rclpy
@@ -380,29 +398,8 @@ def test_recorder_process_finishes_an_indexed_bag_on_signal(tmp_path, sig):
 
     domain = _domain_id(23 + int(sig))
     bag_dir = tmp_path / "signal_bag"
-    params = tmp_path / "recorder.yaml"
-    params.write_text(
-        yaml.safe_dump(
-            {
-                "recorder": {
-                    "ros__parameters": {
-                        "output_dir": str(bag_dir),
-                        "topics": list(EXPECTED_TYPES),
-                        "types": [f"{n}={t}" for n, t in EXPECTED_TYPES.items()],
-                        "mode": "lockstep",
-                    }
-                }
-            }
-        )
-    )
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "uav_rompc.recorder", "--ros-args", "--params-file", str(params)],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    types = [f"{n}={t}" for n, t in EXPECTED_TYPES.items()]
+    proc = _start_recorder(tmp_path, bag_dir, list(EXPECTED_TYPES), domain, types=types)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     executor = SingleThreadedExecutor(context=context)
@@ -484,28 +481,7 @@ def test_recorder_killed_with_sigkill_leaves_a_bag_recover_gets_99_percent_of(tm
 
     domain = _domain_id(61)
     bag_dir = tmp_path / "killed_bag"
-    params = tmp_path / "recorder.yaml"
-    params.write_text(
-        yaml.safe_dump(
-            {
-                "recorder": {
-                    "ros__parameters": {
-                        "output_dir": str(bag_dir),
-                        "topics": list(KILL_TOPICS),
-                        "mode": "lockstep",
-                    }
-                }
-            }
-        )
-    )
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "uav_rompc.recorder", "--ros-args", "--params-file", str(params)],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = _start_recorder(tmp_path, bag_dir, list(KILL_TOPICS), domain)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     executor = SingleThreadedExecutor(context=context)
