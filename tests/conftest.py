@@ -42,6 +42,13 @@ def bundle_level1(cfd_level1, rom_level1, tmp_path_factory):
     return load_controller_bundle(path)
 
 
+@pytest.fixture(autouse=True)
+def _loopback_only(monkeypatch):
+    """Every test's DDS traffic stays on loopback, also when the caller's environment did
+    not come from scripts/setup_env.sh (rcl reads it at init; subprocesses inherit it)."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
 @pytest.fixture(scope="session")
 def bundle_level1_file(bundle_level1, tmp_path_factory):
     """The level-1 bundle saved as a file, as the graph's nodes load it."""

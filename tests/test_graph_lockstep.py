@@ -33,11 +33,6 @@ SEED = 7
 EQUIVALENCE_TOL = 1e-9
 
 
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-
 def _domain_id(offset: int) -> int:
     return 1 + (os.getpid() + offset) % 100
 

@@ -61,11 +61,6 @@ EXPECTED_TYPES = {
 TOPIC_TYPES = dict(getattr(topics, "TOPIC_TYPES", EXPECTED_TYPES))
 
 
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-
 def _domain_id(offset: int) -> int:
     # 1..100, offsets away from test_ros_smoke.py's (0 and 50).
     return 1 + (os.getpid() + offset) % 100
@@ -388,13 +383,30 @@ def _start_recorder(
     )
 
 
+def _publishers_matched_to(proc: subprocess.Popen, executor, node, names) -> dict:
+    """Publishers of ``names`` on ``node``, once the recorder process has matched them all."""
+    from uav_rompc.recorder import message_class
+
+    pubs = {
+        n: node.create_publisher(message_class(EXPECTED_TYPES[n]), n, _publisher_qos(n))
+        for n in names
+    }
+    executor.add_node(node)
+    matched = _spin_until(
+        executor,
+        lambda: (
+            proc.poll() is not None or all(p.get_subscription_count() >= 1 for p in pubs.values())
+        ),
+    )
+    assert matched and proc.poll() is None, "recorder did not subscribe (or exited)"
+    return pubs
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_recorder_process_finishes_an_indexed_bag_on_signal(tmp_path, sig):
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-
-    from uav_rompc.recorder import message_class
 
     domain = _domain_id(23 + int(sig))
     bag_dir = tmp_path / "signal_bag"
@@ -406,19 +418,7 @@ def test_recorder_process_finishes_an_indexed_bag_on_signal(tmp_path, sig):
     node = rclpy.create_node("signal_talker", context=context)
     published = {topics.MEASUREMENT: 0, topics.CLOCK: 0}
     try:
-        pubs = {
-            n: node.create_publisher(message_class(EXPECTED_TYPES[n]), n, _publisher_qos(n))
-            for n in published
-        }
-        executor.add_node(node)
-        matched = _spin_until(
-            executor,
-            lambda: (
-                proc.poll() is not None
-                or all(p.get_subscription_count() >= 1 for p in pubs.values())
-            ),
-        )
-        assert matched and proc.poll() is None, "recorder did not subscribe (or exited)"
+        pubs = _publishers_matched_to(proc, executor, node, published)
         for i in range(50):
             for n, pub in pubs.items():
                 pub.publish(_make_message(EXPECTED_TYPES[n], i))
@@ -477,7 +477,6 @@ def test_recorder_killed_with_sigkill_leaves_a_bag_recover_gets_99_percent_of(tm
 
     from uav_rompc.mcap_bag import BagError, recover_bag
     from uav_rompc.mcap_bag import main as bag_main
-    from uav_rompc.recorder import message_class
 
     domain = _domain_id(61)
     bag_dir = tmp_path / "killed_bag"
@@ -488,19 +487,7 @@ def test_recorder_killed_with_sigkill_leaves_a_bag_recover_gets_99_percent_of(tm
     node = rclpy.create_node("kill_talker", context=context)
     published = dict.fromkeys(KILL_TOPICS, 0)
     try:
-        pubs = {
-            n: node.create_publisher(message_class(EXPECTED_TYPES[n]), n, _publisher_qos(n))
-            for n in KILL_TOPICS
-        }
-        executor.add_node(node)
-        matched = _spin_until(
-            executor,
-            lambda: (
-                proc.poll() is not None
-                or all(p.get_subscription_count() >= 1 for p in pubs.values())
-            ),
-        )
-        assert matched and proc.poll() is None, "recorder did not subscribe (or exited)"
+        pubs = _publishers_matched_to(proc, executor, node, KILL_TOPICS)
         start = time.monotonic()
         i = 0
         while (now := time.monotonic()) - start < KILL_AFTER_S:

@@ -21,13 +21,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.timeout(90)]
 DEADLINE_S = 10.0
 
 
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    # These tests talk only to themselves: keep DDS on loopback even when the caller's
-    # environment did not come from scripts/setup_env.sh (rcl reads it at init).
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-
 def _domain_id(offset: int) -> int:
     # 1..100: inside the range ROS recommends on Linux (0..101), away from the default 0.
     return 1 + (os.getpid() + offset) % 100

@@ -158,7 +158,7 @@ class GraphNode(Node):
 
         A sample lost on the way (a full shared-memory queue of a busy reader) is sent
         again only after the reader's next acknowledgement, which Fast DDS asks for by
-        a heartbeat every 3 s; a writer that exits before that takes the sample, and
+        a heartbeat every 3 s (its default); a writer that exits before that takes the sample, and
         every later one the reader holds back to deliver in order, with it. Seen in CI
         at load: the recorder got the first 68 of 301 ``/clock`` samples of a 3 s run.
         """

@@ -18,7 +18,7 @@ LOCKSTEP
     the depth is the slack the recorder has (and any other listener that does not
     pace the loop): 4000 samples, 8 s of a lockstep run at 5 x real time. That also
     covers the repair of a lost sample, which Fast DDS resends only after the reader's
-    next acknowledgement (its heartbeat period is 3 s); the reader meanwhile holds the
+    next acknowledgement (its default heartbeat period is 3 s); the reader meanwhile holds the
     later samples back to deliver in order. KEEP_LAST (not KEEP_ALL) means a stalled
     reader can never block a writer. Durability: ``writer_qos`` below.
 REALTIME
