@@ -2,7 +2,9 @@
 
 "Exact" means bit for bit: the lockstep graph reproduces the offline simulator only
 if a vector that crosses DDS comes back as the very same float64 numbers, so every
-round trip here goes through CDR serialisation too and is compared byte-wise.
+round trip here goes through CDR serialisation too and is compared byte-wise. The
+decoders take a deserialised message or its CDR bytes (the nodes' ``raw=True``
+subscriptions, msgs_util.cdr); the ``wire`` fixture runs a test with each.
 """
 
 import math
@@ -24,6 +26,12 @@ def _wire(msg):
     return deserialize_message(serialize_message(msg), type(msg))
 
 
+@pytest.fixture(params=["message", "cdr"])
+def wire(request):
+    """How a subscriber gets a message: deserialised by rclpy, or as its CDR bytes."""
+    return _wire if request.param == "message" else serialize_message
+
+
 def _same_bits(a, b) -> bool:
     return np.asarray(a, dtype=np.float64).tobytes() == np.asarray(b, dtype=np.float64).tobytes()
 
@@ -36,11 +44,11 @@ def _random_states(rng, count):
     return xi
 
 
-def test_rigid_state_round_trips_bit_for_bit_through_odometry():
+def test_rigid_state_round_trips_bit_for_bit_through_odometry(wire):
     rng = np.random.default_rng(0)
     for k, xi in enumerate(_random_states(rng, 2000)):
-        msg = _wire(convert.odometry_msg(xi, 10_000_000 * k))
-        ns, back = convert.odometry_state(msg)
+        msg = convert.odometry_msg(xi, 10_000_000 * k)
+        ns, back = convert.odometry_state(wire(msg))
         assert ns == 10_000_000 * k
         assert _same_bits(back, xi), f"{xi} -> {back} (diff {back - xi})"
         assert msg.header.frame_id == convert.FRAME_GLIDESLOPE
@@ -66,13 +74,13 @@ def test_pitch_quaternion_has_the_documented_sign_nose_up_about_plus_y():
     assert qw == pytest.approx(math.cos(0.1), abs=1e-15)
 
 
-def test_command_round_trips_bit_for_bit_through_wrench_in_body_axes():
+def test_command_round_trips_bit_for_bit_through_wrench_in_body_axes(wire):
     rng = np.random.default_rng(2)
     for tau in rng.uniform(-200.0, 200.0, size=(500, 2)):
-        msg = _wire(convert.wrench_msg(tau, 123_450_000))
+        msg = convert.wrench_msg(tau, 123_450_000)
         assert msg.wrench.force.x == -tau[0]  # thrust along the nose, which is -x
         assert msg.wrench.torque.y == tau[1]  # nose-up pitch moment
-        ns, back = convert.wrench_command(msg)
+        ns, back = convert.wrench_command(wire(msg))
         assert ns == 123_450_000 and _same_bits(back, tau)
 
 
@@ -85,11 +93,11 @@ def test_command_round_trips_bit_for_bit_through_wrench_in_body_axes():
         ("plan_msg", lambda m: convert.plan_of(m, 26, 2, 20), [(26,), (20, 2), (21, 26)]),
     ],
 )
-def test_reduced_states_and_plans_round_trip_bit_for_bit(encode, decode, shapes):
+def test_reduced_states_and_plans_round_trip_bit_for_bit(wire, encode, decode, shapes):
     rng = np.random.default_rng(3)
     for ns in (0, 50_000_000_000, 2**53 - 1):
         blocks = [rng.standard_normal(shape) * 10.0 ** rng.integers(-300, 300) for shape in shapes]
-        msg = _wire(getattr(convert, encode)(ns, *blocks))
+        msg = wire(getattr(convert, encode)(ns, *blocks))
         got_ns, *back = decode(msg)
         assert got_ns == ns
         for want, got in zip(blocks, back, strict=True):
@@ -152,47 +160,53 @@ def _odometry(**changes):
         ({"header__stamp__sec": -1}, "sec >= 0"),
     ],
 )
-def test_malformed_odometry_is_rejected_naming_the_field(changes, match):
+def test_malformed_odometry_is_rejected_naming_the_field(wire, changes, match):
     with pytest.raises(convert.ConversionError, match=match):
-        convert.odometry_state(_odometry(**changes))
+        convert.odometry_state(wire(_odometry(**changes)))
 
 
-def test_malformed_wrench_is_rejected_naming_the_field():
+def test_malformed_wrench_is_rejected_naming_the_field(wire):
     msg = convert.wrench_msg([100.0, 5.0], 0)
     msg.wrench.force.y = 1.0
     with pytest.raises(convert.ConversionError, match=r"force\.y must be 0"):
-        convert.wrench_command(msg)
+        convert.wrench_command(wire(msg))
     msg = convert.wrench_msg([100.0, 5.0], 0)
     msg.wrench.torque.y = math.nan
     with pytest.raises(convert.ConversionError, match=r"torque\.y is not finite"):
-        convert.wrench_command(msg)
+        convert.wrench_command(wire(msg))
+    msg.header.frame_id = "map"
+    with pytest.raises(convert.ConversionError, match="frame_id must be 'base_link', got 'map'"):
+        convert.wrench_command(wire(msg))
 
 
-def test_malformed_arrays_are_rejected_saying_what_differs():
+def test_malformed_arrays_are_rejected_saying_what_differs(wire):
     good = convert.estimate_msg(10, np.arange(4.0))
     with pytest.raises(convert.ConversionError, match=r"must have 7 entries .* got 6"):
-        convert.estimate_of(good, 5)  # the wrong size for this ROM (x_hat, age)
+        convert.estimate_of(wire(good), 5)  # the wrong size for this ROM (x_hat, age)
     wrong_label = convert.nominal_state_msg(10, np.arange(4.0))
     with pytest.raises(
         convert.ConversionError, match=r"blocks must be \['x_hat', 'age'\], got \['x_bar'\]"
     ):
-        convert.estimate_of(wrong_label, 4)
+        convert.estimate_of(wire(wrong_label), 4)
     no_offset = convert.estimate_msg(10, np.arange(4.0))
     no_offset.layout.data_offset = 0
     with pytest.raises(convert.ConversionError, match="data_offset must be 1"):
-        convert.estimate_of(no_offset, 4)
+        convert.estimate_of(wire(no_offset), 4)
     bad_stamp = convert.estimate_msg(10, np.arange(4.0))
     bad_stamp.data[0] = 10.5
     with pytest.raises(convert.ConversionError, match="stamp in integer ns"):
-        convert.estimate_of(bad_stamp, 4)
+        convert.estimate_of(wire(bad_stamp), 4)
     nan_data = convert.estimate_msg(10, np.arange(4.0))
     nan_data.data[2] = math.nan
     with pytest.raises(convert.ConversionError, match="non-finite"):
-        convert.estimate_of(nan_data, 4)
+        convert.estimate_of(wire(nan_data), 4)
     bad_stride = convert.plan_msg(0, np.zeros(3), np.ones((4, 2)), np.ones((5, 3)))
     bad_stride.layout.dim[1].size = 8
     with pytest.raises(convert.ConversionError, match="'u_plan' must have size 4 and stride 8"):
-        convert.plan_of(bad_stride, 3, 2, 4)
+        convert.plan_of(wire(bad_stride), 3, 2, 4)
+    other = convert.estimate_msg(10, np.arange(4.0), bundle="0123456789ab")
+    with pytest.raises(convert.ConversionError, match="is from bundle '0123456789ab'"):
+        convert.estimate_of(wire(other), 4, bundle="ba9876543210")
     with pytest.raises(convert.ConversionError, match="expected std_msgs/Float64MultiArray"):
         convert.estimate_of(convert.clock_msg(0), 4)
 
@@ -219,3 +233,28 @@ def test_off_grid_stamp_and_unknown_type_are_rejected():
         convert.message_class("Odometry")
     with pytest.raises(convert.ConversionError, match="unknown message type"):
         convert.message_class("nav_msgs/msg/NoSuchThing")
+
+
+def test_raw_encoders_give_the_cdr_of_the_very_message_the_plain_encoders_build():
+    # raw=True refills a serialised message (msgs_util.cdr.Template): rclpy must read it
+    # back as the message the plain encoder builds, for any frames, layouts and bundles
+    rng = np.random.default_rng(4)
+    cases = []
+    for k, xi in enumerate(_random_states(rng, 300)):
+        ns = 10_000_000 * k + 999_999_999 * (k % 3)  # seconds and nanoseconds both move
+        frames = ("glideslope", "base_link") if k % 2 else ("map", "b")
+        cases.append((convert.odometry_msg, (xi, ns, *frames), {}))
+        cases.append((convert.wrench_msg, (xi[:2] * 100.0, ns, frames[1]), {}))
+        tag = None if k % 3 == 0 else f"{k:012x}"
+        cases.append((convert.estimate_msg, (ns, xi, k % 7), {"bundle": tag}))
+        cases.append((convert.nominal_input_msg, (ns, xi[:2], xi, k % 3), {"bundle": tag}))
+        cases.append((convert.plan_msg, (ns, xi[:3], rng.standard_normal((4, 2)), xi[:3] + 1), {}))
+    for encode, args, kwargs in cases:
+        msg = encode(*args, **kwargs)
+        raw = encode(*args, **kwargs, raw=True)
+        assert isinstance(raw, bytes)
+        assert deserialize_message(raw, type(msg)) == msg, (encode.__name__, args)
+    with pytest.raises(convert.ConversionError, match="non-finite"):
+        convert.wrench_msg([math.nan, 0.0], 0, raw=True)
+    with pytest.raises(convert.ConversionError, match="block 'x_hat' has non-finite"):
+        convert.estimate_msg(0, [0.0, math.inf], raw=True)

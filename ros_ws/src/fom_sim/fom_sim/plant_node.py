@@ -18,10 +18,12 @@ Parameters
     ``step_timeout``, ``command_timeout``, ``safe_command`` (fom_sim/config/plant.yaml
     says what each one does).
 
-Lockstep: at substep k the plant publishes ``/clock`` = k h, ``ground_truth`` and
-``measurement`` stamped k h, then waits for the ``command`` stamped k h; with it,
-it publishes ``applied_command`` (the same command, stamped k h), integrates, and
-goes on with k + 1. Commands for other substeps are ignored (old ones, a repeat)
+Lockstep: at substep k the plant publishes ``measurement`` stamped k h and ``/clock``
+= k h, then waits for the ``command`` stamped k h; with it, it publishes
+``ground_truth`` stamped k h and ``applied_command`` (the same command, stamped k h),
+integrates, and goes on with k + 1. (The ground truth waits for the command, or in
+realtime for the next tick, so that it is not on the path from the measurement to the
+command; the last one goes out at once.) Commands for other substeps are ignored (old ones, a repeat)
 or rejected (future ones). Step 0 goes out once the start gate is open
 (``msgs_util.graph_node``): every writer of the plant has matched its readers (the
 estimator, the MPC, and the recorder with ``wait_for_recorder``) and the estimator, the
@@ -125,6 +127,7 @@ class PlantNode(GraphNode):
         self.safe_command_steps = 0
         self._safe = False
         self._applied = self.cfg.trim.copy()  # absolute command of the last substep
+        self._truth: tuple[np.ndarray, int] | None = None  # ground truth not sent yet
         self._last_progress = time.monotonic()
         self._wall0 = 0.0
         self._wall_seconds = 0.0
@@ -133,10 +136,9 @@ class PlantNode(GraphNode):
         self.truth_pub = self.create_graph_publisher(Odometry, topics.GROUND_TRUTH)
         self.applied_pub = self.create_graph_publisher(WrenchStamped, topics.APPLIED_COMMAND)
         self.clock_pub = self.create_graph_publisher(Clock, topics.CLOCK) if self.lockstep else None
-        # pre-allocated messages, filled in per publication (rclpy serialises in publish)
-        self._odometry, self._wrench = Odometry(), WrenchStamped()
+        # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
         self.create_subscription(
-            WrenchStamped, topics.COMMAND, self._on_command, self.qos(topics.COMMAND)
+            WrenchStamped, topics.COMMAND, self._on_command, self.qos(topics.COMMAND), raw=True
         )
         self.create_timer(0.05, self._watchdog, clock=self.steady)
         self._tick_timer = None
@@ -213,7 +215,7 @@ class PlantNode(GraphNode):
             if st.name in self._awaited and st.values.get("writers_matched") == "true":
                 self._reported.add(st.name)
 
-    def _on_command(self, msg: WrenchStamped) -> None:
+    def _on_command(self, msg: bytes) -> None:
         try:
             ns, tau = convert.wrench_command(msg)
             # the plant is the clock: no command can be for a later substep than its own
@@ -231,6 +233,8 @@ class PlantNode(GraphNode):
             return self.reject(topics.COMMAND, exc)
         if k in self._sent:
             self.latencies.append(time.monotonic() - self._sent.pop(k))
+        if k == self.loop.k:
+            self._publish_truth()
         if self.lockstep:
             if k == self.loop.k and self.started and not self.loop.done:
                 self._step(tau)
@@ -312,10 +316,11 @@ class PlantNode(GraphNode):
             self._tick_timer = self.create_timer(self.cfg.bundle.h, self._tick, clock=self.steady)
 
     def _step(self, tau) -> None:
+        self._publish_truth()
         k = self.loop.k
         self._applied = tau
         ns = self.cfg.times.ns(k)
-        self.publish(self.applied_pub, convert.wrench_msg, tau, ns, out=self._wrench)
+        self.publish(self.applied_pub, convert.wrench_msg, tau, ns, raw=True)
         self.loop.advance(tau - self.cfg.trim)
         self._publish_step()
 
@@ -324,22 +329,30 @@ class PlantNode(GraphNode):
         self._last_progress = time.monotonic()
         if repeat and k > 0:
             previous = ns - self.cfg.times.h_ns
-            self.publish(
-                self.applied_pub, convert.wrench_msg, self._applied, previous, out=self._wrench
-            )
+            self.publish(self.applied_pub, convert.wrench_msg, self._applied, previous, raw=True)
         y = self.loop.measurement()  # first: the estimator waits for it
-        odom = self._odometry
         sent = y is not None and self.publish(
-            self.measurement_pub, convert.odometry_msg, y, ns, out=odom
+            self.measurement_pub, convert.odometry_msg, y, ns, raw=True
         )
         if sent and not repeat:
             self._sent[k] = time.monotonic()
         if not repeat:
-            self.publish(self.truth_pub, convert.odometry_msg, self.loop.truth(), ns, out=odom)
+            # off the path to the command: sent once the command came (or at the next
+            # substep), so that in one process the other nodes run first
+            self._truth = (self.loop.truth().copy(), ns)
+            if self.loop.done:
+                self._publish_truth()
         if self.clock_pub is not None:
             self.clock_pub.publish(convert.clock_msg(ns))
         if self.loop.done and not repeat:
             self._finish()
+
+    def _publish_truth(self) -> None:
+        """The ground truth of the newest substep, if not sent yet (:meth:`_publish_step`)."""
+        if self._truth is not None:
+            xi, ns = self._truth
+            self._truth = None
+            self.publish(self.truth_pub, convert.odometry_msg, xi, ns, raw=True)
 
     def _finish(self) -> None:
         self._wall_seconds = time.monotonic() - self._wall0

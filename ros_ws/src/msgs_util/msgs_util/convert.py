@@ -85,16 +85,20 @@ from __future__ import annotations
 import array
 import importlib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
+
+from msgs_util import cdr
 
 FRAME_GLIDESLOPE = "glideslope"
 FRAME_BODY = "base_link"
@@ -144,27 +148,36 @@ class ConversionError(ValueError):
 # --------------------------------------------------------------------------- time
 def stamp_msg(ns: int) -> Time:
     """``builtin_interfaces/Time`` of ``ns`` nanoseconds (an integer >= 0)."""
-    if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_STAMP_NS:
-        raise ConversionError(f"stamp must be an integer number of ns >= 0, got {ns!r}")
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    sec, nanosec = split_stamp(ns)
     return Time(sec=sec, nanosec=nanosec)
 
 
-def set_stamp(stamp: Time, ns: int) -> None:
-    """Write ``ns`` into an existing ``builtin_interfaces/Time`` (as :func:`stamp_msg`,
-    without a new message: a pre-allocated message's header is filled in place)."""
+def split_stamp(ns: int) -> tuple[int, int]:
+    """``(sec, nanosec)`` of ``ns`` nanoseconds (an integer >= 0, int32 seconds)."""
     if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_STAMP_NS:
         raise ConversionError(f"stamp must be an integer number of ns >= 0, got {ns!r}")
-    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    return divmod(int(ns), 1_000_000_000)
 
 
 def stamp_ns(msg: Time) -> int:
     """Nanoseconds of a ``builtin_interfaces/Time``; rejects negative or unnormalised ones."""
-    if msg.sec < 0 or not 0 <= msg.nanosec < 1_000_000_000:
+    return _stamp(msg.sec, msg.nanosec)
+
+
+def _stamp(sec: int, nanosec: int) -> int:
+    if sec < 0 or not 0 <= nanosec < 1_000_000_000:
         raise ConversionError(
-            f"stamp must have sec >= 0 and 0 <= nanosec < 1e9, got {msg.sec} s {msg.nanosec} ns"
+            f"stamp must have sec >= 0 and 0 <= nanosec < 1e9, got {sec} s {nanosec} ns"
         )
-    return msg.sec * 1_000_000_000 + msg.nanosec
+    return sec * 1_000_000_000 + nanosec
+
+
+def _read(reader: Callable[[bytes], Any], data: bytes) -> Any:
+    """The fields of a raw (serialised) message, or a ConversionError (``malformed``)."""
+    try:
+        return reader(data)
+    except cdr.CdrError as exc:
+        raise ConversionError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -257,8 +270,8 @@ def pitch_quaternion(theta: float) -> tuple[float, float]:
     return qy, qw  # not met in testing; then within an ulp
 
 
-def _pitch_of(q, name: str) -> float:
-    x, y, z, w = (_finite(f"{name}.{c}", getattr(q, c)) for c in "xyzw")
+def _pitch_of(q: Sequence[float], name: str) -> float:
+    x, y, z, w = (_finite(f"{name}.{c}", float(v)) for c, v in zip("xyzw", q, strict=True))
     if abs(x) > ORIENTATION_TOL or abs(z) > ORIENTATION_TOL:
         raise ConversionError(
             f"{name} must be a rotation about the pitch axis y, got x = {x}, z = {z}"
@@ -276,84 +289,126 @@ def odometry_msg(
     ns: int,
     frame_id: str = FRAME_GLIDESLOPE,
     child_frame_id: str = FRAME_BODY,
-    out: Odometry | None = None,
-) -> Odometry:
+    raw: bool = False,
+) -> Odometry | bytes:
     """``nav_msgs/Odometry`` of the rigid-body state ``xi`` (6) stamped ``ns``.
 
-    ``out``: a message made by this function, filled in again instead of a new one (a
-    publisher's pre-allocated message; rclpy serialises it in ``publish``). Every field
-    this function writes is written again; the others stay 0.
+    ``raw``: its CDR bytes instead, for ``Publisher.publish`` (:class:`msgs_util.cdr.Template`:
+    the same message, without building it).
     """
     xi = _finite_vector("rigid-body state", xi, N_RIGID)
-    msg = Odometry() if out is None else out
-    set_stamp(msg.header.stamp, ns)
-    msg.header.frame_id = frame_id
-    msg.child_frame_id = child_frame_id
+    sec, nanosec = split_stamp(ns)
+    qy, qw = pitch_quaternion(xi[2])
+    if raw:
+        values = np.zeros(cdr.ODOMETRY_DOUBLES)
+        values[[0, 2, 4, 6, 43, 45, 47]] = xi[0], xi[1], qy, qw, xi[3], xi[4], xi[5]
+        key = ("odometry", frame_id, child_frame_id)
+        return _template(key, lambda: _odometry(frame_id, child_frame_id), values.size).fill(
+            values, sec, nanosec
+        )
+    msg = _odometry(frame_id, child_frame_id)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     pose, twist = msg.pose.pose, msg.twist.twist
     pose.position.x, pose.position.z = float(xi[0]), float(xi[1])
-    pose.orientation.y, pose.orientation.w = pitch_quaternion(xi[2])
+    pose.orientation.y, pose.orientation.w = qy, qw
     twist.linear.x, twist.linear.z = float(xi[3]), float(xi[4])
     twist.angular.y = float(xi[5])
     return msg
 
 
-def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
-    """``(stamp_ns, xi)`` of an Odometry written by :func:`odometry_msg`."""
-    if not isinstance(msg, Odometry):
+def _odometry(frame_id: str, child_frame_id: str) -> Odometry:
+    msg = Odometry()
+    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
+    return msg
+
+
+# (kind, frame ids or layout) -> the serialised message the raw encoders refill
+_TEMPLATES: dict[tuple, cdr.Template] = {}
+
+
+def _template(key: tuple, sample: Callable[[], Any], n_values: int, stamp: bool = True):
+    template = _TEMPLATES.get(key)
+    if template is None:
+        if len(_TEMPLATES) >= 64:  # layouts and frames are few; bound it all the same
+            _TEMPLATES.clear()
+        template = _TEMPLATES[key] = cdr.Template(serialize_message(sample()), n_values, stamp)
+    return template
+
+
+def odometry_state(msg: Odometry | bytes) -> tuple[int, np.ndarray]:
+    """``(stamp_ns, xi)`` of an Odometry written by :func:`odometry_msg`, or of its
+    serialised bytes (a ``raw=True`` subscription, :mod:`msgs_util.cdr`)."""
+    if isinstance(msg, bytes):
+        o = _read(cdr.read_odometry, msg)
+        (sec, nanosec, frame), child, v = o.header, o.child_frame_id, o.values
+        px, pz, q, vx, vz, wy = v[0], v[2], v[3:7], v[43], v[45], v[47]
+    elif isinstance(msg, Odometry):
+        h, pose, twist = msg.header, msg.pose.pose, msg.twist.twist
+        sec, nanosec, frame, child = h.stamp.sec, h.stamp.nanosec, h.frame_id, msg.child_frame_id
+        o_ = pose.orientation
+        px, pz, q = pose.position.x, pose.position.z, (o_.x, o_.y, o_.z, o_.w)
+        vx, vz, wy = twist.linear.x, twist.linear.z, twist.angular.y
+    else:
         raise ConversionError(f"expected nav_msgs/Odometry, got {type(msg).__name__}")
-    _frame("header.frame_id", msg.header.frame_id, FRAME_GLIDESLOPE)
-    _frame("child_frame_id", msg.child_frame_id, FRAME_BODY)
-    pose, twist = msg.pose.pose, msg.twist.twist
+    _frame("header.frame_id", frame, FRAME_GLIDESLOPE)
+    _frame("child_frame_id", child, FRAME_BODY)
     xi = np.array(
         [
-            _finite("pose.position.x", pose.position.x),
-            _finite("pose.position.z", pose.position.z),
-            _pitch_of(pose.orientation, "pose.orientation"),
-            _finite("twist.linear.x", twist.linear.x),
-            _finite("twist.linear.z", twist.linear.z),
-            _finite("twist.angular.y", twist.angular.y),
+            _finite("pose.position.x", float(px)),
+            _finite("pose.position.z", float(pz)),
+            _pitch_of(q, "pose.orientation"),
+            _finite("twist.linear.x", float(vx)),
+            _finite("twist.linear.z", float(vz)),
+            _finite("twist.angular.y", float(wy)),
         ]
     )
-    return stamp_ns(msg.header.stamp), xi
+    return _stamp(sec, nanosec), xi
 
 
 # -------------------------------------------------------------------- wrench
 def wrench_msg(
-    tau, ns: int, frame_id: str = FRAME_BODY, out: WrenchStamped | None = None
-) -> WrenchStamped:
+    tau, ns: int, frame_id: str = FRAME_BODY, raw: bool = False
+) -> WrenchStamped | bytes:
     """``geometry_msgs/WrenchStamped`` of the absolute command ``tau = [T_c, M_c]``.
 
-    ``out``: a message made by this function, filled in again (as in :func:`odometry_msg`).
+    ``raw``: its CDR bytes instead (as in :func:`odometry_msg`).
     """
     tau = _finite_vector("command [T_c, M_c]", tau, N_INPUT)
-    msg = WrenchStamped() if out is None else out
-    set_stamp(msg.header.stamp, ns)
+    sec, nanosec = split_stamp(ns)
+    if raw:
+        values = np.array([-tau[0], 0.0, 0.0, 0.0, tau[1], 0.0])
+        sample = lambda: WrenchStamped(header=Header(frame_id=frame_id))
+        return _template(("wrench", frame_id), sample, 6).fill(values, sec, nanosec)
+    msg = WrenchStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     msg.header.frame_id = frame_id
     msg.wrench.force.x = -float(tau[0])
     msg.wrench.torque.y = float(tau[1])
     return msg
 
 
-def wrench_command(msg: WrenchStamped) -> tuple[int, np.ndarray]:
-    """``(stamp_ns, [T_c, M_c])`` of a WrenchStamped written by :func:`wrench_msg`."""
-    if not isinstance(msg, WrenchStamped):
+def wrench_command(msg: WrenchStamped | bytes) -> tuple[int, np.ndarray]:
+    """``(stamp_ns, [T_c, M_c])`` of a WrenchStamped written by :func:`wrench_msg`, or of
+    its serialised bytes (a ``raw=True`` subscription)."""
+    if isinstance(msg, bytes):
+        w = _read(cdr.read_wrench_stamped, msg)
+        (sec, nanosec, frame), (fx, fy, fz, tx, ty, tz) = w.header, w.values.tolist()
+    elif isinstance(msg, WrenchStamped):
+        h, force, torque = msg.header, msg.wrench.force, msg.wrench.torque
+        sec, nanosec, frame = h.stamp.sec, h.stamp.nanosec, h.frame_id
+        fx, fy, fz, tx, ty, tz = force.x, force.y, force.z, torque.x, torque.y, torque.z
+    else:
         raise ConversionError(f"expected geometry_msgs/WrenchStamped, got {type(msg).__name__}")
-    _frame("header.frame_id", msg.header.frame_id, FRAME_BODY)
-    force, torque = msg.wrench.force, msg.wrench.torque
-    for name, value in (
-        ("force.y", force.y),
-        ("force.z", force.z),
-        ("torque.x", torque.x),
-        ("torque.z", torque.z),
-    ):
+    _frame("header.frame_id", frame, FRAME_BODY)
+    for name, value in (("force.y", fy), ("force.z", fz), ("torque.x", tx), ("torque.z", tz)):
         if value != 0.0:
             raise ConversionError(
                 f"wrench.{name} must be 0 (longitudinal command: force.x = -T_c, torque.y = "
                 f"M_c), got {value}",
                 MALFORMED if math.isfinite(value) else NON_FINITE,
             )
-    tau = np.array([-_finite("wrench.force.x", force.x), _finite("wrench.torque.y", torque.y)])
-    return stamp_ns(msg.header.stamp), tau
+    tau = np.array([-_finite("wrench.force.x", fx), _finite("wrench.torque.y", ty)])
+    return _stamp(sec, nanosec), tau
 
 
 # --------------------------------------------------------- labelled arrays
@@ -361,16 +416,15 @@ def blocks_msg(
     ns: int,
     blocks: Sequence[tuple[str, np.ndarray]],
     bundle: str | None = None,
-    out: Float64MultiArray | None = None,
-) -> Float64MultiArray:
+    raw: bool = False,
+) -> Float64MultiArray | bytes:
     """Float64MultiArray in the labelled layout (module docstring) of ``blocks``.
 
     ``bundle``: the identity of the controller bundle the blocks were computed with
     (``ControllerBundle.bundle_id``), written as one more dimension after the blocks,
     ``label = "bundle=<id>"``, ``size = stride = 0`` (no data); None: no tag.
-    ``out``: a message made by this function, filled in again (a publisher's
-    pre-allocated message): its layout is kept when it is already the one of
-    ``blocks`` (compared entry by entry), else written anew; the data always.
+    ``raw``: the CDR bytes instead, for ``Publisher.publish`` (the layout serialised once
+    per layout, :class:`msgs_util.cdr.Template`).
     """
     if isinstance(ns, bool) or int(ns) != ns or not 0 <= ns < MAX_ARRAY_STAMP_NS:
         raise ConversionError(
@@ -398,63 +452,73 @@ def blocks_msg(
         for (label, _, _), arr in zip(want, arrays, strict=False):
             if not np.isfinite(arr).all():
                 raise ConversionError(f"block {label!r} has non-finite entries", NON_FINITE)
-    msg = Float64MultiArray() if out is None else out
-    if out is None or not _layout_is(out.layout, want):
-        msg.layout = MultiArrayLayout(
+    if raw:
+        key = ("array", *want)
+        sample = lambda: _array(want, np.zeros(total))
+        return _template(key, sample, total, stamp=False).fill(buf)
+    return _array(want, buf)
+
+
+def _array(want: list[tuple[str, int, int]], data: np.ndarray) -> Float64MultiArray:
+    return Float64MultiArray(
+        layout=MultiArrayLayout(
             dim=[MultiArrayDimension(label=lb, size=n, stride=st) for lb, n, st in want],
             data_offset=1,
-        )
-    msg.data = array.array("d", buf.tobytes())
-    return msg
+        ),
+        data=array.array("d", data.tobytes()),
+    )
 
 
-def _layout_is(layout: MultiArrayLayout, want: list[tuple[str, int, int]]) -> bool:
-    """Whether ``layout`` has exactly the dimensions ``want`` and ``data_offset = 1``."""
-    dims = layout.dim
-    if layout.data_offset != 1 or len(dims) != len(want):
-        return False
-    for d, (label, size, stride) in zip(dims, want, strict=True):
-        if d.label != label or d.size != size or d.stride != stride:
-            return False
-    return True
-
-
-def bundle_tag(msg: Float64MultiArray) -> str | None:
+def bundle_tag(msg: Float64MultiArray | bytes) -> str | None:
     """The bundle identity a labelled Float64MultiArray carries (:func:`blocks_msg`), or None."""
-    dims = msg.layout.dim
-    if dims and dims[-1].label.startswith(BUNDLE_TAG) and dims[-1].size == 0:
-        return dims[-1].label[len(BUNDLE_TAG) :]
+    return _tag(_array_fields(msg)[0])
+
+
+def _tag(dims: Sequence[tuple[str, int, int]]) -> str | None:
+    if dims and dims[-1][0].startswith(BUNDLE_TAG) and dims[-1][1] == 0:
+        return dims[-1][0][len(BUNDLE_TAG) :]
     return None
 
 
+def _array_fields(msg: Float64MultiArray | bytes) -> tuple[list, int, np.ndarray]:
+    """``(dims as (label, size, stride), data_offset, data)`` of a message or its bytes."""
+    if isinstance(msg, bytes):
+        return _read(cdr.read_float64_multi_array, msg)
+    if not isinstance(msg, Float64MultiArray):
+        raise ConversionError(f"expected std_msgs/Float64MultiArray, got {type(msg).__name__}")
+    dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
+    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
+    return dims, msg.layout.data_offset, data
+
+
 def blocks_of(
-    msg: Float64MultiArray,
+    msg: Float64MultiArray | bytes,
     spec: Sequence[tuple[str, tuple[int, ...]]],
     bundle: str | None = None,
 ) -> tuple[int, list[np.ndarray]]:
-    """``(stamp_ns, [block, ...])`` of a labelled Float64MultiArray.
+    """``(stamp_ns, [block, ...])`` of a labelled Float64MultiArray (or its serialised
+    bytes, from a ``raw=True`` subscription).
 
     ``spec`` lists the expected ``(label, shape)`` in order; anything else is a
     :class:`ConversionError` that says what differs. ``bundle``: the identity of the
     bundle this node runs; a message tagged with another one, or not tagged, is
     rejected (``WRONG_BUNDLE``); None accepts any tag (the recorder, offline readers).
     """
-    if not isinstance(msg, Float64MultiArray):
-        raise ConversionError(f"expected std_msgs/Float64MultiArray, got {type(msg).__name__}")
-    tag = bundle_tag(msg)
+    dims, data_offset, data = _array_fields(msg)
+    tag = _tag(dims)
     if bundle is not None and tag != bundle:
         origin = "carries no bundle id" if tag is None else f"is from bundle {tag!r}"
         raise ConversionError(f"message {origin}, this node runs bundle {bundle!r}", WRONG_BUNDLE)
-    dims = msg.layout.dim[:-1] if tag is not None else msg.layout.dim
+    if tag is not None:
+        dims = dims[:-1]
     want = [label for label, _ in spec]
-    got = [d.label for d in dims]
+    got = [label for label, _, _ in dims]
     if got != want:
         raise ConversionError(f"layout blocks must be {want}, got {got}")
-    if msg.layout.data_offset != 1:
+    if data_offset != 1:
         raise ConversionError(
-            f"layout.data_offset must be 1 (data[0] is the stamp), got {msg.layout.data_offset}"
+            f"layout.data_offset must be 1 (data[0] is the stamp), got {data_offset}"
         )
-    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
     total = 1 + sum(math.prod(shape) for _, shape in spec)
     if data.size != total:
         raise ConversionError(
@@ -462,19 +526,19 @@ def blocks_of(
         )
     if not np.isfinite(data).all():
         raise ConversionError(f"data of blocks {want} has non-finite entries", NON_FINITE)
-    stamp = data[0]
+    stamp = float(data[0])
     if stamp != math.floor(stamp) or not 0 <= stamp < MAX_ARRAY_STAMP_NS:
         raise ConversionError(f"data[0] must be the stamp in integer ns >= 0, got {stamp!r}")
     out, pos = [], 1
-    for d, (label, shape) in zip(dims, spec, strict=True):
+    for (_, d_size, d_stride), (label, shape) in zip(dims, spec, strict=True):
         size = math.prod(shape)
-        if d.size != shape[0] or d.stride != size:
+        if d_size != shape[0] or d_stride != size:
             raise ConversionError(
                 f"block {label!r} must have size {shape[0]} and stride {size}, "
-                f"got size {d.size} and stride {d.stride}",
+                f"got size {d_size} and stride {d_stride}",
                 WRONG_SIZE,
             )
-        out.append(data[pos : pos + size].reshape(shape).copy())
+        out.append(data[pos : pos + size].reshape(shape).astype(np.float64))
         pos += size
     return int(stamp), out
 
@@ -488,11 +552,11 @@ def _count(name: str, value, top: int = MAX_ARRAY_STAMP_NS) -> float:
 
 
 def estimate_msg(
-    ns: int, xhat, age: int = 0, *, bundle: str | None = None, out=None
+    ns: int, xhat, age: int = 0, *, bundle: str | None = None, raw: bool = False
 ) -> Float64MultiArray:
     """``x_hat`` and its ``age``: substeps since the last measurement it used (0: fresh)."""
     blocks = [("x_hat", xhat), ("age", [_count("estimate age", age)])]
-    return blocks_msg(ns, blocks, bundle, out)
+    return blocks_msg(ns, blocks, bundle, raw)
 
 
 def estimate_of(
@@ -503,8 +567,10 @@ def estimate_of(
     return ns, xhat, int(_count("block 'age'", age[0]))
 
 
-def nominal_state_msg(ns: int, xbar, *, bundle: str | None = None, out=None) -> Float64MultiArray:
-    return blocks_msg(ns, [("x_bar", xbar)], bundle, out)
+def nominal_state_msg(
+    ns: int, xbar, *, bundle: str | None = None, raw: bool = False
+) -> Float64MultiArray:
+    return blocks_msg(ns, [("x_bar", xbar)], bundle, raw)
 
 
 def nominal_state_of(
@@ -519,11 +585,11 @@ N_MODES = 3
 
 
 def nominal_input_msg(
-    ns: int, ubar, xbar, mode: int = 0, *, bundle: str | None = None, out=None
+    ns: int, ubar, xbar, mode: int = 0, *, bundle: str | None = None, raw: bool = False
 ) -> Float64MultiArray:
     """``u_bar``, ``x_bar`` of one MPC step and the MPC's ``mode`` (0 plan, 1 fallback, 2 wave-off)."""
     blocks = [("u_bar", ubar), ("x_bar", xbar), ("mode", [_count("mpc mode", mode, N_MODES)])]
-    return blocks_msg(ns, blocks, bundle, out)
+    return blocks_msg(ns, blocks, bundle, raw)
 
 
 def nominal_input_of(
@@ -536,10 +602,10 @@ def nominal_input_of(
 
 
 def plan_msg(
-    ns: int, xbar, u_plan, x_plan, *, bundle: str | None = None, out=None
+    ns: int, xbar, u_plan, x_plan, *, bundle: str | None = None, raw: bool = False
 ) -> Float64MultiArray:
     blocks = [("x_bar", xbar), ("u_plan", u_plan), ("x_plan", x_plan)]
-    return blocks_msg(ns, blocks, bundle, out)
+    return blocks_msg(ns, blocks, bundle, raw)
 
 
 def plan_of(

@@ -117,6 +117,7 @@ class GraphNode(Node):
         self._match_timer = self.create_timer(
             MATCH_POLL_PERIOD, self._check_writers, clock=self.steady
         )
+        self._later: list[tuple] = []  # publish_later: (publisher, encode, args, kwargs)
 
     @property
     def rejected(self) -> int:
@@ -292,6 +293,30 @@ class GraphNode(Node):
             return False
         publisher.publish(msg)
         return True
+
+    def publish_later(
+        self, publisher, encode: Callable[..., Any], *args: Any, **kwargs: Any
+    ) -> None:
+        """Publish as :meth:`publish`, once the callbacks already waiting have run (a task
+        on the node's executor, queued after them).
+
+        For what is off the control path (the controller's nominal state): in one process
+        the command that the plant waits for is handled first (docs/benchmarks.md, "Loop
+        latency"). A topic whose messages all go through here keeps their order. The
+        arguments are encoded when published: pass arrays that are not changed after.
+        """
+        executor = self.executor
+        if executor is None:  # not spun yet (a test calling a callback): publish now
+            self.publish(publisher, encode, *args, **kwargs)
+            return
+        self._later.append((publisher, encode, args, kwargs))
+        if len(self._later) == 1:  # one task runs everything pending
+            executor.create_task(self._publish_pending)
+
+    def _publish_pending(self) -> None:
+        pending, self._later = self._later, []
+        for publisher, encode, args, kwargs in pending:
+            self.publish(publisher, encode, *args, **kwargs)
 
 
 def make_executor(context=None):

@@ -44,17 +44,21 @@ class ControllerNode(GraphNode):
         self.box = InputBox(self.cfg.bundle.u_box)  # original input bounds of u
         self.clamped = 0
         self.command_pub = self.create_graph_publisher(WrenchStamped, topics.COMMAND)
-        self._command = WrenchStamped()  # pre-allocated, filled in per command
         self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
-        self._nominal = Float64MultiArray()  # pre-allocated, filled in per nominal state
+        # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
         self.create_subscription(
-            Float64MultiArray, topics.ESTIMATE, self._on_estimate, self.qos(topics.ESTIMATE)
+            Float64MultiArray,
+            topics.ESTIMATE,
+            self._on_estimate,
+            self.qos(topics.ESTIMATE),
+            raw=True,
         )
         self.create_subscription(
             Float64MultiArray,
             topics.NOMINAL_INPUT,
             self._on_nominal_input,
             self.qos(topics.NOMINAL_INPUT),
+            raw=True,
         )
 
     def _make_loop(self) -> ControllerLoop:
@@ -65,7 +69,7 @@ class ControllerNode(GraphNode):
             parts.nominal, parts.law, cfg.scenario, cfg.n_pre, cfg.steps_per_solve, cfg.realtime
         )
 
-    def _on_estimate(self, msg: Float64MultiArray) -> None:
+    def _on_estimate(self, msg: bytes) -> None:
         try:
             ns, xhat, _age = convert.estimate_of(msg, self.n, bundle=self.bundle_id)
             k = self.accept_step(ns, self.loop.k, "estimate")
@@ -73,7 +77,7 @@ class ControllerNode(GraphNode):
             return self.reject(topics.ESTIMATE, exc)
         self._publish(self.loop.add_estimate(k, xhat))
 
-    def _on_nominal_input(self, msg: Float64MultiArray) -> None:
+    def _on_nominal_input(self, msg: bytes) -> None:
         try:
             ns, ubar, xbar, mode = convert.nominal_input_of(
                 msg, self.m, self.n, bundle=self.bundle_id
@@ -113,14 +117,14 @@ class ControllerNode(GraphNode):
             ns = self.cfg.times.ns(k)
             if kind == "command":
                 tau = self.cfg.trim + self.guard(k, value)
-                self.publish(self.command_pub, convert.wrench_msg, tau, ns, out=self._command)
-            else:
-                self.publish(
+                self.publish(self.command_pub, convert.wrench_msg, tau, ns, raw=True)
+            else:  # off the path to the plant (GraphNode.publish_later)
+                self.publish_later(
                     self.nominal_pub,
                     convert.nominal_state_msg,
                     *(ns, value),
                     bundle=self.bundle_id,
-                    out=self._nominal,
+                    raw=True,
                 )
 
     def current_step(self) -> int:

@@ -42,15 +42,20 @@ class EstimatorNode(GraphNode):
         super().__init__("estimator", **kwargs)
         self.loop = self._make_loop()
         self.estimate_pub = self.create_graph_publisher(Float64MultiArray, topics.ESTIMATE)
-        self._estimate = Float64MultiArray()  # pre-allocated, filled in per estimate
+        # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
         self.create_subscription(
-            Odometry, topics.MEASUREMENT, self._on_measurement, self.qos(topics.MEASUREMENT)
+            Odometry,
+            topics.MEASUREMENT,
+            self._on_measurement,
+            self.qos(topics.MEASUREMENT),
+            raw=True,
         )
         self.create_subscription(
             WrenchStamped,
             topics.APPLIED_COMMAND,
             self._on_applied,
             self.qos(topics.APPLIED_COMMAND),
+            raw=True,
         )
 
     def _make_loop(self) -> EstimatorLoop:
@@ -65,7 +70,7 @@ class EstimatorNode(GraphNode):
             join_in_flight=self.cfg.join_in_flight,
         )
 
-    def _on_measurement(self, msg: Odometry) -> None:
+    def _on_measurement(self, msg: bytes) -> None:
         try:
             ns, y = convert.odometry_state(msg)
             k = self.accept_step(ns, self.loop.k, "measurement")
@@ -73,7 +78,7 @@ class EstimatorNode(GraphNode):
             return self.reject(topics.MEASUREMENT, exc)
         self._publish(self.loop.add_measurement(k, y))
 
-    def _on_applied(self, msg: WrenchStamped) -> None:
+    def _on_applied(self, msg: bytes) -> None:
         try:
             ns, tau = convert.wrench_command(msg)
             k = self.accept_step(ns, self.loop.k, "applied command")
@@ -89,7 +94,7 @@ class EstimatorNode(GraphNode):
                 convert.estimate_msg,
                 *(ns, xhat, age),
                 bundle=self.bundle_id,
-                out=self._estimate,
+                raw=True,
             )
 
     def current_step(self) -> int:

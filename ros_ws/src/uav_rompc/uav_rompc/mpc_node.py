@@ -25,10 +25,13 @@ faults (``offline.control.faults.FaultyPlanner``).
 
 Pacing: plan j is solved once the graph is within one MPC step of ``k_j``: in
 lockstep when ``/clock`` reaches ``k_j - 5`` (the node stops listening to the
-nominal state after the hand-over); in realtime on a 20 Hz steady-clock timer, at most two plans per tick,
-never more than one MPC step ahead of the controller. Solving ahead is exact
-(the nominal trajectory does not depend on the measurements) and keeps the QP off
-the critical path.
+nominal state after the hand-over); in realtime when the controller's ``nominal_state``
+reaches ``k_j - 4`` (at most two plans per message), never more than one MPC step ahead
+of the controller. Solving ahead is exact (the nominal trajectory does not depend on
+the measurements) and keeps the QP off the critical path: the controller sends its
+nominal state after its command, so in one process the solve comes after the plant
+has its command, about 9 ms before the next substep (a 20 Hz timer instead fell on the
+plant's tick in one of five substeps, docs/benchmarks.md, "Loop latency").
 
 Parameters: the graph's (msgs_util.graph_config) and :data:`PARAMETERS`
 (uav_rompc/config/graph.yaml says what each one does).
@@ -54,7 +57,7 @@ from offline.control.waveoff import (
 )
 from uav_rompc.loops import MPCLoop, Plan, PlannerFailure
 
-MAX_SOLVES_PER_TICK = 2  # realtime: catch up by at most this many plans per timer tick
+MAX_SOLVES_PER_TICK = 2  # realtime: catch up by at most this many plans per nominal state
 
 PARAMETERS = {
     "qp_time_budget": (
@@ -88,17 +91,14 @@ class MPCNode(GraphNode):
         self._last_published: list[Plan] = []
         self.input_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_INPUT)
         self.plan_pub = self.create_graph_publisher(Float64MultiArray, topics.PLAN)
-        # pre-allocated, filled in per plan (publish serialises at once)
-        self._input_msg, self._plan_msg = Float64MultiArray(), Float64MultiArray()
         self.nominal_sub = self.create_subscription(
             Float64MultiArray,
             topics.NOMINAL_STATE,
             self._on_nominal_state,
             self.qos(topics.NOMINAL_STATE),
+            raw=True,  # the CDR bytes, read by msgs_util.cdr
         )
-        if self.cfg.realtime:
-            self.create_timer(self.cfg.bundle.dt, self._on_timer, clock=self.steady)
-        else:
+        if not self.cfg.realtime:
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.qos(topics.CLOCK))
 
     def _make_loop(self) -> MPCLoop:
@@ -168,7 +168,7 @@ class MPCNode(GraphNode):
         self.k_now = max(self.k_now, k)
         self._solve_due()
 
-    def _on_nominal_state(self, msg: Float64MultiArray) -> None:
+    def _on_nominal_state(self, msg: bytes) -> None:
         try:
             ns, xbar = convert.nominal_state_of(msg, self.loop.nominal.n, bundle=self.bundle_id)
             k = self.accept_step(ns, max(self.k_now, 0), "nominal state")
@@ -181,9 +181,8 @@ class MPCNode(GraphNode):
             if self.loop.started and not self.cfg.realtime:
                 # lockstep: /clock paces the rest; one callback per substep less
                 self.destroy_subscription(self.nominal_sub)
-
-    def _on_timer(self) -> None:
-        self._solve_due(MAX_SOLVES_PER_TICK)
+        elif self.cfg.realtime:
+            self._solve_due(MAX_SOLVES_PER_TICK)
 
     # ------------------------------------------------------------------ solve
     def _solve_due(self, limit: int | None = None) -> None:
@@ -217,14 +216,14 @@ class MPCNode(GraphNode):
             plan.x_bar,
             plan.mode,
             bundle=tag,
-            out=self._input_msg,
+            raw=True,
         )
         self.publish(
             self.plan_pub,
             convert.plan_msg,
             *(ns, plan.x_bar, plan.u_plan, plan.x_plan),
             bundle=tag,
-            out=self._plan_msg,
+            raw=True,
         )
 
     def current_step(self) -> int:
