@@ -187,3 +187,28 @@ def test_a_failure_of_the_very_first_qp_is_fatal(bundle_level1):
 
     with pytest.raises(PlannerFailure, match="QP failed at substep 0"):
         _Graph(bundle_level1, "A", 1.0, "off", wrap=wrap).run()
+
+
+def test_realtime_controller_waits_for_the_first_plan_and_counts_only_a_kept_plan_late(
+    bundle_level1,
+):
+    b = bundle_level1
+    sc = scenario_from_bundle(b, "A")
+    q = loop_parts(b)
+    s = b.substeps
+    ctl = ControllerLoop(q.nominal, q.law, sc, 0, s, realtime=True)
+    mpc = MPCLoop(q.planner, q.nominal, 0, s)
+    xhat = np.zeros(q.nominal.n)
+    # substep 0: the nominal state goes out first; the plan is solved from it
+    out = ctl.add_estimate(0, xhat)
+    assert [kind for kind, _, _ in out] == ["nominal_state"] and ctl.late_plans == 0
+    mpc.add_nominal_state(0, out[0][2], realtime=True)
+    plan = mpc.solve()
+    out = ctl.add_plan(plan.step, plan.u_bar, plan.x_bar, plan.mode)
+    assert out[0][0] == "command" and ctl.late_plans == 0
+    # substeps 1 .. s: the plan of step 1 (substep s) does not come; the first plan is
+    # kept, propagated, and counted late once it is a whole MPC step old
+    for k in range(1, s + 1):
+        out = ctl.add_estimate(k, xhat)
+        assert "command" in [kind for kind, _, _ in out], k
+    assert ctl.late_plans == 1 and ctl.skipped == 0

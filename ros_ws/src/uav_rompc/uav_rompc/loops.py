@@ -51,7 +51,8 @@ realtime mode nothing waits: a lost measurement is replaced by the prediction
 ``EstimatorLoop.filled``); the controller steps over a lost estimate and, when the
 plan of the current MPC step is late, keeps the previous one and adopts the new
 one when it arrives, propagated to the current substep (``late_plans``,
-``skipped``).
+``skipped``). The first plan (at ``t = 0``) cannot come before the controller's
+nominal state of that substep, so it is waited for, not counted late.
 
 Repeats: a message for a substep that was already handled makes a loop return its
 latest output again, so a node re-publishes it; this is how a lockstep graph
@@ -404,7 +405,9 @@ class ControllerLoop:
         if self.realtime:
             ready = [g for g in self._plans if g <= k]
             if not ready:
-                if self.plan_step is None or k - self.plan_step >= self.s:
+                # the first plan is awaited, not late: the MPC solves it from the nominal
+                # state of this very substep (a later estimate first: a skipped substep)
+                if self.plan_step is not None and k - self.plan_step >= self.s:
                     self.late_plans += 1
                 return self.plan_step is not None
             g = max(ready)
