@@ -7,6 +7,11 @@ what they read and raise :class:`ConversionError` (a ``ValueError``) naming the
 field and what was expected; encoders refuse non-finite input the same way, so a
 node never publishes NaN. Topics and types: :mod:`msgs_util.topics`.
 
+Decoders take a deserialised message or its CDR bytes (a ``raw=True`` subscription);
+encoders return a message or, with ``raw=True``, its CDR bytes for ``publish``. The
+bytes are read and written by :mod:`msgs_util.cdr`, which the graph's nodes use on the
+loop's path (docs/graph.md, "On the wire").
+
 Frames (docs/conventions.md)
 ----------------------------
 ``glideslope`` (:data:`FRAME_GLIDESLOPE`) is the relative frame R: inertial, moving
