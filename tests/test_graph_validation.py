@@ -745,3 +745,32 @@ def test_sixty_seconds_of_hostile_traffic_the_realtime_scenario_still_converges(
 ):
     run = _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, 60.0, 300, 15)
     _check_hostile_run(bundle_level1, 60.0, *run, converge=True)
+
+
+def test_hostile_traffic_stopped_by_sigint_mid_publish_exits_cleanly(tmp_path):
+    # rclpy's SIGINT handler shuts the context down at once, while Python's own
+    # KeyboardInterrupt comes at the next bytecode, if at all: a process started with
+    # SIGINT ignored (a shell's background job) never gets it. A publish after the
+    # shutdown fails ("publisher's context is invalid"); before the tool took that as the
+    # end of the run it exited 1, 11 times in 12 when started so
+    import signal
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain_id(16)), PYTHONUNBUFFERED="1")
+    # the shell ignores SIGINT and execs the tool, which inherits that
+    cmd = ["sh", "-c", 'trap "" INT; exec "$0" "$@"', sys.executable, "-m", "msgs_util.hostile"]
+    cmd += ["--rate", "2000", "--duration", "30"]
+    for attempt in range(3):
+        log_path = tmp_path / f"hostile{attempt}.log"
+        with open(log_path, "w") as log:
+            proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+            try:
+                time.sleep(1.5 + 0.3 * attempt)  # started (about 1 s), then into the loop
+                proc.send_signal(signal.SIGINT)
+                code = proc.wait(timeout=30)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+        out = log_path.read_text()
+        assert code == 0 and "Traceback" not in out, out[-3000:]
+        assert "hostile_traffic: sent" in out, out[-3000:]

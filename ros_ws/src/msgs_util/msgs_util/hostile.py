@@ -311,6 +311,12 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
                 time.sleep(pause)
     except KeyboardInterrupt:
         pass
+    except Exception:
+        # SIGINT or SIGTERM shut the context down between rclpy.ok() and a publish or
+        # spin, which then fails ("publisher's context is invalid"): that is the end of
+        # the run, not an error; anything while the context is still up is one
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
