@@ -23,8 +23,8 @@ Lockstep: at substep k the plant publishes ``measurement`` stamped k h and ``/cl
 ``ground_truth`` stamped k h and ``applied_command`` (the same command, stamped k h),
 integrates, and goes on with k + 1. (The ground truth waits for the command, or in
 realtime for the next tick, so that it is not on the path from the measurement to the
-command; the last one goes out at once.) Commands for other substeps are ignored (old ones, a repeat)
-or rejected (future ones). Step 0 goes out once the start gate is open
+command; the last one goes out at once.) Commands for other substeps are ignored (old
+ones, a repeat) or rejected (future ones). Step 0 goes out once the start gate is open
 (``msgs_util.graph_node``): every writer of the plant has matched its readers (the
 estimator, the MPC, and the recorder with ``wait_for_recorder``) and the estimator, the
 MPC and the controller have reported ``writers_matched`` on ``/diagnostics``, so no
