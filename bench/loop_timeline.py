@@ -5,7 +5,7 @@
 Flies scenario A in realtime through ``scripts/run_graph.sh --compose all`` (plant,
 estimator, MPC and controller in one container, the recorder apart; disturbances and
 noise on), with the container's callbacks wrapped to note their start and end
-(``time.monotonic``, a few µs each). Per substep it follows the chain from the plant's
+(``time.monotonic``; the wrapper adds its own small cost). Per substep it follows the chain from the plant's
 tick to the callback that receives the command, and prints the median and p90 of each
 callback's duration and of the gaps between them (the executor taking the next
 message), how often each chain occurred, and the plant's own latency figures from the
@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import machine
+from bench.graph import plant_status
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_GRAPH = ROOT / "scripts" / "run_graph.sh"
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bundle", type=Path, default=ROOT / "out/controller_bundle.npz")
     parser.add_argument("--out", type=Path, default=ROOT / "out")
     args = parser.parse_args(argv)
-    from offline.reports.graph_report import last_statuses, read_recording
+    from offline.reports.graph_report import read_recording
 
     venv_bin = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="loop_timeline_") as tmp:
@@ -147,11 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             print(proc.stderr[-3000:], file=sys.stderr)
             return 1
         events = json.loads(events_path.read_text())
-        plant = next(
-            v
-            for k, v in last_statuses(read_recording(run_out / "graph_A_realtime")).items()
-            if k.endswith("plant")
-        )
+        plant = plant_status(read_recording(run_out / "graph_A_realtime"))
     seen, spans, tick_to_command = chains(events)
     table = {
         key: {

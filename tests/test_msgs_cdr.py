@@ -168,3 +168,14 @@ def test_bad_encapsulation_and_broken_strings_are_named():
     with pytest.raises(convert.ConversionError) as err:
         convert.wrench_command(good[:20])
     assert err.value.reason == convert.MALFORMED
+
+
+def test_the_leading_stamp_the_recorder_takes_as_publish_time():
+    from uav_rompc.mcap_bag import cdr_leading_stamp_ns
+
+    clock = serialize_message(convert.clock_msg(1_797_178_426_730_672_694))
+    assert cdr.read_leading_stamp(clock) == (1_797_178_426, 730_672_694)
+    be = _wrench_cdr(EncapsulationKind.CDR_BE, 3, 5, "base_link", [0.0] * 6)
+    assert cdr_leading_stamp_ns(be) == 3_000_000_005
+    assert cdr_leading_stamp_ns(clock[:11]) is None  # cut short
+    assert cdr_leading_stamp_ns(b"\x00\x03" + clock[2:]) is None  # parameter-list CDR

@@ -115,13 +115,22 @@ class _Reader:
         except UnicodeDecodeError as exc:
             raise CdrError(f"{what} at byte {start} is not UTF-8 ({exc.reason})") from None
 
+    def stamp(self, what: str) -> tuple[int, int]:
+        return _STAMP[self.order].unpack_from(self.data, self._span(8, 4, what))
+
     def header(self) -> Header:
-        sec, nanosec = _STAMP[self.order].unpack_from(self.data, self._span(8, 4, "header.stamp"))
+        sec, nanosec = self.stamp("header.stamp")
         return Header(sec, nanosec, self.string("header.frame_id"))
 
     def float64s(self, count: int, what: str) -> np.ndarray:
         start = self._span(8 * count, 8 if count else 1, what)
         return np.frombuffer(self.data, dtype=_F8[self.order], count=count, offset=start)
+
+
+def read_leading_stamp(data: bytes) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a serialised message that begins with a
+    ``builtin_interfaces/Time`` (a ``std_msgs/Header`` first, or ``rosgraph_msgs/Clock``)."""
+    return _Reader(data, "builtin_interfaces/Time").stamp("stamp")
 
 
 def read_odometry(data: bytes) -> Odometry:

@@ -58,7 +58,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import struct
 import sys
 import threading
 import time
@@ -76,6 +75,8 @@ from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2.decoder import DecoderFactory
+
+from msgs_util import cdr
 
 #: rosbag2 metadata version written (ROS 2 Jazzy, rosbag2 0.26: QoS as a YAML list with
 #: policy names as strings, ``ros_distro`` present).
@@ -278,16 +279,13 @@ def cdr_leading_stamp_ns(data: bytes) -> int | None:
     """Return the time in ns of a CDR payload that begins with a ``builtin_interfaces/Time``.
 
     The payload is the 4-byte encapsulation header (``00 01``: little endian, ``00 00``: big
-    endian) followed by ``int32 sec`` and ``uint32 nanosec``. Returns ``None`` for a payload
-    too short or with another encapsulation.
+    endian) followed by ``int32 sec`` and ``uint32 nanosec``
+    (:func:`msgs_util.cdr.read_leading_stamp`). Returns ``None`` for a payload too short or
+    with another encapsulation.
     """
-    if len(data) < 12 or data[0] != 0:
-        return None
-    if data[1] == 1:
-        sec, nanosec = struct.unpack_from("<iI", data, 4)
-    elif data[1] == 0:
-        sec, nanosec = struct.unpack_from(">iI", data, 4)
-    else:
+    try:
+        sec, nanosec = cdr.read_leading_stamp(data)
+    except cdr.CdrError:
         return None
     return sec * 1_000_000_000 + nanosec
 

@@ -57,7 +57,7 @@ from offline.control.waveoff import (
 )
 from uav_rompc.loops import MPCLoop, Plan, PlannerFailure
 
-MAX_SOLVES_PER_TICK = 2  # realtime: catch up by at most this many plans per nominal state
+MAX_CATCH_UP_SOLVES = 2  # realtime: catch up by at most this many plans per nominal state
 
 PARAMETERS = {
     "qp_time_budget": (
@@ -182,7 +182,7 @@ class MPCNode(GraphNode):
                 # lockstep: /clock paces the rest; one callback per substep less
                 self.destroy_subscription(self.nominal_sub)
         elif self.cfg.realtime:
-            self._solve_due(MAX_SOLVES_PER_TICK)
+            self._solve_due(MAX_CATCH_UP_SOLVES)
 
     # ------------------------------------------------------------------ solve
     def _solve_due(self, limit: int | None = None) -> None:
