@@ -1,41 +1,14 @@
-"""What every benchmark shares: the machine description and the merge into
-``out/bench.json`` (DESIGN.md section 8), written atomically."""
+"""What every benchmark shares: the machine description (:func:`offline.provenance.machine`)
+and the merge into ``out/bench.json`` (DESIGN.md section 8), written atomically."""
 
 from __future__ import annotations
 
 import json
-import os
-import platform
-from importlib import metadata
 from pathlib import Path
 
+from offline.provenance import machine
 
-def machine(packages: tuple[str, ...] = ()) -> dict:
-    """Python, CPU, platform, load average at the time of the call and the installed
-    versions of ``packages`` (distribution names; None when not installed)."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    versions: dict[str, str | None] = {}
-    for name in packages:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    return {
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "cpu": cpu,
-        "cpu_count": os.cpu_count(),
-        "load_average": list(os.getloadavg()),
-        "versions": versions,
-        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
-    }
+__all__ = ["machine", "merge_bench_json"]
 
 
 def merge_bench_json(path: str | Path, keys: dict) -> None:

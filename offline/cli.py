@@ -30,6 +30,7 @@ from offline.config import (
     load_config,
     synthesis_config_from_dict,
 )
+from offline.montecarlo.spec import DEFAULT_RUNS
 from offline.synthesis.terminal_set import TerminalSetError
 from offline.synthesis.tightening import TighteningError
 
@@ -77,7 +78,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     rom_stage = build_rom_stage(build, synthesis, cache)
     rom_section, rom_md = rom_report(rom_stage, out)
-    from offline.reports.scenario_report import scenario_report
+    from offline.reports.scenario_report import handover_report, scenario_report
     from offline.reports.tightening_report import tightening_report
     from offline.synthesis.controller_stage import BUNDLE_NAME, build_controller_stage
 
@@ -88,6 +89,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     tight_section["cached"] = ctrl.cached
     t_sc = time.perf_counter()
     sc_section, sc_md = scenario_report(ctrl.bundle, out, seed=args.seed)
+    handover_section, handover_md = handover_report(ctrl.bundle)
     stage_seconds = {
         "cfd": cfd_section.get("seconds"),
         "rom": rom_section["seconds"],
@@ -99,6 +101,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "rom": rom_section,
         "tightening": tight_section,
         "scenarios": sc_section,
+        "handover": handover_section,
         "meta": {
             "seconds": time.perf_counter() - t0,
             "stage_seconds": stage_seconds,
@@ -117,6 +120,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         + tight_md
         + "\n"
         + sc_md
+        + "\n"
+        + handover_md
         + "\n## Stage times\n\n"
         + "\n".join(f"- {k}: {v:.1f} s" for k, v in stage_seconds.items() if v is not None)
         + f"\n- total: {report['meta']['seconds']:.1f} s, peak RSS "
@@ -170,21 +175,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
-    if summary["waveoffs"]:
-        print(
-            f"montecarlo: {summary['waveoffs']} runs waved off (counted apart from the "
-            f"{summary['flown'] - summary['waveoffs']} that stayed on the approach; "
-            f"{summary['first_qp_infeasible']} with the first QP infeasible); see "
-            f"{args.out}/montecarlo.md",
-            file=sys.stderr,
-        )
-    if summary["guarantee_holds"] and summary["all_runs_flown"]:
+    if summary["guarantee_holds"]:
         return 0
     print(
-        f"montecarlo: guarantee {'held' if summary['guarantee_holds'] else 'NOT held'} in the "
-        f"{summary['flown']} runs flown; {summary['violations']} with violations, "
-        f"{summary['errors']} not flown to the end ({summary['first_qp_infeasible']} with the "
-        f"first QP infeasible); see {args.out}/montecarlo.md",
+        f"montecarlo: guarantee NOT held: {summary['failures']} of {summary['runs']} runs "
+        f"failed ({summary['violations']} with violations, {summary['waveoffs']} waved off, "
+        f"{summary['first_qp_infeasible']} with the first QP infeasible, "
+        f"{summary['errors_over_bound']} with an error over its bound, {summary['errors']} "
+        f"not flown to the end); see {args.out}/montecarlo.md",
         file=sys.stderr,
     )
     return 1
@@ -301,7 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     mc.add_argument("--out", default="out", help="output folder (default: out)")
     mc.add_argument(
-        "--runs", type=_int_at_least(1), default=200, help="runs per scenario (default: 200)"
+        "--runs",
+        type=_int_at_least(1),
+        default=DEFAULT_RUNS,
+        help="runs per scenario (default: %(default)s, the size that proves 99.73 %% at 95 %% "
+        "confidence when none fails)",
     )
     mc.add_argument(
         "--scenarios", type=_scenarios, default=("A", "B"), help="e.g. A,B (default: A,B)"

@@ -6,8 +6,10 @@ nodes, the reference simulator and the tests use the very same numbers:
 
 * plant: the descriptor FOM ``fom_E, fom_A, fom_B, fom_Bw, fom_C`` and its grid;
 * ROM and gains: ``rom_Ar, rom_Br, rom_Bdr, rom_Cr, K, L``;
-* the MPC model ``mpc_A, mpc_B`` (ZOH at ``dt``, eq. 13); the estimator and nominal
-  ROM discretise ``rom_*`` at the substep themselves (exact ZOH, deterministic);
+* the MPC model ``mpc_A, mpc_B`` (ZOH at ``dt``, eq. 13) and the nominal between samples
+  ``mpc_sub_A, mpc_sub_B`` (``s`` substeps of the nominal ROM, s = 1 .. substeps - 1,
+  for the QP's rows between samples); the estimator and nominal ROM discretise
+  ``rom_*`` at the substep themselves (exact ZOH, deterministic);
 * the fluid kernel of the backward-Euler FOM at the substep (``kernel_f``,
   ``kernel_sigma``, ``kernel_e11``, ``kernel_hb1``, ``kernel_hbw1``;
   :mod:`offline.control.fluid_kernel`), so the plant needs no sparse factorisation;
@@ -15,8 +17,11 @@ nodes, the reference simulator and the tests use the very same numbers:
 * the constraint boxes: ``z_box, u_box`` (original), ``z_tight, u_tight``
   (tightened), ``error_bound`` (8 rows), ``d_box, v_box``;
 * scenario data: ``scenario_b_x0`` (FOM state of the V = 35 m/s, gamma = -2 deg
-  equilibrium at t = -50 s), ``scenario_b_u`` (its trim command deviation) and
-  ``scenario_b_free`` (the loads of its fluid state, for the convolution plant);
+  equilibrium at t = -50 s), ``scenario_b_u`` (its trim command deviation),
+  ``scenario_b_free`` (the loads of its fluid state, for the convolution plant), and
+  the ROM's steady state of the same flight, ``scenario_b_xbar0`` at t = -50 s and
+  ``scenario_b_ubar``, where the estimator and the nominal ROM start and what the
+  nominal flies until the hand-over (:mod:`offline.control.scenarios`);
 * ``V_cfd, T_cfd``: the lift of reduced fluid states (for initialising and plots).
 
 ``meta`` holds ``dt, substeps, horizon, tau, grid, trim`` and the names.
@@ -35,7 +40,7 @@ import scipy.sparse as sp
 from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
 from offline.systems import DescriptorSystem
 
-SCHEMA = "controller/1"
+SCHEMA = "controller/2"  # 2: scenario B's hand-over, the QP's rows between samples
 FIELDS = (
     "fom_E",
     "fom_A",
@@ -50,6 +55,8 @@ FIELDS = (
     "L",
     "mpc_A",
     "mpc_B",
+    "mpc_sub_A",
+    "mpc_sub_B",
     "Q",
     "R",
     "P",
@@ -70,6 +77,8 @@ FIELDS = (
     "scenario_b_x0",
     "scenario_b_u",
     "scenario_b_free",
+    "scenario_b_xbar0",
+    "scenario_b_ubar",
     "V_cfd",
     "T_cfd",
     "kernel_f",

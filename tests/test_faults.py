@@ -3,8 +3,6 @@
 solver failures (fallback plans, the time budget, the wave-off), with the graph's loops
 against the reference simulator. The real graph is tested in test_graph_faults.py."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from test_graph_loops import _Graph  # the four loops wired like the lockstep graph
@@ -250,11 +248,10 @@ def test_loops_wave_off_exactly_like_simulate_and_climb_within_the_input_bounds(
     assert ref.xi[-1, 4] > 1.0  # dp_z_dot, m/s
 
 
-def test_monte_carlo_counts_a_run_that_waved_off_apart_not_as_a_violation(
-    bundle_level1, monkeypatch
-):
-    """A run whose first QP fails waves off: flown to the end, counted in ``waveoffs``,
-    no violation (inputs kept), not in the ratios; the guarantee holds on the others."""
+def test_monte_carlo_counts_a_run_that_waved_off_as_a_failed_approach(bundle_level1, monkeypatch):
+    """A run whose first QP fails waves off: flown to the end on the go-around's
+    constraints, no violation (inputs kept, the climb above the glideslope allowed), not
+    in the ratios, and counted as a failed approach: the guarantee does not hold."""
     from offline.montecarlo import run as mc_run
     from offline.montecarlo.report import aggregate
 
@@ -273,28 +270,35 @@ def test_monte_carlo_counts_a_run_that_waved_off_apart_not_as_a_violation(
     assert (summary["flown"], summary["waveoffs"], summary["violations"]) == (2, 1, 0)
     assert summary["first_qp_infeasible"] == 1
     assert summary["converged"] == int(good["result"]["converged"])  # the approach runs
-    assert summary["guarantee_holds"] and summary["all_runs_flown"]
+    assert summary["all_runs_flown"] and not summary["guarantee_holds"]
+    assert summary["failures"] == 1
+    assert summary["failed_runs"] == [{"scenario": "A", "index": 1, "why": ["waveoff"]}]
     assert summary["waveoff_runs"][0]["index"] == 1
+    assert summary["confidence"]["failures"] == 1
 
 
-DEFAULT_BUNDLE = Path(__file__).resolve().parents[1] / "out" / "controller_bundle.npz"
+def test_a_waveoff_is_held_to_the_go_arounds_constraints():
+    """After a wave-off the upper bound of dp_z no longer applies (the go-around climbs
+    away on purpose); its lower bound and every other constraint still do."""
+    from offline.control.simulator import SimulationResult
 
-
-@pytest.mark.skipif(not DEFAULT_BUNDLE.exists(), reason="needs ./run.sh's default bundle")
-def test_the_campaigns_b_run_with_an_infeasible_first_qp_now_waves_off():
-    """Run B 15 of the default campaign (docs/montecarlo.md: the first QP at t = 0 is
-    infeasible after the pre-intercept drift) used to fail; it now waves off at t = 0,
-    climbs away, and keeps the original input bounds."""
-    from offline.controller_bundle import load_controller_bundle
-    from offline.montecarlo.run import run_one
-
-    b = load_controller_bundle(DEFAULT_BUNDLE)
-    rec = run_one(b, "B", 15, base_seed=0, vertex_fraction=0.25, duration=10.0, spec_hash="x" * 16)
-    res = rec["result"]
-    print(
-        f"\nB 15 of the default campaign: {res.get('waveoff_reason')}, climbed {res.get('waveoff_climb_m')} m"
-    )
-    assert "error" not in res and res["waved_off"] and res["waveoff_time"] == 0.0
-    assert res["waveoff_reason"].startswith("first QP failed")
-    assert res["violations"] == [] and res["min_margin"]["dT_c"] > 0.0
-    assert res["waveoff_climb_m"] > 10.0
+    k = 40
+    xi = np.zeros((k + 1, 6))
+    xi[:, 1] = np.linspace(-9.0, 30.0, k + 1)  # climbs from 9 m below to 30 m above
+    res = SimulationResult(
+        dt=0.01, steps_per_solve=5, mpc_start=0, gain=np.zeros((2, 6)), t=0.01 * np.arange(k + 1),
+        xi=xi, xhat=np.zeros((k + 1, 6)), xbar=np.zeros((k + 1, 6)), u=np.zeros((k, 2)),
+        ubar=np.zeros((k, 2)), d=np.zeros((k, 3)), v=np.zeros((k, 6)),
+        plan_k=np.arange(0, k, 5), x_plan=np.zeros((8, 2, 6)), u_plan=np.zeros((8, 1, 2)),
+        plan_ok=np.zeros(8, bool), plan_status=[""] * 8, solve_seconds=np.zeros(8),
+        wall_seconds=0.0, meta={"waveoff_step": 10},
+    )  # fmt: skip
+    cons = {"dp_z": 10.0, "dtheta": 0.1}
+    m = metrics(res, constraints=cons)
+    # before the wave-off (k <= 10, dp_z <= 0.75 m) and after it, only the floor counts
+    assert m["waved_off"] and not m["violated"]
+    assert m["min_margin"]["dp_z"] == pytest.approx(10.0 - 9.0)
+    xi[12, 1] = -10.5  # below the floor after the wave-off: a violation
+    assert metrics(res, constraints=cons)["violated"]
+    res.meta["waveoff_step"] = None  # the same climb on the approach violates +10 m
+    assert metrics(res, constraints=cons)["min_margin"]["dp_z"] == pytest.approx(-20.0)

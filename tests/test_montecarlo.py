@@ -13,7 +13,7 @@ import pytest
 from offline import cli
 from offline.controller_bundle import save_controller_bundle
 from offline.montecarlo import runner
-from offline.montecarlo.report import aggregate, markdown
+from offline.montecarlo.report import aggregate, confidence, markdown
 from offline.montecarlo.run import run_one
 from offline.montecarlo.runner import run_campaign
 from offline.montecarlo.spec import (
@@ -249,6 +249,17 @@ def test_a_small_campaign_keeps_the_guarantee(tmp_path, bundle_level1, bundle_fi
         assert row["min_margin"] > 0.0
     assert set(summary["per_scenario"]) == {"A", "B"}
     assert summary["guarantee_holds"] is True
+    assert (summary["failures"], summary["waveoffs"], summary["first_qp_infeasible"]) == (0, 0, 0)
+    # the bounds hold at every substep, so the ratio checked is the one over every substep
+    at_samples = summary["max_observed_over_bound_at_samples"]
+    assert all(at_samples[k] <= ratios[k] for k in NAMES)
+    assert summary["max_observed_over_bound_all_substeps"] == ratios
+    # the proof beside the samples, and what zero failures in 4 runs prove: little
+    assert summary["handover"]["holds"] is True
+    conf = summary["per_scenario"]["B"]["confidence"]
+    assert conf["failures"] == 0 and conf["runs"] == 2
+    assert conf["failure_probability_upper"] == pytest.approx(1.0 - 0.05**0.5)
+    assert "machine" in summary["meta"] and summary["meta"]["date"].startswith("20")
     assert (out / "montecarlo_margins.png").stat().st_size > 10_000
     md = (out / "montecarlo.md").read_text()
     assert "| \\|dT_c\\| |" in md and "holds" in md
@@ -276,8 +287,9 @@ def test_a_run_whose_first_qp_is_infeasible_is_counted_not_hidden(bundle_level1)
     summary = aggregate([rec, failed], bundle_level1)
     assert (summary["runs"], summary["flown"], summary["errors"]) == (2, 1, 1)
     assert summary["first_qp_infeasible"] == 1 and summary["all_runs_flown"] is False
-    # the checks cover the run flown, and the report names the one that was not
-    assert summary["guarantee_holds"] is True
+    # the ratios cover the run flown; the one that was not is a failure, and named
+    assert summary["guarantee_holds"] is False and summary["failures"] == 1
+    assert summary["failed_runs"][0]["why"] == ["first_qp_infeasible"]
     md = markdown(
         summary,
         {
@@ -293,3 +305,20 @@ def test_a_run_whose_first_qp_is_infeasible_is_counted_not_hidden(bundle_level1)
         },
     )
     assert "first QP infeasible at t = 0" in md and "A 1 (vertices)" in md
+    assert "DOES NOT HOLD" in md
+
+
+@pytest.mark.parametrize(
+    ("runs", "failures", "upper"), [(1108, 0, 1.0 - 0.05 ** (1 / 1108)), (10, 10, 1.0)]
+)
+def test_confidence_bounds_the_failure_probability_like_clopper_pearson(runs, failures, upper):
+    conf = confidence(runs, failures)
+    assert conf["failure_probability_upper"] == pytest.approx(upper, rel=1e-9)
+    if runs == 1108:  # the 3-sigma statement of the guarantee issue: 99.73 %
+        assert round(100.0 * conf["success_probability_lower"], 2) == 99.73
+        assert "1 - 0.05^(1/1108)" in conf["statement"]
+    # one failure in 1108: the exact binomial tail at the bound is 5 % (Clopper-Pearson)
+    from scipy.stats import binom
+
+    one = confidence(1108, 1)["failure_probability_upper"]
+    assert binom.cdf(1, 1108, one) == pytest.approx(0.05, rel=1e-6)

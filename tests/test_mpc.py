@@ -8,7 +8,8 @@ import pytest
 from scipy.optimize import minimize
 
 from offline.control.mpc import ROMPC, MPCData, MPCSolution
-from offline.synthesis.gains import dlqr
+from offline.control.nominal import NominalROM
+from offline.synthesis.gains import dlqr, zoh
 from offline.synthesis.terminal_set import terminal_ingredients
 
 ROM26 = Path(__file__).parent / "data" / "rom26.npz"
@@ -46,6 +47,34 @@ def _double_integrator(x_max, u_max, n_horizon, terminal=True):
         A=a, B=b, Q=q, R=r, P=p, N=n_horizon, hx=hx, hx_rhs=hx_rhs, hu=hu, hu_rhs=hu_rhs,
         Gf=gf, gf=g, K_t=k_t,
     )  # fmt: skip
+
+
+def _oscillator(between_samples: bool) -> tuple[MPCData, tuple[np.ndarray, np.ndarray]]:
+    """A lightly damped 12 rad/s oscillator, |x| <= 1, planned every 0.1 s and stepped
+    every 0.02 s: it swings through 1.2 rad of its period per MPC step, so its position
+    between samples differs from the samples' (the QP's rows between samples,
+    ``MPCData.sub_A``, ``sub_B``, and X_f admissible between samples with them)."""
+    a_c = np.array([[0.0, 1.0], [-144.0, -0.5]])
+    b_c = np.array([[0.0], [1.0]])
+    a, b = zoh(a_c, b_c, 0.1)
+    sub = NominalROM(a_c, b_c, dt=0.02).intersample_maps(5)
+    q, r = np.diag([1e-3, 1e-3]), np.eye(1)
+    hx, hx_rhs = _box([1.0, 20.0])
+    hu, hu_rhs = _box([50.0])
+    ti = terminal_ingredients(a, b, q, r, hx, hx_rhs, hu, hu_rhs,
+                              sub=sub if between_samples else None)  # fmt: skip
+    d = MPCData(
+        A=a, B=b, Q=q, R=r, P=ti.P, N=15, hx=hx, hx_rhs=hx_rhs, hu=hu, hu_rhs=hu_rhs,
+        Gf=ti.terminal_set.G, gf=ti.terminal_set.g, K_t=ti.K_t,
+        sub_A=sub[0] if between_samples else None, sub_B=sub[1] if between_samples else None,
+    )  # fmt: skip
+    return d, sub
+
+
+def _between_samples(sol: MPCSolution, sub: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The plan's states at the substeps between its samples, (S - 1, N, n)."""
+    xs, u = sol.x_plan[:-1], sol.u_plan
+    return np.stack([xs @ a_s.T + u @ b_s.T for a_s, b_s in zip(*sub, strict=True)])
 
 
 def _slsqp(d: MPCData, x0: np.ndarray) -> tuple[np.ndarray, float]:
@@ -128,6 +157,34 @@ def test_active_input_state_and_terminal_rows_match_slsqp(backend):
     assert sol.cost <= cost_ref * (1 + 1e-12)
     assert np.allclose(sol.u_plan, u_ref, atol=1e-8)
     assert sol.max_violation <= 1e-12
+
+
+@pytest.mark.parametrize("backend", BACKENDS, ids=BACKEND_IDS)
+def test_rows_between_samples_keep_the_plan_inside_where_the_samples_alone_do_not(backend):
+    # found by a scan of initial phases: the plan of the sample rows alone is feasible
+    # at its samples but swings to 1.13 between them; with the rows between samples it
+    # holds |x| <= 1 at every substep, touching the bound (an active row between samples)
+    x0 = np.array([0.41042417, -13.53157374])
+    plain, sub = _oscillator(between_samples=False)
+    old = _mpc(plain, backend).solve(x0)
+    assert old.ok, old.status
+    assert np.abs(old.x_plan[:, 0]).max() <= 1.0 + 1e-9
+    assert np.abs(_between_samples(old, sub)[..., 0]).max() > 1.1
+    d, sub = _oscillator(between_samples=True)
+    planner = _mpc(d, backend)
+    sol = planner.solve(x0)
+    assert sol.ok, sol.status
+    inside = np.abs(_between_samples(sol, sub)[..., 0]).max()
+    assert 1.0 - 1e-9 < inside <= 1.0 + 1e-9
+    assert sol.max_violation <= 1e-9
+    # evaluate() measures those rows too: the old plan violates them by 0.13
+    assert planner.evaluate(x0, old.u_plan).max_violation > 0.1
+    assert planner.row_group(planner.constraint_rows(x0)[0].shape[0] - 1).startswith(
+        "between samples i=14"
+    )
+    # recursive feasibility with the rows between samples: the shifted plan keeps them
+    shifted = planner.shifted_plan(sol)
+    assert shifted.ok and shifted.max_violation <= 1e-9, shifted.status
 
 
 def test_active_input_bound_only_matches_slsqp():

@@ -158,6 +158,24 @@ def test_five_nominal_substeps_compose_exactly_to_the_0p05s_zoh_model():
     np.testing.assert_allclose(np.linalg.matrix_power(nominal.phi, 5), ad, atol=1e-13)
 
 
+def test_intersample_maps_are_s_nominal_substeps_and_s_equal_5_is_the_mpc_model():
+    _, a, b, *_ = _synthetic()
+    nominal = NominalROM(a, b, dt=0.01)
+    sub_a, sub_b = nominal.intersample_maps(5)
+    assert sub_a.shape == (4, 10, 10) and sub_b.shape == (4, 10, 2)
+    rng = np.random.default_rng(4)
+    x0, u = rng.standard_normal(10), rng.standard_normal(2)
+    x = x0
+    for s in range(4):
+        x = nominal.step(x, u)
+        # the same products in another order: a few ulps of the O(1) terms
+        np.testing.assert_allclose(sub_a[s] @ x0 + sub_b[s] @ u, x, rtol=0, atol=1e-14)
+    ad, _ = zoh(a, b, 0.05)
+    np.testing.assert_allclose(nominal.phi @ sub_a[3], ad, atol=1e-13)
+    with pytest.raises(ValueError, match="nominal.substeps"):
+        nominal.intersample_maps(0)
+
+
 def test_estimator_with_exact_model_and_no_noise_converges_to_the_true_state():
     # True system = the estimator's model, at rest at an equilibrium with shifted
     # positions (scenario A: position does not enter the dynamics, u = 0).  Then y
@@ -200,32 +218,44 @@ def test_control_law_is_nominal_input_plus_feedback_on_the_estimate_error():
     np.testing.assert_array_equal(u, [5.0 + 1.0, -1.0 - 3.0])
 
 
-def test_scenario_b_is_a_steady_state_of_the_fom_moving_forward_and_up(level1):
-    m, fom, a, b = level1["model"], level1["fom"], level1["a"], level1["b"]
+def test_scenario_b_is_a_steady_state_of_the_fom_and_of_the_rom_moving_forward_and_up(level1):
+    m, fom, a, b, rom = level1["model"], level1["fom"], level1["a"], level1["b"], level1["rom"]
     flight = flight_from_meta(m.meta)
-    sc = scenario_b(fom, level1["rom"].n, grid=level1["grid"], **flight)
+    sc = scenario_b(fom, rom.Ar, rom.Br, grid=level1["grid"], **flight)
     vx, vz = sc.info["dp_x_dot"], sc.info["dp_z_dot"]
     # 5 m/s faster: moving forward, i.e. towards -x (x is aft); shallower: upwards
     assert vx < -4.0 and vz > 0.0
     assert (vx, vz) == pytest.approx(relative_velocity(35.0, np.radians(-2.0), **flight))
     assert relative_velocity(flight["v0"], flight["gamma0"], **flight) == pytest.approx((0, 0))
-    # intercept at t = 0: dp(-50 s) = -50 s * dp_dot
+    # intercept at t = 0: dp(-50 s) = -50 s * dp_dot, for the plant and for the nominal
     np.testing.assert_allclose(sc.xf0[:2], [50.0 * -vx, 50.0 * -vz], rtol=1e-14)
+    np.testing.assert_array_equal(sc.xbar0[:2], sc.xf0[:2])
+    np.testing.assert_array_equal(sc.xhat0, sc.xbar0)
+    u_b = np.asarray(sc.info["u_B"])
     x = sc.xf0.copy()
     x[:2] = 0.0
     xdot = np.zeros_like(x)
     xdot[:2] = vx, vz
     # standard form x' = A x + B u equals [xi_dot; 0; 0] to round-off (relative to
     # the size of the terms that cancel; the solve is a direct one)
-    res = a @ x + b @ sc.u_pre - xdot
-    scale = (abs(a) @ np.abs(x) + np.abs(b) @ np.abs(sc.u_pre)).max()
+    res = a @ x + b @ u_b - xdot
+    scale = (abs(a) @ np.abs(x) + np.abs(b) @ np.abs(u_b)).max()
     assert np.abs(res).max() <= 1e-12 * scale
     assert sc.info["steady_state_rel_residual"] < 1e-12
+    # the ROM's steady state of the same flight: x_r' = [dp_dot; 0], and the ROM's
+    # static aerodynamics are the FOM's (static correction), so attitude and trim input
+    # agree to round-off
+    xr = sc.xbar0.copy()
+    xr[:2] = 0.0
+    np.testing.assert_allclose(rom.Ar @ xr + rom.Br @ sc.ubar_pre, np.r_[vx, vz, np.zeros(rom.n - 2)],
+                               atol=1e-12 * np.abs(rom.Br @ sc.ubar_pre).max())  # fmt: skip
+    np.testing.assert_allclose(sc.ubar_pre, u_b, rtol=1e-8)
+    assert sc.xbar0[2] == pytest.approx(sc.xf0[2], rel=1e-8)
     # and the backward-Euler plant keeps flying it: positions advance by dt * dp_dot
     plant = BackwardEulerPlant(fom, 0.01, grid=level1["grid"])
     x1 = sc.xf0
     for _ in range(5):
-        x1 = plant.step(x1, sc.u_pre)
+        x1 = plant.step(x1, u_b)
     expect = sc.xf0.copy()
     expect[:2] += 0.05 * np.array([vx, vz])
     np.testing.assert_allclose(x1, expect, rtol=0, atol=1e-9 * np.abs(sc.xf0).max())
@@ -274,8 +304,8 @@ def test_substep_order_and_error_helpers_follow_the_reference_algebra():
     plant, est, nominal, law, planner = _loop()
     sc = scenario_a(10, 10)
     res = simulate(plant, est, nominal, law, planner, sc, 1.0, noise="uniform", rng=1)
-    k = np.arange(res.t.size)
-    np.testing.assert_array_equal(res.rigid_error(), res.xi - res.xbar[5 * (k // 5), :6])
+    # the error is taken against the nominal ROM at the same substep (the tightening's)
+    np.testing.assert_array_equal(res.rigid_error(), res.xi - res.xbar[:, :6])
     np.testing.assert_allclose(res.control_error_term(), res.u - res.ubar, atol=1e-12)
     # u_bar is the plan's first input, held for 5 substeps; x_bar follows eq. (12)
     np.testing.assert_array_equal(res.ubar[::5], res.u_plan[:, 0])
@@ -288,22 +318,31 @@ def test_substep_order_and_error_helpers_follow_the_reference_algebra():
     np.testing.assert_allclose(res.xbar[5], res.x_plan[0, 1], atol=1e-12)
 
 
-def test_pre_intercept_phase_initialises_from_the_measurement_and_hands_over_at_t0():
+def test_pre_intercept_nominal_flies_its_own_input_and_eq16_flies_the_plant_along_it():
+    """Before t = 0 the nominal ROM flies u_bar_pre open loop from x_bar0, whatever the
+    draws, the plant gets eq. (16), and the MPC's first solve starts from that nominal."""
     plant, est, nominal, law, planner = _loop()
     xf0 = np.zeros(10)
     xf0[:6] = [30.0, -4.0, 0.01, -1.0, 0.2, 0.0]
-    u_pre = np.array([20.0, -1.0])
-    sc = Scenario("B", xf0=xf0, n_rom=10, t_start=-1.0, u_pre=u_pre)
-    res = simulate(plant, est, nominal, law, planner, sc, 1.0, noise="uniform", rng=2)
+    ubar_pre = np.array([20.0, -1.0])
+    x0 = xf0.copy()
+    sc = Scenario("B", xf0=xf0, n_rom=10, xhat0=x0, xbar0=x0, t_start=-1.0, ubar_pre=ubar_pre)
+    res = simulate(plant, est, nominal, law, planner, sc, 1.0, noise="uniform",
+                   disturbance="vertices", rng=2)  # fmt: skip
     assert res.mpc_start == 100 and res.t[100] == 0.0 and res.t[0] == -1.0
-    expect0 = np.zeros(10)
-    expect0[:6] = res.xi[0] + res.v[0]
-    np.testing.assert_array_equal(res.xhat[0], expect0)
-    np.testing.assert_array_equal(res.xbar[0], expect0)
-    np.testing.assert_array_equal(res.u[:100], np.broadcast_to(u_pre, (100, 2)))
-    np.testing.assert_allclose(res.ubar[:100], u_pre - res.control_error_term()[:100], atol=1e-12)
+    np.testing.assert_array_equal(res.xhat[0], x0)
+    expect = [x0]
+    for _ in range(100):
+        expect.append(nominal.step(expect[-1], ubar_pre))
+    np.testing.assert_array_equal(res.xbar[:101], np.array(expect))
+    np.testing.assert_array_equal(res.ubar[:100], np.broadcast_to(ubar_pre, (100, 2)))
+    np.testing.assert_allclose(res.u[:100], ubar_pre + res.control_error_term()[:100], atol=1e-12)
     assert res.plan_k[0] == 100
     np.testing.assert_array_equal(planner.calls[0], res.xbar[100])
+    # another draw: another plant history, the same hand-over state
+    other = simulate(*_loop(), sc, 0.05, noise="uniform", disturbance="vertices", rng=3)
+    assert not np.array_equal(other.xi[100], res.xi[100])
+    np.testing.assert_array_equal(other.xbar[100], res.xbar[100])
 
 
 def test_a_failed_solve_falls_back_to_the_shifted_previous_plan():
@@ -342,8 +381,9 @@ def test_scenario_plot_is_written(tmp_path):
     from offline.reports.scenario_plots import plot_scenario
 
     plant, est, nominal, law, planner = _loop()
-    sc = Scenario("B", xf0=np.r_[5.0, 0, 0, -1.0, 0, 0, np.zeros(4)], n_rom=10, t_start=-0.5,
-                  u_pre=np.array([1.0, 0.0]))  # fmt: skip
+    x0 = np.r_[5.0, 0, 0, -1.0, 0, 0, np.zeros(4)]
+    sc = Scenario("B", xf0=x0, n_rom=10, xhat0=x0, xbar0=x0, t_start=-0.5,
+                  ubar_pre=np.array([1.0, 0.0]))  # fmt: skip
     res = simulate(plant, est, nominal, law, planner, sc, 0.5)
     path = plot_scenario(
         res, tmp_path / "b.png", PAPER_CONSTRAINTS, PAPER_CONSTRAINTS, plan_every=3
@@ -380,7 +420,7 @@ def test_validation_errors_name_the_field():
         simulate(*loop, scenario_a(8, 10), 1.0)
     with pytest.raises(ValueError, match="scenario.xf0"):
         simulate(*loop, scenario_a(10, 12), 1.0)
-    with pytest.raises(ValueError, match="scenario.u_pre"):
+    with pytest.raises(ValueError, match="scenario.ubar_pre"):
         Scenario("B", xf0=np.zeros(10), n_rom=10, t_start=-1.0)
     res = simulate(*loop, sc, 0.05)
     with pytest.raises(ValueError, match="unknown key 'dp_y'"):

@@ -8,13 +8,16 @@ import pytest
 
 from offline.control.plant import BackwardEulerPlant
 from offline.synthesis.gains import zoh
+from offline.synthesis.settings import ConstraintBounds, ControlSettings
 from offline.synthesis.tightening import (
     closed_loop_responses,
     estimator_zoh,
     fluid_kernel,
     fluid_state_box,
     omega_bound,
+    r_part_box,
     r_part_lp,
+    tighten_constraints,
 )
 
 H, SUB = 0.01, 5
@@ -46,7 +49,8 @@ def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_leve
         for _ in range(s):
             xbar = phi_h @ xbar + gam_h @ ub
         kd = g.K @ (xhat - xbar)
-        outs.append(np.concatenate([xf[:6] - xg[:6], kd]))
+        # the error against the nominal ROM at the same substep (not at the grid time)
+        outs.append(np.concatenate([xf[:6] - xbar[:6], kd]))
         u = ub + kd
         y = xf[:6] + w[k, 3:]
         xf_next = plant.step(xf, u, w[k, :3])
@@ -62,6 +66,58 @@ def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_leve
             pred[k] += resp.g_w[lag] @ w[k - lag]
     scale = np.abs(outs).max()
     assert np.abs(pred - outs).max() <= 1e-9 * scale, np.abs(pred - outs).max() / scale
+
+
+def test_between_samples_a_worst_nominal_beats_the_sample_bound_and_the_default_covers_it(
+    rom_level1, cfd_level1
+):
+    """The intersample check: the r-part LP of every substep offset, on the level-1 model
+    (tau = 1000 MPC steps, as the pipeline), for the pitch rate.  Its maximiser at the worst offset, flown
+    through the brute-force closed loop (backward-Euler FOM, estimator, nominal ROM,
+    control law), gives exactly the LP's value at that substep, more than the bound at
+    the MPC samples alone: a tightening at the samples only (e3c08c1's default) does not
+    cover the error between them; the default now bounds every offset."""
+    import inspect
+
+    assert ControlSettings().intersample_bounds is True
+    assert inspect.signature(tighten_constraints).parameters["intersample"].default is True
+    st, mesh = rom_level1, cfd_level1.mesh
+    rom, g = st.rom, st.gains
+    tau, row = 1000, 5  # dtheta_dot
+    kern = fluid_kernel(st.fom, H, (mesh.ni, mesh.nj), max_lags=SUB * tau)
+    resp = closed_loop_responses(kern, rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
+    cons = ConstraintBounds()
+    _, r_box = r_part_box(g.Ad, g.Bd, cons.state_burn_in, cons.input)
+    lps = [r_part_lp(resp.c_r[s, ::-1, row, :], g.Ad, g.Bd, r_box) for s in range(SUB)]
+    values = np.array([v for v, _ in lps])
+    worst = int(np.argmax(values))
+    print(f"\npitch-rate r-part per substep offset (rad/s): {values}")
+    assert worst > 0 and values[worst] > 1.02 * values[0]
+    # the interior point's maximiser, in time order: the output at MPC step tau - 1,
+    # offset `worst`; a ROM trajectory in the box to the method's tolerance
+    n = rom.n
+    coeff, seq = resp.c_r[worst, ::-1, row, :], lps[worst][1]
+    dyn = np.abs(seq[1:, :n] - seq[:-1, :n] @ g.Ad.T - seq[:-1, n:] @ g.Bd.T).max()
+    assert dyn < 1e-7 * r_box.max() and np.all(np.abs(seq) <= r_box * (1 + 1e-6))
+    plant = BackwardEulerPlant(st.fom, dt=H, grid=(mesh.ni, mesh.nj))
+    phi_e, gam_u, gam_y = estimator_zoh(rom.Ar, rom.Br, rom.Cr, g.L, H)
+    phi_h, gam_h = zoh(rom.Ar, rom.Br, H)
+    xf, xhat = np.zeros(st.fom.n), np.zeros(n)
+    for k in range(SUB * (tau - 1) + worst + 1):
+        j, s = divmod(k, SUB)
+        if s == 0:
+            xbar, ub = seq[j, :n].copy(), seq[j, n:]
+        error = xf[row] - xbar[row]
+        u = ub + g.K @ (xhat - xbar)
+        y = xf[:6].copy()
+        xf = plant.step(xf, u)
+        xhat = phi_e @ xhat + gam_u @ u + gam_y @ y
+        xbar = phi_h @ xbar + gam_h @ ub
+    # the loop gives the impulse-response sum, and the LP bound (a dual bound, valid for
+    # exactly feasible sequences) covers it up to the sequence's feasibility tolerance
+    assert error == pytest.approx(float(np.sum(coeff * seq)), rel=1e-9)
+    assert error <= values[worst] * (1 + 1e-6)
+    assert error > 1.3 * values[0]  # the samples-only bound falls 30 % short
 
 
 def test_omega_bound_equals_the_worst_vertex_sequence():

@@ -17,12 +17,11 @@ from offline.control.fluid_kernel import FluidKernel
 from offline.control.mpc import ROMPC, MPCData
 from offline.control.nominal import NominalROM
 from offline.control.plant import ConvolutionPlant
-from offline.control.scenarios import Scenario, scenario_a
+from offline.control.scenarios import SCENARIO_B_LEAD, Scenario, scenario_a
 from offline.controller_bundle import ControllerBundle
 from offline.fom import N_RIGID
 
 SCENARIO_NAMES = ("A", "B")
-SCENARIO_B_LEAD = 50.0
 
 
 def mpc_data(b: ControllerBundle) -> MPCData:
@@ -40,6 +39,8 @@ def mpc_data(b: ControllerBundle) -> MPCData:
         Gf=b.Gf,
         gf=b.gf,
         K_t=b.K_t,
+        sub_A=b.mpc_sub_A,
+        sub_B=b.mpc_sub_B,
     )
 
 
@@ -84,16 +85,20 @@ def loop_parts(b: ControllerBundle, **mpc_settings) -> LoopParts:
 
 
 def scenario_from_bundle(b: ControllerBundle, name: str) -> Scenario:
-    """Scenario ``"A"`` (paper V.C.1) or ``"B"`` (paper V.C.2) for the bundle's model."""
+    """Scenario ``"A"`` (paper V.C.1) or ``"B"`` (paper V.C.2, with the hand-over of
+    :mod:`offline.control.scenarios`) for the bundle's model."""
     n_rom, n_fom = b.rom_Ar.shape[0], b.fom_A.shape[0]
     if name == "A":
         return scenario_a(n_rom, n_fom)
     if name == "B":
+        xbar0 = np.asarray(b.scenario_b_xbar0, dtype=float)
         return Scenario(
             name="B",
             xf0=np.asarray(b.scenario_b_x0),
             n_rom=n_rom,
+            xhat0=xbar0.copy(),
+            xbar0=xbar0.copy(),
             t_start=-SCENARIO_B_LEAD,
-            u_pre=np.asarray(b.scenario_b_u),
+            ubar_pre=np.asarray(b.scenario_b_ubar),
         )
     raise ValueError(f"unknown scenario {name!r}; expected one of {', '.join(SCENARIO_NAMES)}")

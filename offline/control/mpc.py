@@ -6,11 +6,22 @@
          hx x_i <= hx_rhs,  i = 1 .. N-1           (tightened state set, IV.E)
          hu u_i <= hu_rhs,  i = 0 .. N-1           (tightened input set)
          Gf x_N <= gf                              (terminal set X_f, IV.B)
+         hx (A_s x_i + B_s u_i) <= hx_rhs,         (between samples, optional:
+             i = 0 .. N-1, s = 1 .. S-1             ``MPCData.sub_A``, ``sub_B``)
 
 The state constraint is not imposed at i = 0: x_0 is data, not a decision, so a row
 there could only make the QP infeasible without changing its solution.  Along the
 nominal closed loop x_0 is x_1 of the previous plan, which satisfied it; x_N is
 constrained by X_f, which lies inside the state set.
+
+**Between samples.**  The nominal ROM is stepped every substep ``h = dt / S`` under the
+held ``u_i`` (eq. 12), so between two samples it passes through ``x_{i,s} = A_s x_i +
+B_s u_i`` (``A_s, B_s``: the ZOH over ``s h``).  The error bounds of the default
+tightening hold at every substep against that trajectory
+(:mod:`offline.synthesis.tightening`), so the QP keeps it in the tightened set too,
+with ``(S - 1) N`` more blocks of state rows (on the default model 960 rows besides the
+536 of the samples); the terminal set is admissible between samples as well
+(:mod:`offline.synthesis.terminal_set`).
 
 Condensed form (states eliminated, ``x = Phi x0 + Gamma U``): the N m inputs are the
 variables, ``min 1/2 U'H2 U + (F2 x0)'U  s.t.  G U <= w0 - Wx x0`` with the dense
@@ -174,6 +185,9 @@ class MPCData:
     Gf: np.ndarray  # (r, n) terminal set rows, Gf x_N <= gf
     gf: np.ndarray  # (r,)
     K_t: np.ndarray | None = field(default=None)  # (m, n) terminal law, for the shift
+    # (S-1, n, n), (S-1, n, m): the nominal at substep s of a step, A_s x_i + B_s u_i
+    sub_A: np.ndarray | None = field(default=None)
+    sub_B: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
         self.A = _matrix("A", self.A, (None, None))
@@ -195,6 +209,21 @@ class MPCData:
         self.gf = _vector("gf", self.gf, self.Gf.shape[0])
         if self.K_t is not None:
             self.K_t = _matrix("K_t", self.K_t, (m, n))
+        if (self.sub_A is None) != (self.sub_B is None):
+            raise ValueError("MPCData.sub_A and MPCData.sub_B must be given together")
+        if self.sub_A is not None:
+            self.sub_A = np.asarray(self.sub_A, dtype=float)
+            self.sub_B = np.asarray(self.sub_B, dtype=float)
+            k = self.sub_A.shape[0] if self.sub_A.ndim == 3 else -1
+            for name, arr, shape in (
+                ("sub_A", self.sub_A, (k, n, n)),
+                ("sub_B", self.sub_B, (k, n, m)),
+            ):
+                if k < 0 or arr.shape != shape or not np.all(np.isfinite(arr)):
+                    raise ValueError(
+                        f"MPCData.{name} must be a finite stack of shape (S-1, {shape[1]}, "
+                        f"{shape[2]}), got {arr.shape}"
+                    )
 
     @property
     def n(self) -> int:
@@ -203,6 +232,11 @@ class MPCData:
     @property
     def m(self) -> int:
         return self.B.shape[1]
+
+    @property
+    def n_sub(self) -> int:
+        """Substeps between samples with state rows (``S - 1``; 0 without them)."""
+        return 0 if self.sub_A is None else int(self.sub_A.shape[0])
 
 
 @dataclass
@@ -319,6 +353,16 @@ class ROMPC:
         rows.append(d.Gf @ gamma[N - 1])
         w0.append(d.gf)
         wx.append(d.Gf @ phi[N - 1])
+        # between samples (stage-major: stage i, then substep s): hx (A_s x_i + B_s u_i)
+        for i in range(N if d.n_sub else 0):
+            phi_i = np.eye(n) if i == 0 else phi[i - 1]
+            gamma_i = np.zeros((n, N * m)) if i == 0 else gamma[i - 1]
+            for a_s, b_s in zip(d.sub_A, d.sub_B, strict=True):
+                row = d.hx @ a_s @ gamma_i
+                row[:, i * m : (i + 1) * m] += d.hx @ b_s
+                rows.append(row)
+                w0.append(d.hx_rhs)
+                wx.append(d.hx @ a_s @ phi_i)
         self._g = np.vstack(rows)
         self._w0 = np.concatenate(w0)
         self._wx = np.vstack(wx)
@@ -356,17 +400,26 @@ class ROMPC:
             slice(n_x, n_x + nr),
             slice(n_x + nr, None),
         )
-        # working-set shift: rows of G are states (i = 1..N-1), inputs (0..N-1), terminal;
-        # a state or input row moves one stage earlier (-1: first stage, leaves)
-        p_x, p_u = d.hx.shape[0], d.hu.shape[0]
-        idx = np.arange(self._g.shape[0])
-        n_x, n_u = (N - 1) * p_x, N * p_u
-        shift = idx.copy()
-        shift[:n_x] -= p_x
-        shift[n_x : n_x + n_u] -= p_u
-        shift[: n_x + n_u][shift[: n_x + n_u] < np.repeat([0, n_x], [n_x, n_u])] = -1
+        # working-set shift: rows of G are states (i = 1..N-1), inputs (0..N-1), terminal,
+        # between samples (0..N-1); a stage row moves one stage earlier (-1: first stage,
+        # leaves), the terminal rows stay
+        shift = np.arange(self._g.shape[0])
+        for start, size, step in self._stage_blocks():
+            seg = shift[start : start + size]
+            seg -= step
+            seg[seg < start] = -1
         self._shift_map = shift
         self._no_rows = np.zeros(0, dtype=np.intp)
+
+    def _stage_blocks(self) -> list[tuple[int, int, int]]:
+        """``(first row, rows, rows per stage)`` of each block of per-stage rows of G."""
+        d = self.data
+        p_x, p_u, p_f = d.hx.shape[0], d.hu.shape[0], d.Gf.shape[0]
+        n_x, n_u, p_s = (d.N - 1) * p_x, d.N * p_u, d.n_sub * p_x
+        blocks = [(0, n_x, p_x), (n_x, n_u, p_u)]
+        if p_s:
+            blocks.append((n_x + n_u + p_f, d.N * p_s, p_s))
+        return blocks
 
     def _problem(self, formulation: str) -> dict:
         """OSQP data at x0 = 0."""
@@ -400,7 +453,19 @@ class ROMPC:
         term = sp.hstack(
             [sp.csc_matrix((p_f, (N - 1) * n)), d.Gf @ s_inv, sp.csc_matrix((p_f, nu))]
         )
-        a = sp.vstack([dyn, state, inputs, term], format="csc")
+        blocks = [dyn, state, inputs, term]
+        if d.n_sub:  # between samples: stage 0 on u_0 (x0 enters the bound), stage i on x_i, u_i
+            p_s = d.n_sub * p_x
+            sub = np.zeros((N * p_s, nx + nu))
+            hxa = np.vstack([d.hx @ a_s @ s_inv for a_s in d.sub_A])
+            hxb = np.vstack([d.hx @ b_s for b_s in d.sub_B])
+            for i in range(N):
+                rows = slice(i * p_s, (i + 1) * p_s)
+                if i:
+                    sub[rows, (i - 1) * n : i * n] = hxa
+                sub[rows, nx + i * d.m : nx + (i + 1) * d.m] = hxb
+            blocks.append(sp.csc_matrix(sub))
+        a = sp.vstack(blocks, format="csc")
         return {
             "P": sp.triu(2.0 * hess, format="csc"),
             "q": np.zeros(nx + nu),
@@ -463,6 +528,11 @@ class ROMPC:
             sax0 = self._sx * (self.data.A @ x0)
             prob.lower[: sax0.size] = sax0
             prob.upper[: sax0.size] = sax0
+            if self.data.n_sub:  # the rows between samples of stage 0 carry x0 in the bound
+                start, _, p_s = self._stage_blocks()[-1]
+                rows = slice(start, start + p_s)
+                dyn = self.data.N * self.data.n  # the dynamics rows come first
+                prob.upper[dyn + start : dyn + start + p_s] = self._w0[rows] - self._wx[rows] @ x0
             prob.solver.update(l=prob.lower, u=prob.upper)
 
     def _inputs_of(self, formulation: str, z: np.ndarray) -> np.ndarray:
@@ -491,19 +561,18 @@ class ROMPC:
 
     def _shift_duals(self, y: np.ndarray) -> np.ndarray:
         d = self.data
-        N, p_x, p_u = d.N, d.hx.shape[0], d.hu.shape[0]
         y = y.copy()
-        blocks = [((N - 1) * p_x, p_x, True), (N * p_u, p_u, True)]
+        # (first row, rows, rows per stage, zero the last stage) in y's order
+        off = d.N * d.n if self.formulation == "sparse" else 0
+        blocks = [(start + off, size, step, True) for start, size, step in self._stage_blocks()]
         if self.formulation == "sparse":  # dynamics multipliers: keep the last block
-            blocks.insert(0, (N * d.n, d.n, False))
-        start = 0
-        for size, step, zero_last in blocks:
+            blocks.insert(0, (0, d.N * d.n, d.n, False))
+        for start, size, step, zero_last in blocks:
             seg = y[start : start + size]
             if size > step:
                 seg[:-step] = seg[step:].copy()
             if zero_last:
                 seg[-step:] = 0.0
-            start += size
         return y
 
     def solve(self, x0) -> MPCSolution:
@@ -676,6 +745,26 @@ class ROMPC:
         sol.iterations, sol.solve_seconds = iters, time.perf_counter() - t0
         return sol, y, refined
 
+    def constraint_rows(self, x0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(G, w, w0)``: the QP's inequality rows ``G U <= w = w0 - Wx x0`` in the inputs
+        (states ``i = 1..N-1``, inputs, terminal set; module docstring), ``w0`` their bounds
+        at ``x0 = 0``."""
+        x0 = self._check_x0(x0)
+        return self._g.copy(), self._w0 - self._wx @ x0, self._w0.copy()
+
+    def row_group(self, i: int) -> str:
+        """What row ``i`` of :meth:`constraint_rows` constrains (e.g. ``"state i=3"``)."""
+        (s0, n_s, p_x), (u0, n_u, p_u), *sub = self._stage_blocks()
+        if i < s0 + n_s:
+            return f"state i={1 + i // p_x}"
+        if i < u0 + n_u:
+            return f"input i={(i - u0) // p_u}"
+        if sub and i >= sub[0][0]:
+            j = i - sub[0][0]
+            p_sub = sub[0][2]
+            return f"between samples i={j // p_sub}, s={1 + (j % p_sub) // p_x}"
+        return "terminal set"
+
     def evaluate(self, x0, u_plan) -> MPCSolution:
         """Plan from ``x0`` under ``u_plan`` (N, m): states, cost and max violation.
 
@@ -699,6 +788,10 @@ class ROMPC:
                 float((x_plan[1 : d.N] @ d.hx.T - d.hx_rhs).max(initial=0.0)),
                 float((u_plan @ d.hu.T - d.hu_rhs).max(initial=0.0)),
                 float((d.Gf @ x_n - d.gf).max(initial=0.0)),
+                *(  # between samples: x_{i,s} = A_s x_i + B_s u_i
+                    float(((xs @ a_s.T + u_plan @ b_s.T) @ d.hx.T - d.hx_rhs).max(initial=0.0))
+                    for a_s, b_s in (zip(d.sub_A, d.sub_B, strict=True) if d.n_sub else ())
+                ),
             )
         return self._solution(x_plan, u_plan, cost, viol)
 

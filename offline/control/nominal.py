@@ -37,6 +37,25 @@ class NominalROM:
         self._stacked = np.ascontiguousarray(np.hstack([self.phi, self.gamma]))
         self._sx, self._su = (self.n,), (self.m,)
 
+    def intersample_maps(self, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(A_s, B_s)`` for ``s = 1 .. substeps - 1`` (stacked): ``s`` steps of
+        :meth:`step` from ``x`` under a held ``u`` give ``A_s x + B_s u``, where the MPC
+        step is ``substeps`` of these (the QP's rows between samples,
+        :mod:`offline.control.mpc`)."""
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"nominal.substeps must be a positive integer, got {substeps!r}")
+        a_s, b_s = np.eye(self.n), np.zeros((self.n, self.m))
+        out_a, out_b = [], []
+        for _ in range(int(substeps) - 1):
+            a_s, b_s = self.phi @ a_s, self.phi @ b_s + self.gamma
+            out_a.append(a_s)
+            out_b.append(b_s)
+        shape = (len(out_a), self.n)
+        return (
+            np.array(out_a).reshape(*shape, self.n),
+            np.array(out_b).reshape(*shape, self.m),
+        )
+
     def step(self, xbar: np.ndarray, ubar: np.ndarray) -> np.ndarray:
         """The nominal state one step later with ``ubar`` held."""
         if not (is_plain(xbar, self._sx) and is_plain(ubar, self._su)):

@@ -34,9 +34,21 @@ equilibrium is a *linear FOM steady state with constant velocity*:
   so the trajectory ``x(t) = x_ss + t [dp_x_dot, dp_z_dot, 0, ...]`` solves the FOM
   exactly, and backward Euler reproduces it exactly too.
 * Timing.  The intercept is at ``t = 0`` (``dp = 0`` there), so the plant starts at
-  ``t = -50 s`` with ``dp = -50 s * dp_dot`` and flies ``u_B`` until ``t = 0``.  The
-  estimator and the nominal ROM are initialised from the first measurement (see
-  :func:`offline.control.simulator.simulate`).
+  ``t = -50 s`` with ``dp = -50 s * dp_dot``.
+* Hand-over (docs/synthesis.md, "Scenario B's hand-over").  The ROM has the same
+  constant-velocity steady state ``(x_bar_B, u_bar_B)`` (same equations on ``A^r``,
+  ``B^r``; with the static correction ``V x_bar_B`` equals the FOM's to round-off).
+  Before ``t = 0`` the nominal ROM flies it open loop from ``x_bar_B`` at ``t = -50 s``
+  (``u_bar = u_bar_B``), the estimator starts there too, and the plant is flown by
+  eq. (16), ``u = u_bar_B + K (x_hat - x_bar)``: the tube controller tracks the
+  pre-intercept flight.  ``x_bar`` at ``t = 0`` therefore does not depend on the
+  disturbance and noise history, so the first QP's feasibility is one deterministic
+  fact, proven offline (:mod:`offline.synthesis.handover`), and the error bounds hold
+  from ``t = 0`` on because the pre-intercept nominal obeys their assumptions.
+  (Paper V.C.2 flies ``u_B`` open loop and starts the estimator and the nominal ROM
+  from the first measurement; under disturbances the plant then drifts for 50 s and
+  the nominal state handed over can lie outside the QP's feasible set: 24 of 1,108
+  flights on the default model.)
 
 All quantities SI and radians; ``u_B`` is a perturbation of the trim command
 ``[dT_c, dM_c]``.
@@ -63,8 +75,8 @@ class Scenario:
     """Where a closed-loop simulation starts.
 
     ``xhat0``/``xbar0`` ``None`` means: initialise both from the first measurement,
-    ``[y^f; 0]`` (paper V.C.2).  For ``t_start < 0`` the plant flies the constant
-    ``u_pre`` until ``t = 0``, when the MPC takes over.
+    ``[y^f; 0]``.  For ``t_start < 0`` the nominal ROM flies the constant ``ubar_pre``
+    until ``t = 0``, when the MPC takes over, and eq. (16) flies the plant throughout.
     """
 
     name: str
@@ -73,7 +85,7 @@ class Scenario:
     xhat0: np.ndarray | None = None
     xbar0: np.ndarray | None = None
     t_start: float = 0.0
-    u_pre: np.ndarray | None = None
+    ubar_pre: np.ndarray | None = None
     info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -95,10 +107,14 @@ class Scenario:
                 setattr(self, name, val)
         if not np.isfinite(self.t_start) or self.t_start > 0.0:
             raise ValueError(f"scenario.t_start must be <= 0 s, got {self.t_start}")
-        if self.t_start < 0.0 and self.u_pre is None:
-            raise ValueError("scenario.u_pre is required when t_start < 0 (pre-intercept flight)")
-        if self.u_pre is not None:
-            self.u_pre = np.asarray(self.u_pre, dtype=float).ravel()
+        if self.t_start < 0.0 and self.ubar_pre is None:
+            raise ValueError(
+                "scenario.ubar_pre is required when t_start < 0 (pre-intercept flight)"
+            )
+        if self.ubar_pre is not None:
+            self.ubar_pre = np.asarray(self.ubar_pre, dtype=float).ravel()
+            if not np.all(np.isfinite(self.ubar_pre)):
+                raise ValueError(f"scenario.ubar_pre must be finite, got {self.ubar_pre}")
 
     @property
     def init_from_measurement(self) -> bool:
@@ -190,9 +206,17 @@ def linear_steady_state(
     return SteadyState(x=x, u=u, xdot=xdot, residual=rel)
 
 
+def rom_steady_state(ar: np.ndarray, br: np.ndarray, dp_dot: tuple[float, float]) -> SteadyState:
+    """The constant-velocity steady state of the ROM ``x' = A^r x + B^r u`` (dense)."""
+    n = ar.shape[0]
+    rom = DescriptorSystem(E=sp.identity(n), A=ar, B=br, C=np.eye(n)[:N_RIGID])
+    return linear_steady_state(rom, dp_dot)
+
+
 def scenario_b(
     fom: DescriptorSystem,
-    n_rom: int,
+    rom_ar: np.ndarray,
+    rom_br: np.ndarray,
     *,
     theta0: float,
     v0: float,
@@ -202,7 +226,9 @@ def scenario_b(
     lead: float = SCENARIO_B_LEAD,
     grid: tuple[int, int] | None = None,
 ) -> Scenario:
-    """Paper V.C.2: fly the ``(v, gamma)`` equilibrium from ``t = -lead`` to the intercept at 0.
+    """Paper V.C.2 with the hand-over of the module docstring: the plant at the FOM's
+    ``(v, gamma)`` steady state, the estimator and the nominal ROM at the ROM's, from
+    ``t = -lead`` to the intercept at 0.
 
     ``theta0``, ``v0``, ``gamma0`` (rad, m/s, rad) describe the glideslope trim of the
     linear model (:func:`flight_from_meta` reads them from ``LinearAeroModel.meta``).
@@ -211,14 +237,20 @@ def scenario_b(
         raise ValueError(f"scenario_b: lead must be a positive number of seconds, got {lead}")
     dp_dot = relative_velocity(v, gamma, v0, gamma0, theta0)
     ss = linear_steady_state(fom, dp_dot, grid=grid)
+    rs = rom_steady_state(rom_ar, rom_br, dp_dot)
+    start = -lead * np.asarray(dp_dot)
     xf0 = ss.x.copy()
-    xf0[:2] = -lead * np.asarray(dp_dot)
+    xf0[:2] = start
+    xbar0 = rs.x.copy()
+    xbar0[:2] = start
     return Scenario(
         name="B",
         xf0=xf0,
-        n_rom=n_rom,
+        n_rom=xbar0.size,
+        xhat0=xbar0.copy(),
+        xbar0=xbar0,
         t_start=-float(lead),
-        u_pre=ss.u.copy(),
+        ubar_pre=rs.u.copy(),
         info={
             "v": float(v),
             "gamma_deg": float(np.degrees(gamma)),
@@ -226,7 +258,9 @@ def scenario_b(
             "dp_z_dot": dp_dot[1],
             "dtheta_deg": float(np.degrees(ss.x[2])),
             "u_B": ss.u.tolist(),
+            "ubar_B": rs.u.tolist(),
             "steady_state_rel_residual": ss.residual,
+            "rom_steady_state_rel_residual": rs.residual,
         },
     )
 

@@ -16,11 +16,13 @@ tightening bounds are computed for exactly this algebra and these discretisation
 (Steps 1 and 2 are independent: the solve uses ``x_bar_k`` only.  The measurement
 is taken first so that a scenario that initialises from it can do so at ``k = 0``.)
 
-Pre-intercept phase (scenario B, paper V.C.2), ``t < 0``: no MPC; the plant flies the
-constant ``u_pre``, the estimator runs normally and the nominal ROM is driven by
-``u_bar_k = u_k - K (x_hat_k - x_bar_k)`` (so that eq. 16 holds with this ``u_bar``).
-At the first substep ``x_bar = x_hat = [y^f_0; 0]`` if the scenario says so.  At
-``t = 0`` the MPC takes over; its first solve uses ``x_bar`` at ``t = 0``.
+Pre-intercept phase (scenario B, paper V.C.2), ``t < 0``: no MPC; the nominal input is
+the scenario's constant ``u_bar_pre`` (the ROM's steady input of the pre-intercept
+flight) and steps 3-6 run as above, so eq. (16) flies the plant along that nominal
+flight, and ``x_bar`` at ``t = 0`` depends on neither ``d`` nor ``v``
+(:mod:`offline.control.scenarios`, "Hand-over").  At the first substep ``x_bar = x_hat =
+[y^f_0; 0]`` if the scenario says so.  At ``t = 0`` the MPC takes over; its first solve
+uses ``x_bar`` at ``t = 0``.
 
 Disturbances ``d_k`` and noise ``v_k`` are drawn once per substep (held over it) from
 the boxes ``|d| <= DISTURBANCE_BOX``, ``|v| <= NOISE_BOX`` (paper V), each switchable:
@@ -72,6 +74,9 @@ PAPER_CONSTRAINTS: dict[str, float] = dict(
         strict=True,
     )
 )
+# a wave-off's go-around climbs away on purpose: name -> the side of the original
+# constraint that no longer applies after the wave-off (+1 the upper bound)
+WAVEOFF_RELEASED: dict[str, int] = {"dp_z": +1}
 # "converged": every rigid-body state inside this ball over the final CONVERGENCE_WINDOW.
 # Sized to hold under the paper's disturbance and noise boxes (the noise alone is
 # 0.1 m / 0.5 deg on the measurements) while excluding a run that is still moving.
@@ -129,20 +134,11 @@ class SimulationResult:
         """Times of the input rows (``t_0 .. t_{K-1}``)."""
         return self.t[:-1]
 
-    def grid_index(self) -> np.ndarray:
-        """For each state row k, the substep ``5 j`` of the last MPC grid time (``j = k // 5``)."""
-        k = np.arange(self.t.size)
-        s = self.steps_per_solve
-        return self.mpc_start + s * ((k - self.mpc_start) // s)
-
     def rigid_error(self) -> np.ndarray:
-        """``xi_true_k - x_bar_{5j}[:6]`` (K+1, 6): error w.r.t. the nominal at the grid time.
-
-        Rows before ``mpc_start`` (pre-intercept phase) use the same 5-substep grid
-        counted from ``t = 0``; clipped at the first row.
-        """
-        idx = np.clip(self.grid_index(), 0, None)
-        return self.xi - self.xbar[idx, :N_RIGID]
+        """``xi_true_k - x_bar_k[:6]`` (K+1, 6): the error w.r.t. the nominal ROM at the same
+        substep (between MPC samples ``x_bar_k`` is the ZOH trajectory of eq. 12, which the
+        QP keeps in the tightened set), the quantity the tightening bounds."""
+        return self.xi - self.xbar[:, :N_RIGID]
 
     def control_error_term(self) -> np.ndarray:
         """``K (x_hat_k - x_bar_k)`` (K, m), with the substep ``x_bar``."""
@@ -161,10 +157,25 @@ def draw_box(rng: np.random.Generator, bound: np.ndarray, count: int, mode: str)
     raise ValueError(f"draw mode must be one of {DRAW_MODES}, got {mode!r}")
 
 
-def _check_mode(name: str, mode: str) -> str:
-    if mode not in DRAW_MODES:
-        raise ValueError(f"simulate: {name} must be one of {DRAW_MODES}, got {mode!r}")
-    return mode
+def _sequence(name: str, spec, rng: np.random.Generator, bound: np.ndarray, count: int):
+    """``count`` values of ``name`` held over the substeps: drawn (``spec`` a mode of
+    :data:`DRAW_MODES`) or given (an array of shape ``(count, len(bound))`` inside the box,
+    e.g. a worst-case vertex sequence)."""
+    if isinstance(spec, str):
+        if spec not in DRAW_MODES:
+            raise ValueError(
+                f"simulate: {name} must be one of {DRAW_MODES} or an array, got {spec!r}"
+            )
+        return draw_box(rng, bound, count, spec)
+    seq = np.asarray(spec, dtype=float)
+    if seq.shape != (count, bound.size) or not np.all(np.isfinite(seq)):
+        raise ValueError(
+            f"simulate: {name} must be a finite array of shape {(count, bound.size)} "
+            f"(one row per substep), got shape {seq.shape}"
+        )
+    if np.any(np.abs(seq) > bound * (1.0 + 1e-12)):
+        raise ValueError(f"simulate: {name} leaves its box |{name}| <= {bound}")
+    return seq
 
 
 def _check_box(name: str, bound, size: int) -> np.ndarray:
@@ -222,8 +233,8 @@ def simulate(
     duration: float,
     *,
     steps_per_solve: int = 5,
-    disturbance: str = "off",
-    noise: str = "off",
+    disturbance: str | np.ndarray = "off",
+    noise: str | np.ndarray = "off",
     d_max: np.ndarray = DISTURBANCE_BOX,
     v_max: np.ndarray = NOISE_BOX,
     rng: np.random.Generator | int | None = None,
@@ -238,8 +249,9 @@ def simulate(
     (``n``, ``p``, ``reset(x0)``, ``advance(u, d)``, ``measure()``; e.g.
     :class:`~offline.control.plant.ConvolutionPlant` or
     :class:`~offline.control.plant.BackwardEulerPlant`); its step must be ``estimator.dt``.
-    ``rng``: a Generator, or a seed for :func:`numpy.random.default_rng`; required
-    unless both draws are ``"off"``.
+    ``disturbance``, ``noise``: a draw mode of :data:`DRAW_MODES` or the whole sequence,
+    one row per substep (worst cases).  ``rng``: a Generator, or a seed for
+    :func:`numpy.random.default_rng`; required when a mode draws.
     ``on_failure``: what to do when a solve is not ``ok`` (its plan must not be used):
     ``"shift"`` continues with the previous ok plan shifted by one MPC step
     (``planner.shifted_plan(previous)`` if the planner has it, else the plain shift
@@ -282,23 +294,22 @@ def simulate(
         raise ValueError(f"simulate: duration must be a positive number of seconds, got {duration}")
     n_mpc = _steps("duration", float(duration), dt, s)
     n_pre = _steps("scenario.t_start", -scenario.t_start, dt, s)
-    if n_pre and (scenario.u_pre is None or scenario.u_pre.shape != (m,)):
-        raise ValueError(f"simulate: scenario.u_pre must have length {m}")
+    if n_pre and (scenario.ubar_pre is None or scenario.ubar_pre.shape != (m,)):
+        raise ValueError(f"simulate: scenario.ubar_pre must have length {m}")
     if on_failure not in ON_FAILURE:
         raise ValueError(f"simulate: on_failure must be one of {ON_FAILURE}, got {on_failure!r}")
-    _check_mode("disturbance", disturbance)
-    _check_mode("noise", noise)
     d_max = _check_box("d_max", d_max, 3)
     v_max = _check_box("v_max", v_max, estimator.p)
-    if rng is None and (disturbance != "off" or noise != "off"):
+    drawn = [m for m in (disturbance, noise) if isinstance(m, str) and m != "off"]
+    if rng is None and drawn:
         raise ValueError("simulate: rng (a numpy Generator or a seed) is required for draws")
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     rng_d, rng_v = gen.spawn(2)
 
     n_steps = n_pre + n_mpc
-    dist = draw_box(rng_d, d_max, n_steps, disturbance)
-    vnoise = draw_box(rng_v, v_max, n_steps, noise)
-    use_d = disturbance != "off"
+    dist = _sequence("disturbance", disturbance, rng_d, d_max, n_steps)
+    vnoise = _sequence("noise", noise, rng_v, v_max, n_steps)
+    use_d = not (isinstance(disturbance, str) and disturbance == "off")
 
     plant.reset(np.array(scenario.xf0, dtype=float))
     p = estimator.p
@@ -319,7 +330,7 @@ def simulate(
     else:
         xhat = np.array(scenario.xhat0, dtype=float)
         xbar = np.array(scenario.xbar0, dtype=float)
-    ubar_j = np.zeros(m)
+    ubar_j = np.zeros(m) if scenario.ubar_pre is None else scenario.ubar_pre.copy()
     horizon = int(getattr(getattr(planner, "data", None), "N", 1))
     supervisor = PlanSupervisor(
         lambda last: _fallback(planner, last), horizon, waveoff, max_fallbacks
@@ -343,37 +354,33 @@ def simulate(
             xbar = xhat.copy()
         xhat_rec[k] = xhat
         xbar_rec[k] = xbar
-        if k >= n_pre:
-            # (1) planner on the nominal state at the MPC grid time
-            if (k - n_pre) % s == 0:
-                if supervisor.waved_off:  # latched: no QP any more
-                    dec = supervisor.decide(k, xbar)
-                    solve_s.append(0.0)
-                else:
-                    t0 = time.perf_counter()
-                    sol = planner.solve(xbar)
-                    solve_s.append(time.perf_counter() - t0)
-                    ok = bool(getattr(sol, "ok", True))
-                    status = str(getattr(sol, "status", ""))
-                    if not ok and on_failure == "raise":
-                        raise _failed(k, status, "on_failure='raise'")
-                    try:
-                        dec = supervisor.decide(k, xbar, sol, None if ok else status)
-                    except NoPlan:
-                        raise _failed(k, status, "no earlier ok plan to shift") from None
-                ubar_j = check_vector(f"planner.solve(...).u0 at substep {k}", dec.u0, m)
-                plan_k.append(k)
-                x_plans.append(np.asarray(dec.x_plan, dtype=float))
-                u_plans.append(np.asarray(dec.u_plan, dtype=float))
-                plan_ok.append(dec.ok)
-                plan_status.append(dec.status)
-                plan_mode.append(dec.mode)
-            ubar = ubar_j
-            # (3) eq. (16)
-            u = law.compute(ubar, xhat, xbar)
-        else:
-            u = scenario.u_pre
-            ubar = u - law.feedback(xhat, xbar)
+        # (1) planner on the nominal state at the MPC grid time (from t = 0 on)
+        if k >= n_pre and (k - n_pre) % s == 0:
+            if supervisor.waved_off:  # latched: no QP any more
+                dec = supervisor.decide(k, xbar)
+                solve_s.append(0.0)
+            else:
+                t0 = time.perf_counter()
+                sol = planner.solve(xbar)
+                solve_s.append(time.perf_counter() - t0)
+                ok = bool(getattr(sol, "ok", True))
+                status = str(getattr(sol, "status", ""))
+                if not ok and on_failure == "raise":
+                    raise _failed(k, status, "on_failure='raise'")
+                try:
+                    dec = supervisor.decide(k, xbar, sol, None if ok else status)
+                except NoPlan:
+                    raise _failed(k, status, "no earlier ok plan to shift") from None
+            ubar_j = check_vector(f"planner.solve(...).u0 at substep {k}", dec.u0, m)
+            plan_k.append(k)
+            x_plans.append(np.asarray(dec.x_plan, dtype=float))
+            u_plans.append(np.asarray(dec.u_plan, dtype=float))
+            plan_ok.append(dec.ok)
+            plan_status.append(dec.status)
+            plan_mode.append(dec.mode)
+        # (3) eq. (16), with the pre-intercept nominal input before t = 0
+        ubar = ubar_j
+        u = law.compute(ubar, xhat, xbar)
         u_rec[k] = u
         ubar_rec[k] = ubar
         # (4) plant, (5) estimator, (6) nominal ROM
@@ -410,8 +417,8 @@ def simulate(
         meta={
             "scenario": scenario.name,
             "scenario_info": dict(scenario.info),
-            "disturbance": disturbance,
-            "noise": noise,
+            "disturbance": disturbance if isinstance(disturbance, str) else "given",
+            "noise": noise if isinstance(noise, str) else "given",
             "duration": float(duration),
             "t_start": float(scenario.t_start),
             "waveoff_step": supervisor.waveoff_step,
@@ -443,7 +450,7 @@ def metrics(
     bounds: Mapping[str, float] | None = None,
     ball: np.ndarray = CONVERGENCE_BALL,
     window: float = CONVERGENCE_WINDOW,
-    bounds_at: str = "samples",
+    bounds_at: str = "all",
 ) -> dict[str, Any]:
     """Constraint margins, convergence and error-bound usage over the MPC phase (t >= 0).
 
@@ -457,25 +464,32 @@ def metrics(
     * with ``bounds`` (the per-row error bounds of the tightening, same names, SI):
       ``max_abs_error_over_bound[name] = max |error row| / bound`` with the error rows
       :meth:`SimulationResult.rigid_error` (states) and
-      :meth:`SimulationResult.control_error_term` (inputs), at the MPC sample times
-      (``bounds_at="samples"``, where the tightening's bounds hold by default) or at
-      every substep (``"all"``).
+      :meth:`SimulationResult.control_error_term` (inputs), at every substep
+      (``bounds_at="all"``, where the default tightening's bounds hold) or at the MPC
+      sample times only (``"samples"``).
     * a run that waved off (``result.waveoff_step``, :mod:`offline.control.waveoff`) has
-      left the approach: its state margins cover ``t = 0`` up to the wave-off (the
-      glideslope's state constraints no longer apply after it), its input margins the
-      whole run (the original input bounds still do); it has not ``converged``;
-      ``waved_off``, ``waveoff_time`` (s) and ``waveoff_climb_m`` (``dp_z`` gained since)
-      say so.
+      left the approach: it has not ``converged``, and ``waved_off``, ``waveoff_time`` (s)
+      and ``waveoff_climb_m`` (``dp_z`` gained since) say so.  A wave-off is a go-around
+      that climbs away from the glideslope on purpose, so from the wave-off on the state
+      constraints are those of :data:`WAVEOFF_RELEASED` (every original one except the
+      upper bound of ``dp_z``: the aircraft may climb above the glideslope box, never
+      sink below it); the input bounds hold over the whole run.
     """
     if bounds_at not in ("samples", "all"):
         raise ValueError(f"metrics: bounds_at must be 'samples' or 'all', got {bounds_at!r}")
     cons = _check_named("constraints", constraints)
     k0 = result.mpc_start
     kw = result.waveoff_step
-    states = result.xi[k0:] if kw is None else result.xi[k0 : kw + 1]
+    states = result.xi[k0:]
     inputs = result.u[k0:]
     values = {name: states[:, i] for i, name in enumerate(RIGID_STATES)}
     values.update({name: inputs[:, i] for i, name in enumerate(INPUTS)})
+    if kw is not None:  # the go-around's constraints from the wave-off on
+        for name, side in WAVEOFF_RELEASED.items():
+            v = values[name].copy()
+            after = v[kw - k0 :]
+            after[side * after > 0.0] = 0.0  # the released side does not count
+            values[name] = v
 
     max_abs = {name: float(np.max(np.abs(values[name]))) for name in CONSTRAINT_NAMES}
     margin: dict[str, float] = {}

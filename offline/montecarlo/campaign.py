@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -11,8 +12,10 @@ from offline.artifacts import write_json, write_text
 from offline.controller_bundle import ControllerBundle, load_controller_bundle
 from offline.montecarlo.report import FIGURE, aggregate, markdown, plot_margins
 from offline.montecarlo.runner import CampaignResult, run_campaign
-from offline.montecarlo.spec import CampaignSpec, bundle_digest, code_digest
+from offline.montecarlo.spec import DEFAULT_RUNS, CampaignSpec, bundle_digest, code_digest
 from offline.montecarlo.store import CampaignStore
+from offline.provenance import machine
+from offline.synthesis.handover import handover_certificate
 
 log = logging.getLogger(__name__)
 JSON_NAME = "montecarlo.json"
@@ -25,7 +28,7 @@ def montecarlo(
     out_dir: str | Path,
     *,
     scenarios: tuple[str, ...] = ("A", "B"),
-    runs: int = 200,
+    runs: int = DEFAULT_RUNS,
     vertex_fraction: float = 0.25,
     duration: float = 40.0,
     base_seed: int = 0,
@@ -69,7 +72,12 @@ def montecarlo(
         on_record=on_record,
     )
     summary = aggregate(result.records, bundle)
+    if "B" in spec.scenarios:  # the proof beside the sampling (offline.synthesis.handover)
+        summary["handover"] = handover_certificate(bundle).as_dict()
+        summary["guarantee_holds"] = summary["guarantee_holds"] and summary["handover"]["holds"]
     meta = {
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "machine": machine(),
         "campaign_hash": spec.hash(),
         "campaign_dir": str(root),
         "bundle": bundle_path,

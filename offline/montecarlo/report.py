@@ -3,16 +3,19 @@ histogram of margins (DESIGN.md §8: ``runs``, ``violations`` and, per row,
 ``max_observed_over_bound``).
 
 Per tightening row ``i`` (Table 1 analogue, DESIGN.md §5): ``max_observed`` is the
-largest ``|H^f e|`` (states) or ``|K d|`` (inputs) seen at an MPC sample time in any
-run, ``max_observed_over_bound`` that divided by the error bound ``Delta_i``; the
-guarantee holds if it is below 1 and ``violations`` (runs that left an original
-constraint) is 0.
+largest ``|H^f e|`` (states) or ``|K d|`` (inputs) seen at any 0.01 s substep in any
+run, ``max_observed_over_bound`` that divided by the error bound ``Delta_i``
+(``..._all_substeps`` the same figure under the name the guarantee issue uses,
+``..._at_samples`` at the MPC sample times only).
 
-A run that waved off (``offline.control.waveoff``; for instance the first QP at t = 0 was
-infeasible, the precondition of the guarantee) is flown to the end on the climb-out
-law: it is counted in ``waveoffs`` and listed in ``waveoff_runs``, it is a violation
-only if it left an original input bound or a state constraint before the wave-off, and
-the per-row ratios, margins and ``converged`` cover the runs that stayed on the approach.
+A run **fails** the approach when it left an original constraint, waved off (a wave-off
+is a go-around, flown to the end and held to its own constraints, but the landing
+approach was abandoned), could not be flown to the end (for instance the first QP at
+t = 0 infeasible), or an error exceeded its bound at some substep.  The guarantee holds
+(``guarantee_holds``) when no run failed.  With zero failures in N runs the failure
+probability is below ``1 - 0.05^(1/N)`` at 95 % confidence (the one-sided
+Clopper-Pearson bound, in general ``beta.ppf(0.95, f + 1, N - f)`` for f failures):
+``confidence`` says so per scenario and over all runs.
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ FIGURE = "montecarlo_margins.png"
 FIRST_QP_INFEASIBLE = "no earlier ok plan to shift"
 
 
+CONFIDENCE = 0.95
+
+
 def _waved(r: dict[str, Any]) -> bool:
     return bool(r["result"].get("waved_off", False))
 
@@ -47,9 +53,46 @@ def error_kind(message: str) -> str:
     return "first_qp_infeasible" if FIRST_QP_INFEASIBLE in message else "simulation_error"
 
 
+def failure_reasons(r: dict[str, Any]) -> list[str]:
+    """Why run record ``r`` failed the approach (module docstring); [] when it did not."""
+    res = r["result"]
+    if "error" in res:
+        return [error_kind(res["error"])]
+    why = []
+    if res["violations"]:
+        why.append("violation")
+    if _waved(r):
+        why.append("waveoff")
+    if any(v > 1.0 for v in res["max_abs_error_over_bound"].values()):
+        why.append("error_over_bound")
+    return why
+
+
+def confidence(runs: int, failures: int, level: float = CONFIDENCE) -> dict[str, Any]:
+    """One-sided Clopper-Pearson upper bound of the failure probability (module docstring)."""
+    from scipy.stats import beta
+
+    upper = 1.0 if failures >= runs else float(beta.ppf(level, failures + 1, runs - failures))
+    statement = (
+        f"{failures} failures in {runs} flights: the failure probability is below "
+        f"{100.0 * upper:.3g} % at {100.0 * level:g} % confidence, so at least "
+        f"{100.0 * (1.0 - upper):.4g} % of flights keep the guarantee"
+    )
+    if failures == 0:
+        statement += f" (1 - {1.0 - level:g}^(1/{runs}))"
+    return {
+        "level": level,
+        "runs": runs,
+        "failures": failures,
+        "failure_probability_upper": upper,
+        "success_probability_lower": 1.0 - upper,
+        "statement": statement,
+    }
+
+
 def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str, Any]:
-    """Summary of ``records`` (one scenario or all); the checks cover the runs flown to
-    the end (``flown``), the failed ones are counted by kind."""
+    """Summary of ``records`` (one scenario or all); the per-row figures cover the runs
+    flown to the end on the approach, the others are counted by kind."""
     flown = [r for r in records if "error" not in r["result"]]
     ok = [r for r in flown if not _waved(r)]  # stayed on the approach
     waved = [
@@ -76,6 +119,11 @@ def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str,
         for r in records
         if "error" in r["result"]
     ]
+    failed = [
+        {"scenario": r["scenario"], "index": r["index"], "why": why}
+        for r in records
+        if (why := failure_reasons(r))
+    ]
     out: dict[str, Any] = {
         "runs": len(records),
         "flown": len(flown),
@@ -89,6 +137,11 @@ def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str,
         "violations_per_constraint": {
             name: sum(1 for r in flown if name in r["result"]["violations"]) for name in NAMES
         },
+        "errors_over_bound": sum(1 for f in failed if "error_over_bound" in f["why"]),
+        "failures": len(failed),
+        "failed_runs": failed,
+        "guarantee_holds": bool(records) and not failed,
+        "confidence": confidence(len(records), len(failed)),
         "converged": sum(1 for r in ok if r["result"]["converged"]),
         "planner_failures": sum(r["result"]["planner_failures"] for r in ok),
         "draws": {
@@ -98,21 +151,22 @@ def _block(records: list[dict[str, Any]], bounds: dict[str, float]) -> dict[str,
     }
     if not ok:
         return out
-    ratio, ratio_all, worst, margin = {}, {}, {}, {}
+    ratio, ratio_samples, worst, margin = {}, {}, {}, {}
     for name in NAMES:
         vals = [r["result"]["max_abs_error_over_bound"][name] for r in ok]
         j = int(np.argmax(vals))
         ratio[name] = float(vals[j])
         worst[name] = {"scenario": ok[j]["scenario"], "index": ok[j]["index"]}
-        ratio_all[name] = float(
-            max(r["result"]["max_abs_error_over_bound_all_substeps"][name] for r in ok)
+        ratio_samples[name] = float(
+            max(r["result"]["max_abs_error_over_bound_at_samples"][name] for r in ok)
         )
         margin[name] = float(min(r["result"]["min_margin"][name] for r in ok))
     out |= {
         "max_observed_over_bound": ratio,
+        "max_observed_over_bound_all_substeps": dict(ratio),
+        "max_observed_over_bound_at_samples": ratio_samples,
         "max_observed": {k: ratio[k] * bounds[k] for k in NAMES},
         "worst_run": worst,
-        "max_observed_over_bound_all_substeps": ratio_all,
         "min_margin": margin,
         "nominal_plan_max_violation_of_tightened": float(
             max(r["result"]["nominal_plan_max_violation_of_tightened"] for r in ok)
@@ -135,6 +189,9 @@ def aggregate(records: list[dict[str, Any]], b: ControllerBundle) -> dict[str, A
             "bound": bounds[name],
             "max_observed": total.get("max_observed", {}).get(name),
             "max_observed_over_bound": total.get("max_observed_over_bound", {}).get(name),
+            "max_observed_over_bound_at_samples": total.get(
+                "max_observed_over_bound_at_samples", {}
+            ).get(name),
             "min_margin": total.get("min_margin", {}).get(name),
         }
         for name in NAMES
@@ -144,13 +201,6 @@ def aggregate(records: list[dict[str, Any]], b: ControllerBundle) -> dict[str, A
     return total | {
         "rows": rows,
         "per_scenario": per,
-        # over the runs flown to the end; ``all_runs_flown`` says whether that is all
-        "guarantee_holds": bool(
-            total["flown"] > 0
-            and total["violations"] == 0
-            and all(r["max_observed_over_bound"] is not None for r in rows)
-            and all(r["max_observed_over_bound"] < 1.0 for r in rows)
-        ),
         "all_runs_flown": total["errors"] == 0,
         "units": "SI (m, rad, m/s, rad/s, N, N m)",
     }
@@ -223,15 +273,29 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "",
         (
             f"- flown to the end: {summary['flown']} of {summary['runs']}; violations of the "
-            f"original constraints: **{summary['violations']}** runs; converged: "
-            f"{summary['converged']}; planner failures after t = 0: "
-            f"{summary['planner_failures']}"
+            f"original constraints: **{summary['violations']}** runs; wave-offs: "
+            f"**{summary['waveoffs']}**; first QP infeasible: "
+            f"**{summary['first_qp_infeasible']}**; an error over its bound at some substep: "
+            f"**{summary['errors_over_bound']}** runs; converged: {summary['converged']}; "
+            f"planner failures after t = 0: {summary['planner_failures']}"
         ),
         (
-            f"- guarantee (no violation, every row below its bound) in the {summary['flown']} "
-            f"runs flown: **{'holds' if summary['guarantee_holds'] else 'DOES NOT HOLD'}**"
+            "- guarantee (every run flown to the end on the approach, no violation, every "
+            "error below its bound at every substep): "
+            f"**{'holds' if summary['guarantee_holds'] else 'DOES NOT HOLD'}** "
+            f"({summary['failures']} failed runs)"
         ),
+        *(f"- scenario {s}: {per[s]['confidence']['statement']}" for s in scen),
     ]
+    if summary.get("handover"):
+        h = summary["handover"]
+        lines.append(
+            "- scenario B's hand-over, proven for every d and v history "
+            "(offline.synthesis.handover): "
+            f"{'holds' if h['holds'] else 'DOES NOT HOLD'}; first QP margin "
+            f"{h['first_qp_margin']:.3g} of the row bounds ({h['first_qp_tightest']}), "
+            f"pre-intercept nominal at {h['r_box_usage']:.3g} of the error bounds' box"
+        )
     if summary.get("waveoffs"):
         runs = ", ".join(
             f"{w['scenario']} {w['index']} ({w['draws']}, t = {w['time']:g} s, climbed "
@@ -239,10 +303,9 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
             for w in summary["waveoff_runs"]
         )
         lines.append(
-            f"- **waved off**: {summary['waveoffs']} runs abandoned the approach and flew the "
-            "climb-out law (offline.control.waveoff; mostly the first QP at t = 0 infeasible: the "
-            "nominal state handed over lies outside the QP's feasible set, the precondition of "
-            "the guarantee); counted apart, not in the ratios: " + runs
+            f"- **waved off** (failed approaches): {summary['waveoffs']} runs abandoned the "
+            "approach and flew the climb-out law (offline.control.waveoff), held to the "
+            "go-around's constraints; not in the ratios: " + runs
         )
     if summary["errors"]:
         by_kind = {}
@@ -262,7 +325,7 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         (
             "| row | original | error bound (Table 1) | max observed | max observed / bound | "
             + " | ".join(f"ratio {s}" for s in scen)
-            + " | at every substep | smallest margin to original |"
+            + " | at the MPC samples | smallest margin to original |"
         ),
         "|---" * (6 + len(scen) + 1) + "|",
     ]
@@ -279,16 +342,17 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
                 f"{per[s].get('max_observed_over_bound', {}).get(name, float('nan')):.3f}"
                 for s in scen
             ),
-            f"{summary.get('max_observed_over_bound_all_substeps', {}).get(name, float('nan')):.3f}",
+            f"{summary.get('max_observed_over_bound_at_samples', {}).get(name, float('nan')):.3f}",
             _cell(name, row["min_margin"]),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
         (
-            "Max observed: the largest |H^f e| (states, e = x^f - V x_bar) or |K d| (inputs, "
-            "d = x_hat - x_bar) at the MPC sample times, where the bounds hold; 'at every "
-            "substep' is the same ratio over every 0.01 s step, for information."
+            "Max observed: the largest |H^f e| (states, e = x^f - V x_bar at the same "
+            "substep) or |K d| (inputs, d = x_hat - x_bar) over every 0.01 s substep, where "
+            "the bounds hold; 'at the MPC samples' is the same ratio at the sample times "
+            "only, for information."
         ),
         "",
         f"![Monte Carlo margins]({FIGURE})",

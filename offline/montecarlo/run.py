@@ -7,14 +7,15 @@ The record holds only what the campaign checks (paper IV.E guarantees, DESIGN.md
 * ``min_margin``: per constraint, ``bound - max |value|`` (SI);
 * ``max_abs_error_over_bound``: per tightening row, ``max |H^f e| / Delta_i`` (states:
   ``e`` the rigid-body part of ``x^f - V x_bar``) or ``max |K d| / Delta_i`` (inputs:
-  ``d = x_hat - x_bar``) at the MPC sample times, where the bounds hold;
-  ``..._all_substeps`` the same at every 0.01 s substep, for information;
+  ``d = x_hat - x_bar``) over every 0.01 s substep, where the default bounds hold;
+  ``..._at_samples`` the same at the MPC sample times only, for information;
 * ``converged``, ``planner_failures`` and the largest violation of the tightened sets
   by a nominal plan (<= 0: every plan inside them);
 * ``waved_off``: the run abandoned the approach (``offline.control.waveoff``: the first
   QP was infeasible, say), with ``waveoff_time``, ``waveoff_reason`` and
-  ``waveoff_climb_m``; its ``violations`` and margins cover the states up to the
-  wave-off and the inputs over the whole run (``simulator.metrics``).
+  ``waveoff_climb_m``; its ``violations`` and margins hold the go-around to its own
+  constraints from the wave-off on (``simulator.metrics``), and the campaign counts the
+  wave-off itself as a failed approach.
 
 The fields under ``result`` depend on the spec and the key only (bit for bit, as
 JSON floats round-trip); ``wall_seconds`` is kept beside them.
@@ -80,14 +81,14 @@ def _fly_and_check(
     constraints = named(np.concatenate([b.z_box, b.u_box]))
     bounds = named(b.error_bound)
     m = metrics(res, constraints=constraints, bounds=bounds, bounds_at=BOUNDS_AT)
-    m_all = metrics(res, constraints=constraints, bounds=bounds, bounds_at="all")
+    m_samples = metrics(res, constraints=constraints, bounds=bounds, bounds_at="samples")
     margin = {k: v for k, v in m["min_margin"].items() if not k.endswith("_deg")}
     return {
         "converged": m["converged"],
         "violations": [k for k, v in margin.items() if v < 0.0],
         "min_margin": margin,
         "max_abs_error_over_bound": m["max_abs_error_over_bound"],
-        "max_abs_error_over_bound_all_substeps": m_all["max_abs_error_over_bound"],
+        "max_abs_error_over_bound_at_samples": m_samples["max_abs_error_over_bound"],
         "planner_failures": m["planner_failures"],
         "nominal_plan_max_violation_of_tightened": plan_violation(res, b),
         "n_steps": res.n_steps,

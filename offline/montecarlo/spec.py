@@ -49,7 +49,10 @@ CODE_FILES = (
     "montecarlo/run.py",
 )
 DRAWS = ("uniform", "vertices")
-BOUNDS_AT = "samples"  # the tightening's bounds hold at the MPC sample times
+# zero failures in 1,108 runs bound the failure probability by 1 - 0.05^(1/1108) = 0.27 %
+# at 95 % confidence: at least 99.73 % (3 sigma) of flights keep the guarantee
+DEFAULT_RUNS = 1108
+BOUNDS_AT = "all"  # the errors are checked against their bounds at every 0.01 s substep
 
 
 class SpecError(ValueError):
@@ -67,7 +70,7 @@ class CampaignSpec:
     bundle_digest: str
     code_digest: str
     scenarios: tuple[str, ...] = SCENARIO_NAMES
-    runs: int = 200
+    runs: int = DEFAULT_RUNS
     vertex_fraction: float = 0.25
     duration: float = 40.0
     base_seed: int = 0

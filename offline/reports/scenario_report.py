@@ -16,6 +16,7 @@ from offline.control.simulator import SimulationResult, metrics, simulate
 from offline.control.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
 from offline.controller_bundle import ControllerBundle
 from offline.reports.scenario_plots import plot_scenario
+from offline.synthesis.handover import handover_certificate
 from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
 
 log = logging.getLogger(__name__)
@@ -100,7 +101,7 @@ def scenario_report(
         "",
         (
             "| run | converged | violated | smallest margin (SI: m, rad, m/s, rad/s, N, N m) | "
-            "max error / bound (at MPC samples) | plans in tightened sets | QP median ms | wall s |"
+            "max error / bound (every substep) | plans in tightened sets | QP median ms | wall s |"
         ),
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -108,7 +109,7 @@ def scenario_report(
         t0 = time.perf_counter()
         res = fly(b, key[0], "uniform" if disturbed else "off", duration, seed + idx)
         wall = time.perf_counter() - t0
-        m = metrics(res, constraints=constraints, bounds=bounds)
+        m = metrics(res, constraints=constraints, bounds=bounds, bounds_at="all")
         viol = plan_violation(res, b)
         solve_ms = 1e3 * np.asarray(res.solve_seconds) if len(res.solve_seconds) else [np.nan]
         entry = {
@@ -149,3 +150,42 @@ def scenario_report(
     for key, _ in RUNS:
         lines += [f"![Scenario {key}]({section[key]['figure']})", ""]
     return section, "\n".join(lines)
+
+
+def handover_report(b: ControllerBundle) -> tuple[dict, str]:
+    """The ``handover`` section: scenario B's hand-over, proven for every disturbance and
+    noise history (:mod:`offline.synthesis.handover`)."""
+    cert = handover_certificate(b)
+    x0 = cert.xbar0
+    lines = [
+        "## Scenario B's hand-over (proven, not sampled)",
+        "",
+        (
+            f"Before t = 0 the nominal ROM flies the ROM's steady state of the V = 35 m/s, "
+            f"gamma = -2 deg flight for {cert.lead_seconds:g} s and eq. (16) flies the plant "
+            "along it, so the state handed to the MPC does not depend on the disturbances or "
+            'the noise (docs/synthesis.md, "Scenario B\'s hand-over").'
+        ),
+        "",
+        f"- **{'holds' if cert.holds else 'DOES NOT HOLD'}**",
+        (
+            f"- x_bar(0): dp = ({x0[0]:.2g}, {x0[1]:.2g}) m, dtheta {np.degrees(x0[2]):.3f} deg, "
+            f"velocity ({x0[3]:.3f}, {x0[4]:.3f}) m/s"
+        ),
+        (
+            f"- first QP: feasible with every row at least {cert.first_qp_margin:.3g} of its "
+            f"bound away ({cert.first_qp_tightest}; an LP over the QP's rows, re-evaluated); "
+            f"x_bar(0) inside the tightened state set by {cert.state_margin_t0:.3g} of it"
+        ),
+        (
+            f"- pre-intercept nominal inside the error bounds' box: largest use "
+            f"{cert.r_box_usage:.3g} ({cert.r_box_usage_name})"
+        ),
+        (
+            f"- initial error (FOM steady state - V x ROM steady state): rigid "
+            f"{cert.initial_error_rigid:.1e}, fluid {cert.initial_error_fluid_rel:.1e} "
+            f"(relative); ROM against FOM steady input: {cert.ubar_minus_u_fom:.1e}"
+        ),
+        "",
+    ]
+    return cert.as_dict(), "\n".join(lines)

@@ -28,6 +28,9 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
                 "omega_part": r["omega_part"],
                 "r_part": r["r_part"],
                 "worst_substep": r["worst_substep"],
+                "at": r["at"],
+                # the bound at the MPC samples only (offset 0): what every substep costs
+                "difference_at_samples": r["omega_part"] + r["r_part_per_substep"][0],
                 "initial_term_per_unit_error": r["initial_term_per_unit_error"],
             }
             for r in rows
@@ -42,18 +45,39 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
         "units": "SI (m, rad, m/s, rad/s, N, N m)",
     }
 
+    def fmt(name: str, value: float) -> str:
+        unit, scale = UNITS[name]
+        return f"{value * scale:.3g} {unit}"
+
     def cell(r, key):
-        unit, scale = UNITS[r["name"]]
-        return f"{r[key] * scale:.3g} {unit}"
+        return fmt(r["name"], r[key])
 
     head = "| | " + " | ".join(f"\\|{r['name']}\\|" for r in rows) + " |"
+    every = all(r["at"] == "every substep" for r in rows)
+    at_samples = [r["omega_part"] + r["r_part_per_substep"][0] for r in rows]
+    cost = (
+        [
+            "| Bound at the MPC samples only | "
+            + " | ".join(fmt(r["name"], v) for r, v in zip(rows, at_samples, strict=True))
+            + " |",
+            "| Cost of every substep | "
+            + " | ".join(
+                f"+{100.0 * (r['difference'] / v - 1.0):.0f}%"
+                for r, v in zip(rows, at_samples, strict=True)
+            )
+            + " |",
+        ]
+        if every
+        else []
+    )
     lines = [
         "## Tightened constraints (Table 1 analogue)",
         "",
         (
             "Error bounds of DESIGN.md §5 for the implemented closed loop (backward-Euler "
-            "plant, estimator and control law every 0.01 s, QP every 0.05 s), at the MPC "
-            f"sample times; tau = {tightening['tau']} MPC steps of 0.05 s; disturbance and "
+            "plant, estimator and control law every 0.01 s, QP every 0.05 s), "
+            + ("at every 0.01 s substep" if every else "at the MPC sample times only")
+            + f"; tau = {tightening['tau']} MPC steps of 0.05 s; disturbance and "
             "noise boxes of paper V; positions relaxed to 500 m for the nominal sequences "
             "(docs/synthesis.md)."
         ),
@@ -66,6 +90,7 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
         "| % from disturbances | "
         + " | ".join(f"{r['pct_from_disturbance']:.0f}%" for r in rows)
         + " |",
+        *cost,
         "",
         (
             f"Fluid kernel: {tightening['fluid_lags']} lags of 0.01 s (truncated at "

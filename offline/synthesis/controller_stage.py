@@ -18,7 +18,8 @@ from offline.artifacts import config_hash
 from offline.bundle import BundleError
 from offline.cfd.build import CFDBuild
 from offline.control.fluid_kernel import FluidKernel, fluid_kernel
-from offline.control.scenarios import flight_from_meta, linear_steady_state, relative_velocity
+from offline.control.nominal import NominalROM
+from offline.control.scenarios import SCENARIO_B_LEAD, flight_from_meta, scenario_b
 from offline.controller_bundle import (
     ControllerBundle,
     load_controller_bundle,
@@ -44,7 +45,7 @@ def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, n
 
 
 def synthesis_key(build: CFDBuild, config: SynthesisConfig) -> str:
-    return config_hash("controller-v2", build.model.meta.get("cache_key", ""), config.as_dict())
+    return config_hash("controller-v3", build.model.meta.get("cache_key", ""), config.as_dict())
 
 
 @dataclass
@@ -55,21 +56,19 @@ class ControllerStage:
     cached: bool
 
 
-def _scenario_b(build: CFDBuild, stage: ROMStage, h: float, kernel: FluidKernel):
-    """Linear FOM steady state of the V = 35 m/s, gamma = -2 deg flight (paper V.C.2)."""
-    flight = flight_from_meta(build.model.meta)
-    dp_dot = relative_velocity(
-        theta0=flight["theta0"],
-        v0=flight["v0"],
-        gamma0=flight["gamma0"],
-        v=35.0,
-        gamma=np.radians(-2.0),
+def _scenario_b(build: CFDBuild, stage: ROMStage, kernel: FluidKernel):
+    """Scenario B (paper V.C.2): the FOM's and the ROM's steady states of the
+    V = 35 m/s, gamma = -2 deg flight, and the loads of the FOM's fluid state."""
+    sc = scenario_b(
+        stage.fom,
+        stage.rom.Ar,
+        stage.rom.Br,
+        **flight_from_meta(build.model.meta),
+        lead=SCENARIO_B_LEAD,
+        grid=(build.mesh.ni, build.mesh.nj),
     )
-    steady = linear_steady_state(stage.fom, dp_dot, grid=(build.mesh.ni, build.mesh.nj))
-    x0 = steady.x.copy()
-    x0[:2] = -50.0 * np.asarray(dp_dot)  # intercept (dp = 0) at t = 0 after 50 s
-    free = kernel.free_response(x0[N_RIGID:], kernel.lags)
-    return x0, steady.u, free
+    free = kernel.free_response(sc.xf0[N_RIGID:], kernel.lags)
+    return sc, free
 
 
 def build_controller_stage(
@@ -135,12 +134,18 @@ def build_controller_stage(
     t0 = time.perf_counter()
     hx, hx_rhs = box_rows(z_tight, n)
     hu, hu_rhs = box_rows(u_tight, m)
+    # the nominal between MPC samples: the QP and X_f keep it in the tightened set too
+    sub_a, sub_b = NominalROM(rom.Ar, rom.Br, dt=h).intersample_maps(cs.substeps)
     log.info("controller: terminal set")
-    term = terminal_ingredients(g.Ad, g.Bd, g.Q, g.R, hx, hx_rhs, hu, hu_rhs)
+    fluid_rows, fluid_rhs = box_rows(tight.fluid_box, n, offset=N_RIGID)
+    term = terminal_ingredients(
+        g.Ad, g.Bd, g.Q, g.R, hx, hx_rhs, hu, hu_rhs, sub=(sub_a, sub_b),
+        x_rows=(fluid_rows, fluid_rhs),
+    )  # fmt: skip
     seconds["terminal_set"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    x0_b, u_b, free_b = _scenario_b(build, stage, h, kernel)
+    sc_b, free_b = _scenario_b(build, stage, kernel)
     seconds["scenario_b"] = time.perf_counter() - t0
 
     rows = [
@@ -183,6 +188,8 @@ def build_controller_stage(
         "L": g.L,
         "mpc_A": g.Ad,
         "mpc_B": g.Bd,
+        "mpc_sub_A": sub_a,
+        "mpc_sub_B": sub_b,
         "Q": g.Q,
         "R": g.R,
         "P": term.P,
@@ -200,9 +207,11 @@ def build_controller_stage(
         "error_bound": tight.difference,
         "d_box": config.disturbance.box,
         "v_box": config.noise.box,
-        "scenario_b_x0": x0_b,
-        "scenario_b_u": u_b,
+        "scenario_b_x0": sc_b.xf0,
+        "scenario_b_u": np.asarray(sc_b.info["u_B"]),
         "scenario_b_free": free_b,
+        "scenario_b_xbar0": sc_b.xbar0,
+        "scenario_b_ubar": sc_b.ubar_pre,
         "V_cfd": rom.V_cfd,
         "T_cfd": rom.T_cfd,
         "kernel_f": kernel.f,

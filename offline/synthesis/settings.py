@@ -60,7 +60,9 @@ class ControlSettings:
     substeps: int = 5  # plant, estimator and control law run at dt / substeps
     horizon: int = 20  # N
     tau: int = 1000  # error-bound horizon in MPC steps
-    intersample_bounds: bool = False  # error bounds at every substep (5x the LPs)
+    # error bounds at every 0.01 s substep (one LP per offset, 5x the LPs); False bounds
+    # the MPC sample times only, which leaves the motion between samples uncovered
+    intersample_bounds: bool = True
     lp_solver: str = "banded"  # error-bound LPs: "banded" (own IPM), "ipm" or "simplex" (HiGHS)
     q_dp_x: float = 10.0
     q_dp_z: float = 10.0

@@ -277,12 +277,22 @@ def terminal_ingredients(
     hu_rhs: np.ndarray,
     max_iter: int = 1000,
     tol: float = 1e-10,
+    sub: tuple[np.ndarray, np.ndarray] | None = None,
+    x_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> TerminalIngredients:
     """P, K_t (discrete LQR) and X_f inside ``{hx x <= hx_rhs} and {hu K_t x <= hu_rhs}``.
 
     ``x+ = ad x + bd u`` is the ZOH ROM (eq. 13); the terminal cost of eq. (14) is
     ``||x_N||_P^2`` with the DARE solution P, so that ``||A_K x||_P^2 - ||x||_P^2 =
     -(||x||_Q^2 + ||K_t x||_R^2)`` and the QP value decreases along the closed loop.
+    ``sub = (A_s, B_s)`` (stacked, :meth:`offline.control.nominal.NominalROM.
+    intersample_maps`): X_f is admissible between samples as well, ``hx (A_s + B_s K_t) x
+    <= hx_rhs`` for every ``s``, as the QP's rows between samples need.  ``x_rows = (G,
+    g)``: further rows ``G x <= g`` that X_f lies in.  With ``sub`` they are needed: the
+    ROM's fast fluid modes have decayed after one MPC step but not after one substep, and
+    X_f of the sample rows alone reaches 1e8 along them, where the rows between samples
+    make the LPs of the recursion fail (HiGHS status 4); the fluid box of the error
+    bounds, which every nominal state obeys, bounds those directions.
     """
     t0 = time.perf_counter()
     ad, bd = np.asarray(ad, float), np.asarray(bd, float)
@@ -300,8 +310,17 @@ def terminal_ingredients(
                 f"terminal_ingredients.{name} must have shape {shape}, got {value.shape}"
             )
     k_t, p = dlqr(ad, bd, np.asarray(q, float), np.asarray(r, float))
-    g_rows = np.vstack([np.asarray(hx, float), np.asarray(hu, float) @ k_t])
-    g_rhs = np.concatenate([np.ravel(hx_rhs), np.ravel(hu_rhs)]).astype(float)
+    hx = np.asarray(hx, float)
+    rows = [hx, np.asarray(hu, float) @ k_t]
+    rhs = [np.ravel(hx_rhs), np.ravel(hu_rhs)]
+    if sub is not None:
+        rows += [hx @ (a_s + b_s @ k_t) for a_s, b_s in zip(*sub, strict=True)]
+        rhs += [np.ravel(hx_rhs)] * len(sub[0])
+    if x_rows is not None:
+        rows.append(np.asarray(x_rows[0], float))
+        rhs.append(np.ravel(x_rows[1]))
+    g_rows = np.vstack(rows)
+    g_rhs = np.concatenate(rhs).astype(float)
     ts = maximal_invariant_set(ad + bd @ k_t, g_rows, g_rhs, max_iter=max_iter, tol=tol)
     return TerminalIngredients(
         P=0.5 * (p + p.T), K_t=k_t, terminal_set=ts, seconds=time.perf_counter() - t0

@@ -2,9 +2,10 @@
 
 **What is bounded.**  The bounds are computed for the closed loop exactly as it is
 implemented (:mod:`offline.control.simulator`, and the ROS nodes), not for an
-idealised continuous one, at the MPC sample times ``t = j dt`` (as in the paper's
-discrete-time analysis; ``intersample=True`` bounds every substep, at five times the
-LP cost): per substep ``h = dt / substeps`` (0.01 s)
+idealised continuous one, at every substep (``intersample=True``, the default: one LP
+per substep offset, five times the LPs of the MPC sample times alone, which the paper's
+discrete-time analysis covers and ``intersample=False`` computes): per substep
+``h = dt / substeps`` (0.01 s)
 
     u_k   = u_bar_j + K (x_hat_k - x_bar_k)                         (16)
     x^f_{k+1} : (E - h A) x^f_{k+1} = E x^f_k + h B u_k + h B_d d_k  (backward Euler)
@@ -12,11 +13,14 @@ LP cost): per substep ``h = dt / substeps`` (0.01 s)
     x_bar_{k+1} = Phi_h x_bar_k + Gam_h u_bar_j                      (12), ZOH at h
 
 with ``j = k // substeps`` the MPC step.  The constrained quantities at *every*
-substep are ``H_z x^f_k = H_z (C^r x_bar_{grid j}) + H_z e_k`` with
-``e_k = C x^f_k - C^r x_bar_{grid j}`` (the deviation from the nominal at the last
-MPC time, so the bound also covers the motion between MPC samples; the MPC
-constrains ``x_bar`` at its grid) and ``u_k = u_bar_j + K delta_k``,
-``delta_k = x_hat_k - x_bar_k``.  These 8 signed outputs (6 + 2, each giving two
+substep are ``H_z x^f_k = H_z C^r x_bar_k + H_z e_k`` with ``e_k = C x^f_k - C^r
+x_bar_k``, the deviation from the nominal ROM at the same substep (between MPC samples
+``x_bar_k`` is the ZOH trajectory of eq. 12 under the held ``u_bar_j``, and the QP keeps
+it in the tightened set at every substep: :mod:`offline.control.mpc`, intersample
+rows), and ``u_k = u_bar_j + K delta_k``, ``delta_k = x_hat_k - x_bar_k``.  (Measuring
+``e`` from the nominal at the last MPC sample instead would put the nominal's own
+motion between samples into the error bound: on the default model that made the
+``dtheta_dot`` bound 29 deg/s against a 10 deg/s constraint.)  These 8 signed outputs (6 + 2, each giving two
 half-space rows of Z and U) are linear in the initial error, the nominal sequence
 ``r_j = (x_bar_j, u_bar_j)`` and the exogenous ``omega_k = (d_k, v_k)``:
 
@@ -162,10 +166,9 @@ def closed_loop_responses(
     for k in range(steps):
         first = k < substeps
         ubar = ubar0 if first else zero_u
-        xgrid_rigid = xbar0[:N_RIGID] if first else zero_q
         xb = xbar if first else zero_x
         kd = k_gain @ (xhat - xb)
-        out[k, :N_RIGID] = q - xgrid_rigid
+        out[k, :N_RIGID] = q - xb[:N_RIGID]
         out[k, N_RIGID:] = kd
         u = ubar + kd
         y = q + (v0 if k == 0 else zero_v)
@@ -445,7 +448,7 @@ def tighten_constraints(
     tau: int,
     lp_solver: str = "banded",
     workers: int = 2,
-    intersample: bool = False,
+    intersample: bool = True,
     progress=None,
     kernel: FluidKernel | None = None,
 ) -> TighteningResult:
@@ -453,7 +456,7 @@ def tighten_constraints(
 
     ``kernel``: the fluid kernel of the FOM at the substep (computed if not given).
     ``intersample``: bound the outputs at every substep (one LP per offset, 5x the
-    cost) instead of at the MPC sample times only.
+    cost; the default) or at the MPC sample times only (False).
     """
     t0 = time.perf_counter()
     h = dt / substeps
@@ -480,14 +483,14 @@ def tighten_constraints(
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
             for done, (o, b) in enumerate(pool.map(_output_bounds, jobs), start=1):
                 per_offset[o] = b
-                if progress is not None:
-                    progress(done, n_out)
+                if progress is not None:  # in LPs: one per offset of each output
+                    progress(done * offsets, n_out * offsets)
     else:
         for done, job in enumerate(jobs, start=1):
             o, b = _output_bounds(job)
             per_offset[o] = b
             if progress is not None:
-                progress(done, n_out)
+                progress(done * offsets, n_out * offsets)
     r_part = per_offset.max(axis=1)
     worst = per_offset.argmax(axis=1)
     t3 = time.perf_counter()

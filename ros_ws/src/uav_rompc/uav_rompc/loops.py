@@ -19,8 +19,8 @@ Who owns what
   so), and ``x_hat_{k+1}`` as soon as both ``y_k`` and the applied ``u_k`` are in.
 * :class:`MPCLoop` owns ``x_bar`` on the MPC grid ``k_j = n_pre + 5 j``. It takes
   ``x_bar_{n_pre}`` once, from the controller's nominal state at the hand-over
-  ``t = 0`` (after scenario B's pre-intercept flight it depends on the estimates),
-  and from then on propagates its own copy: ``x_bar_{k_j+1..k_j+5}`` by five
+  ``t = 0`` (after scenario B's pre-intercept flight, the end of that flight's nominal
+  trajectory), and from then on propagates its own copy: ``x_bar_{k_j+1..k_j+5}`` by five
   ``nominal.step(., u_bar_j)``, the same five substeps of the same ``NominalROM``
   as the controller and ``simulate`` (not the 0.05 s matrix ``mpc_A``, which is equal
   in exact arithmetic only). The nominal trajectory does not depend on the
@@ -33,9 +33,9 @@ Who owns what
   infeasible shifted plan or a failure of the first QP switch to the latched wave-off
   (:mod:`offline.control.waveoff`, the same decisions as ``simulate(waveoff=...)``);
   without one, a failure of the very first QP is fatal (:class:`PlannerFailure`).
-* :class:`ControllerLoop` owns ``x_bar`` at the substeps. Before ``t = 0`` it flies
-  ``u_pre`` and drives the nominal ROM with ``u_bar = u - K (x_hat - x_bar)``; from
-  ``t = 0`` on it applies eq. (16) with the plan of the current MPC step, adopting
+* :class:`ControllerLoop` owns ``x_bar`` at the substeps. It applies eq. (16) every
+  substep: before ``t = 0`` with the scenario's pre-intercept nominal input
+  ``u_bar_pre``, from ``t = 0`` on with the plan of the current MPC step, adopting
   that plan's ``x_bar_{k_j}`` at the grid time (in lockstep the very bits it computed
   itself). It publishes ``x_bar_k`` as soon as it is known (the MPC's hand-over).
 
@@ -86,7 +86,7 @@ class EstimatorLoop:
 
     ``xhat0`` None: initialise from the first measurement, ``x_hat = [y; 0]``.
     ``join_in_flight``: a node started again in flight; if its first measurement is for a
-    substep after ``xhat0``'s, it starts from ``[y_k; 0]`` there, as scenario B does.
+    substep after ``xhat0``'s, it starts from ``[y_k; 0]`` there.
     ``cr``: the ROM's output matrix (the prediction that replaces a lost measurement).
     """
 
@@ -330,11 +330,12 @@ class ControllerLoop:
         self.n_pre = n_pre
         self.s = steps_per_solve
         self.realtime = realtime
-        self.u_pre = None if scenario.u_pre is None else np.array(scenario.u_pre, dtype=float)
         self.k = 0  # next substep to command; self.xbar is x_bar_k
         self.xbar = None if scenario.init_from_measurement else np.array(scenario.xbar0, float)
         self.plan_step: int | None = None  # grid substep of the plan in use
-        self.ubar: np.ndarray | None = None  # u_bar in use (plan's, or the last pre-phase one)
+        # u_bar in use: the plan's, or the pre-intercept one before t = 0
+        pre = scenario.ubar_pre
+        self.ubar: np.ndarray | None = None if pre is None else np.array(pre, dtype=float)
         self.late_plans = 0
         self.skipped = 0
         self.repeats = 0
@@ -382,11 +383,7 @@ class ControllerLoop:
                     continue
                 break
             xhat = self._xhat.pop(k)
-            if k < self.n_pre:
-                u = self.u_pre
-                self.ubar = u - self.law.feedback(xhat, self.xbar)
-            else:
-                u = self.law.compute(self.ubar, xhat, self.xbar)
+            u = self.law.compute(self.ubar, xhat, self.xbar)
             step_out = [("command", k, u)]
             self.xbar = self.nominal.step(self.xbar, self.ubar)
             self.k = k + 1
@@ -432,6 +429,4 @@ class ControllerLoop:
         self._xhat.pop(self.k, None)
         if self.xbar is not None and self.ubar is not None:
             self.xbar = self.nominal.step(self.xbar, self.ubar)
-        elif self.xbar is not None and self.k < self.n_pre:
-            self.xbar = self.nominal.step(self.xbar, self.u_pre)
         self.k += 1
