@@ -36,6 +36,22 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
+def source_digest(*patterns: str) -> str:
+    """SHA-256 (hex, 16 chars) of the package sources matching ``patterns`` (globs under
+    ``offline/``; paths and bytes, in sorted order): the part of a cache key that says
+    which code produced an artifact, so that editing that code invalidates it."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for pattern in patterns:
+        paths = sorted(root.glob(pattern))
+        if not paths:
+            raise ValueError(f"source_digest: no source matches {pattern!r}")
+        for path in paths:
+            h.update(path.relative_to(root).as_posix().encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def config_hash(*parts: Any) -> str:
     """Stable SHA-256 (hex, 16 chars) of JSON-serialisable parts."""
     text = json.dumps(jsonable(list(parts)), sort_keys=True, separators=(",", ":"))

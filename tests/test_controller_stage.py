@@ -32,7 +32,13 @@ def test_tightened_sets_are_inside_the_original_ones_and_x_f_is_certified(stage)
     assert t["terminal_certificate_slack"] <= 1e-6
     for row in t["rows"]:
         assert 0.0 <= row["pct_from_disturbance"] <= 100.0
-        assert row["difference"] == pytest.approx(row["omega_part"] + row["r_part"])
+        assert row["difference"] == pytest.approx(
+            row["omega_part"] + row["r_part"] + row["first_term"]
+        )
+        # scenario B's first term and the omega part beyond tau: in the bound, and small
+        assert 0.0 < row["first_term"] < 1e-2 * row["difference"]
+        assert 0.0 < row["omega_tail"] < 1e-3 * row["difference"]
+        assert row["at"] == "every substep" and len(row["r_part_per_substep"]) == 5
 
 
 def test_scenario_a_converges_inside_the_constraints_and_the_bounds(stage):
@@ -66,3 +72,23 @@ def test_scenario_names_are_checked(stage):
     with pytest.raises(ValueError, match="unknown scenario 'C'"):
         scenario_from_bundle(stage[1].bundle, "C")
     assert loop_parts(stage[1].bundle).planner is not None
+
+
+def test_the_cache_key_changes_with_the_code_that_made_the_bundle(cfd_level1, monkeypatch):
+    """Editing the synthesis, control or reduction code is a new bundle (no hand-bumped
+    version string): the key holds the digest of those sources."""
+    from pathlib import Path
+
+    from offline.synthesis import controller_stage
+
+    before = controller_stage.synthesis_key(cfd_level1, CONFIG)
+    read = Path.read_bytes
+
+    def edited(path):
+        data = read(path)
+        return data + b"# edited" if path.name == "tightening.py" else data
+
+    monkeypatch.setattr(Path, "read_bytes", edited)
+    assert controller_stage.synthesis_key(cfd_level1, CONFIG) != before
+    monkeypatch.undo()
+    assert controller_stage.synthesis_key(cfd_level1, CONFIG) == before

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import resource
 import time
@@ -13,6 +12,7 @@ import numpy as np
 
 from offline import __version__
 from offline.artifacts import config_hash
+from offline.artifacts import source_digest as artifact_source_digest
 from offline.cfd.jacobian import colour_cells
 from offline.cfd.linearise import LinearAeroModel, linearise
 from offline.cfd.mesh import Mesh, build_mesh
@@ -22,16 +22,12 @@ from offline.cfd.trim import make_problem, trim
 from offline.config import CFDConfig
 
 log = logging.getLogger(__name__)
-_SOURCES = sorted(Path(__file__).parent.glob("*.py")) + [Path(__file__).parents[1] / "uav.py"]
 
 
 def source_digest() -> str:
-    """SHA-256 of the CFD sources: any change to the discretisation invalidates caches."""
-    h = hashlib.sha256()
-    for path in _SOURCES:
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    """Digest of the CFD sources (:func:`offline.artifacts.source_digest`): any change to
+    the discretisation invalidates caches."""
+    return artifact_source_digest("cfd/*.py", "uav.py", "config.py")
 
 
 @dataclass

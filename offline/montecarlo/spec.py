@@ -28,17 +28,16 @@ import hashlib
 import math
 import zlib
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
+from offline.artifacts import source_digest
 from offline.control.assembly import SCENARIO_NAMES
 from offline.controller_bundle import ControllerBundle
 
 SCHEMA = "montecarlo/1"
 # the sources that decide a run's numbers: the closed loop, the scenario runner, the
 # settings and this package's per-run code (a change in any of them is a new campaign)
-_PACKAGE = Path(__file__).resolve().parents[1]
 CODE_FILES = (
     "control/*.py",
     "controller_bundle.py",
@@ -177,11 +176,7 @@ def bundle_digest(b: ControllerBundle) -> str:
 
 @functools.cache
 def code_digest() -> str:
-    """SHA-256 of the :data:`CODE_FILES` sources (paths and bytes), cached per process;
-    each record carries its worker's, so a worker running other code is detected."""
-    h = hashlib.sha256()
-    for pattern in CODE_FILES:
-        for path in sorted(_PACKAGE.glob(pattern)):
-            h.update(path.relative_to(_PACKAGE).as_posix().encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()
+    """Digest of the :data:`CODE_FILES` sources (:func:`offline.artifacts.source_digest`),
+    cached per process; each record carries its worker's, so a worker running other code
+    is detected."""
+    return source_digest(*CODE_FILES)

@@ -108,7 +108,7 @@ def flight_metrics(
 ) -> dict:
     """``converged``, ``violated``, ``min_margin`` (per original constraint), ``waved_off``
     of a graph run (and ``waveoff_time``, ``waveoff_climb_m`` of one that waved off at
-    substep ``waveoff_step``: its state constraints count up to then, see ``metrics``)."""
+    substep ``waveoff_step``: the go-around's constraints from then on, see ``metrics``)."""
     from offline.control.simulator import CONSTRAINT_NAMES, metrics
 
     limits = dict(zip(CONSTRAINT_NAMES, np.concatenate([b.z_box, b.u_box]), strict=True))

@@ -32,6 +32,8 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
                 # the bound at the MPC samples only (offset 0): what every substep costs
                 "difference_at_samples": r["omega_part"] + r["r_part_per_substep"][0],
                 "initial_term_per_unit_error": r["initial_term_per_unit_error"],
+                "first_term": r["first_term"],
+                "omega_tail": r["omega_tail"],
             }
             for r in rows
         ],
@@ -94,8 +96,13 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
         "",
         (
             f"Fluid kernel: {tightening['fluid_lags']} lags of 0.01 s (truncated at "
-            f"{tightening['fluid_kernel_truncation']:.1e} of its peak). Free response after "
-            "tau steps per unit initial error (the first term of §5, not included): max "
+            f"{tightening['fluid_kernel_truncation']:.1e} of its peak). First term of §5 "
+            "included: scenario B's pre-intercept flight, at most "
+            f"{max(r['first_term'] / r['difference'] for r in rows):.1e} of a bound, and the "
+            "disturbances and noise between tau and 2 tau lags, at most "
+            f"{max(r['omega_tail'] / r['difference'] for r in rows):.1e}; not included: the "
+            "free response of an error older than tau (flights longer than tau after their "
+            "start), per unit initial error at most "
             f"{max(r['initial_term_per_unit_error'] for r in rows):.1e}. Terminal set: "
             f"{tightening['terminal_rows']} rows after {tightening['terminal_iterations']} "
             f"steps, invariance certificate slack {tightening['terminal_certificate_slack']:.1e}."

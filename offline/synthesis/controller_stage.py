@@ -14,11 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from offline.artifacts import config_hash
+from offline.artifacts import config_hash, source_digest
 from offline.bundle import BundleError
 from offline.cfd.build import CFDBuild
+from offline.control.control_law import ControlLaw
+from offline.control.estimator import ReducedOrderEstimator
 from offline.control.fluid_kernel import FluidKernel, fluid_kernel
 from offline.control.nominal import NominalROM
+from offline.control.plant import ConvolutionPlant
 from offline.control.scenarios import SCENARIO_B_LEAD, flight_from_meta, scenario_b
 from offline.controller_bundle import (
     ControllerBundle,
@@ -26,6 +29,7 @@ from offline.controller_bundle import (
     save_controller_bundle,
 )
 from offline.fom import N_RIGID
+from offline.synthesis.handover import steady_flight_first_term
 from offline.synthesis.rom_stage import ROMStage
 from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES, SynthesisConfig
 from offline.synthesis.terminal_set import terminal_ingredients
@@ -44,8 +48,24 @@ def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, n
     return np.vstack([sel, -sel]), np.concatenate([bounds, bounds])
 
 
+# the code that decides the bundle's numbers (a change in any of it is a new bundle)
+SOURCES = (
+    "synthesis/*.py",
+    "control/*.py",
+    "reduction/*.py",
+    "controller_bundle.py",
+    "bundle.py",
+    "fom.py",
+    "rom.py",
+    "systems.py",
+)
+
+
 def synthesis_key(build: CFDBuild, config: SynthesisConfig) -> str:
-    return config_hash("controller-v3", build.model.meta.get("cache_key", ""), config.as_dict())
+    return config_hash(
+        "controller", source_digest(*SOURCES), build.model.meta.get("cache_key", ""),
+        config.as_dict(),
+    )  # fmt: skip
 
 
 @dataclass
@@ -103,6 +123,21 @@ def build_controller_stage(
     seconds["fluid_kernel"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    sc_b, free_b = _scenario_b(build, stage, kernel)
+    # the first term of the error bounds for windows that start on B's pre-intercept flight
+    first_b = steady_flight_first_term(
+        ConvolutionPlant(stage.fom, dt=h, kernel=kernel),
+        ReducedOrderEstimator(rom.Ar, rom.Br, rom.Cr, g.L, dt=h),
+        NominalROM(rom.Ar, rom.Br, dt=h),
+        ControlLaw(g.K),
+        sc_b.xf0,
+        sc_b.xbar0,
+        cs.tau,
+        cs.substeps,
+    )
+    seconds["scenario_b"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
     n_lps = 8 * (cs.substeps if cs.intersample_bounds else 1)
     log.info("controller: error bounds (tau = %d, %d LPs)", cs.tau, n_lps)
     tight = tighten_constraints(
@@ -125,6 +160,7 @@ def build_controller_stage(
         cs.tau,
         kernel=kernel,
         intersample=cs.intersample_bounds,
+        first_term=np.abs(first_b).max(axis=1),
         lp_solver=cs.lp_solver,
         progress=_progress("error-bound LPs"),
     )
@@ -144,10 +180,6 @@ def build_controller_stage(
     )  # fmt: skip
     seconds["terminal_set"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    sc_b, free_b = _scenario_b(build, stage, kernel)
-    seconds["scenario_b"] = time.perf_counter() - t0
-
     rows = [
         {
             "name": name,
@@ -161,6 +193,8 @@ def build_controller_stage(
             "pct_from_disturbance": float(tight.pct_from_disturbance[i]),
             "worst_substep": int(tight.worst_offset[i]),
             "initial_term_per_unit_error": float(tight.initial_term[i]),
+            "first_term": float(tight.first_term[i]),
+            "omega_tail": float(tight.omega_tail[i]),
         }
         for i, name in enumerate(tight.names)
     ]

@@ -41,6 +41,8 @@ from scipy.optimize import linprog
 from offline.control.assembly import mpc_data, scenario_from_bundle
 from offline.control.mpc import ROMPC
 from offline.control.nominal import NominalROM
+from offline.control.scenarios import Scenario
+from offline.control.simulator import simulate
 from offline.controller_bundle import ControllerBundle
 from offline.fom import N_RIGID
 from offline.synthesis.settings import ConstraintBounds
@@ -65,6 +67,46 @@ class HandoverCertificate:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass
+class _Rest:
+    u0: np.ndarray
+    x_plan: np.ndarray
+    u_plan: np.ndarray
+    ok: bool = True
+    status: str = "nominal at rest"
+
+
+class RestPlanner:
+    """The nominal held at rest, ``x_bar = 0``, ``u_bar = 0`` (the planner protocol of
+    :func:`offline.control.simulator.simulate`): the loop then flies its free response."""
+
+    def __init__(self, n: int, m: int) -> None:
+        self.n, self.m = n, m
+
+    def solve(self, x0: np.ndarray) -> _Rest:
+        return _Rest(np.zeros(self.m), np.zeros((2, self.n)), np.zeros((1, self.m)))
+
+
+def steady_flight_first_term(
+    plant, estimator, nominal, law, xf0: np.ndarray, xbar0: np.ndarray, tau: int, substeps: int
+) -> np.ndarray:
+    """The first term of DESIGN §5 for an error-bound window that starts on a steady
+    flight (:mod:`offline.synthesis.tightening`): the loop in that flight's equilibrium
+    (plant at ``xf0``, ``x_hat = x_bar0``, error zero), positions shifted to zero
+    (translation invariance), then the nominal at rest; the 8 outputs (rigid-body error,
+    ``K d``) after ``tau`` MPC steps at each substep offset, ``(8, substeps)``, by the
+    reference simulator on the loop's own parts."""
+    xf0, xbar0 = np.array(xf0, dtype=float), np.array(xbar0, dtype=float)
+    xf0[:2] = xbar0[:2] = 0.0
+    sc = Scenario("first term", xf0=xf0, n_rom=xbar0.size, xhat0=xbar0, xbar0=np.zeros_like(xbar0))
+    res = simulate(
+        plant, estimator, nominal, law, RestPlanner(nominal.n, nominal.m), sc,
+        tau * substeps * estimator.dt, steps_per_solve=substeps,
+    )  # fmt: skip
+    k = np.arange((tau - 1) * substeps, tau * substeps)
+    return np.hstack([res.rigid_error()[k], res.control_error_term()[k]]).T
 
 
 def pre_intercept_nominal(b: ControllerBundle) -> tuple[np.ndarray, np.ndarray]:

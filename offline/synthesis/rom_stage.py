@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from offline.artifacts import config_hash
+from offline.artifacts import config_hash, source_digest
 from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
 from offline.cfd.build import CFDBuild
 from offline.cfd.ordering import grid_lu
@@ -72,11 +72,23 @@ def scaled_fluid_subsystem(build: CFDBuild, config: SynthesisConfig) -> Descript
     )
 
 
+# the code that decides the reduction's numbers (a change in any of it is a new cache entry)
+SOURCES = (
+    "reduction/*.py",
+    "synthesis/rom_stage.py",
+    "rom.py",
+    "fom.py",
+    "systems.py",
+    "bundle.py",
+)
+
+
 def _reduce_fluid(build: CFDBuild, config: SynthesisConfig, cache: Path | None) -> dict:
     rs = config.rom
     s_u, s_y = fluid_scales(build, config)
     key = config_hash(
-        "bt-scaled-v3",
+        "bt-scaled",
+        source_digest(*SOURCES),
         build.model.meta.get("cache_key", ""),
         rs.order,
         rs.tail_tol,

@@ -123,6 +123,68 @@ def _max_over(c: np.ndarray, a_ub: np.ndarray, b_ub: np.ndarray) -> tuple[float,
     )
 
 
+class _Polytope:
+    """``max c.x`` over ``{x : A x <= b}`` (x free) as one HiGHS model that keeps its
+    basis: rows are appended (the recursion), bounds changed (pruning) and objectives
+    changed (every test), each LP warm-started from the last.  Measured on the default
+    bundle with the rows between samples (1,134 rows in the end, 3,400 LPs): 129 s with
+    a fresh ``scipy.optimize.linprog`` per LP, which rebuilds the model each time.
+    Anything but an optimum or unboundedness is re-solved by :func:`_max_over`."""
+
+    def __init__(self, n: int) -> None:
+        import highspy
+
+        self._hs = highspy
+        self.n = n
+        self.h = highspy.Highs()
+        for name, value in (
+            ("output_flag", False),
+            ("threads", 1),
+            ("presolve", "off"),  # keep the basis: every LP starts from the last one
+            ("primal_feasibility_tolerance", LP_TOL),
+            ("dual_feasibility_tolerance", LP_TOL),
+        ):
+            self.h.setOptionValue(name, value)
+        inf = highspy.kHighsInf
+        self.h.addCols(n, np.zeros(n), np.full(n, -inf), np.full(n, inf), 0, [], [], [])
+        self.h.changeObjectiveSense(highspy.ObjSense.kMaximize)
+        self._idx = np.arange(n, dtype=np.int32)
+        self.a = np.zeros((0, n))
+        self.b = np.zeros(0)
+
+    def add_rows(self, a: np.ndarray, b: np.ndarray) -> None:
+        a, b = np.atleast_2d(a), np.ravel(b)
+        k = a.shape[0]
+        if not k:
+            return
+        starts = np.arange(0, k * self.n, self.n, dtype=np.int32)
+        index = np.tile(self._idx, k)
+        self.h.addRows(k, np.full(k, -self._hs.kHighsInf), b, k * self.n, starts, index, a.ravel())
+        self.a = np.vstack([self.a, a])
+        self.b = np.concatenate([self.b, b])
+
+    def set_upper(self, i: int, value: float) -> None:
+        """Row ``i``'s bound (``inf``: the row is out)."""
+        upper = self._hs.kHighsInf if not np.isfinite(value) else float(value)
+        self.h.changeRowBounds(int(i), -self._hs.kHighsInf, upper)
+
+    def maximise(self, c: np.ndarray) -> float:
+        """``max c.x`` (``inf`` if unbounded)."""
+        self.h.changeColsCost(self.n, self._idx, np.asarray(c, dtype=float))
+        self.h.run()
+        status = self.h.getModelStatus()
+        if status == self._hs.HighsModelStatus.kOptimal:
+            return float(self.h.getInfo().objective_function_value)
+        if status == self._hs.HighsModelStatus.kUnbounded:
+            return np.inf
+        # anything else: the robust path (fresh models, other methods) on the active rows
+        upper = np.array([self.h.getLp().row_upper_[i] for i in range(self.b.size)])
+        keep = np.isfinite(upper) & (upper < self._hs.kHighsInf)
+        value, _ = _max_over(c, self.a[keep], upper[keep])
+        self.h.clearSolver()
+        return value
+
+
 def _normalise(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit-norm rows; zero rows (``0 <= b`` with ``b > 0``) are dropped."""
     scale = np.linalg.norm(a, axis=1)
@@ -160,6 +222,8 @@ def maximal_invariant_set(
     base, rhs = _normalise(g_rows, g_rhs)
     # rows of O_{k-1} (only non-redundant ones are ever added)
     set_rows, set_rhs = base.copy(), rhs.copy()
+    poly = _Polytope(n)
+    poly.add_rows(set_rows, set_rhs)
     live = np.arange(base.shape[0])
     power = np.eye(n)
     lp_count = 0
@@ -172,7 +236,7 @@ def maximal_invariant_set(
         for j in np.flatnonzero(~redundant):
             new[j] /= scale[j]
             new_rhs[j] /= scale[j]
-            value, _ = _max_over(new[j], set_rows, set_rhs)
+            value = poly.maximise(new[j])
             lp_count += 1
             redundant[j] = value <= new_rhs[j] + tol
         if redundant.all():
@@ -200,6 +264,7 @@ def maximal_invariant_set(
             )
         set_rows = np.vstack([set_rows, new[~redundant]])
         set_rhs = np.concatenate([set_rhs, new_rhs[~redundant]])
+        poly.add_rows(new[~redundant], new_rhs[~redundant])
         live = live[~redundant]
         if k % 50 == 0:
             log.info("terminal set: step %d, %d live rows, %d rows", k, live.size, set_rhs.size)
@@ -212,6 +277,8 @@ def maximal_invariant_set(
 def _prune(a: np.ndarray, b: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, int]:
     """Sequential redundancy removal: each row tested against the rows still kept."""
     keep = np.ones(a.shape[0], dtype=bool)
+    poly = _Polytope(a.shape[1])
+    poly.add_rows(a, b)
     lps = 0
     for i in range(a.shape[0]):
         keep[i] = False
@@ -220,11 +287,11 @@ def _prune(a: np.ndarray, b: np.ndarray, tol: float) -> tuple[np.ndarray, np.nda
             continue
         # the row itself, relaxed by 1, keeps the LP bounded where the others leave a
         # direction open (a maximum of b_i + 1 then means "not implied")
-        a_ub = np.vstack([a[keep], a[i]])
-        b_ub = np.concatenate([b[keep], [b[i] + 1.0]])
-        value, _ = _max_over(a[i], a_ub, b_ub)
+        poly.set_upper(i, b[i] + 1.0)
+        value = poly.maximise(a[i])
         lps += 1
         keep[i] = value > b[i] + tol
+        poly.set_upper(i, b[i] if keep[i] else np.inf)
     return a[keep], b[keep], lps
 
 
@@ -252,15 +319,17 @@ def invariance_certificate(
     """
     lps = 0
     inv = -np.inf
+    poly = _Polytope(gf.shape[1])
+    poly.add_rows(gf, gf_rhs)
     rows, rhs = _normalise(gf @ a_cl, gf_rhs)
     for c, d in zip(rows, rhs, strict=True):
-        value, _ = _max_over(c, gf, gf_rhs)
+        value = poly.maximise(c)
         lps += 1
         inv = max(inv, value - d)
     adm = -np.inf
     if g_rows is not None and g_rhs is not None:
         for c, d in zip(*_normalise(g_rows, g_rhs), strict=True):
-            value, _ = _max_over(c, gf, gf_rhs)
+            value = poly.maximise(c)
             lps += 1
             adm = max(adm, value - d)
     return float(inv), float(adm), lps

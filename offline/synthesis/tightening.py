@@ -63,8 +63,18 @@ symmetric), maximised over the offsets ``s``:
 * ``X_bar``: the rigid-body part is the (relaxed) box itself; the fluid part is
   the l1 bound ``sum_l |A_ff^l [A_fr, B_f]| (z, u_max)`` of the ROM's fluid states
   driven by rigid-body states and inputs in their boxes (closed form);
-* the free response after ``tau`` steps (the first term of DESIGN §5) is reported
-  per unit initial error (``initial_term``): it must be negligible.
+* the **first term** of DESIGN §5, the free response after ``tau`` steps of the loop's
+  state where the window starts (docs/synthesis.md, "What the window leaves out"): a
+  flight that starts at a constant-position equilibrium (scenario A) has none within
+  ``tau`` MPC steps of its start, because positions cancel (translation invariance: shift
+  the whole nominal by the window-start position); a flight from a steady flight at
+  constant velocity (scenario B's pre-intercept) keeps the free response of that
+  flight's non-position state, ``first_term`` (computed exactly by
+  :func:`offline.synthesis.handover.steady_flight_first_term`), and the disturbances
+  and noise before the window, covered by the omega part over ``tau_omega = 2 tau``
+  lags.  Both are added to the bound.  Flights longer than ``tau`` since their start
+  also carry the free response of the error the nominal itself caused before the
+  window, which is reported per unit initial error (``initial_term``) and not included.
 
 Tightened sets ``b_bar = b - Delta``; a bound that reaches its constraint stops the
 pipeline with an error naming the row.
@@ -126,8 +136,10 @@ def closed_loop_responses(
     h: float,
     substeps: int,
     tau: int,
+    tau_omega: int | None = None,
 ) -> ClosedLoopResponses:
-    """Impulse responses of the implemented closed loop (module docstring), all at once."""
+    """Impulse responses of the implemented closed loop (module docstring), all at once:
+    ``c_r`` over ``tau`` MPC steps, ``g_w`` over ``tau_omega`` (default ``tau``)."""
     t0 = time.perf_counter()
     n, m = br.shape
     nd = kernel.hbw1.shape[1]
@@ -137,7 +149,7 @@ def closed_loop_responses(
     n_r, n_w, n_0 = n + m, nd + ny, N_RIGID + n
     cols = n_r + n_w + n_0
     sl_r, sl_w, sl_0 = slice(0, n_r), slice(n_r, n_r + n_w), slice(n_r + n_w, cols)
-    steps = substeps * tau
+    steps = substeps * max(tau, tau_omega or tau)
     sig_inv = np.linalg.inv(kernel.sigma)
     f = kernel.f
     lags = f.shape[0]
@@ -186,11 +198,12 @@ def closed_loop_responses(
             xbar = phi_h @ xbar + gam_h @ ubar0
         q = q_next
         q_hist[k + 1] = q
-    free_end = (out[-1] if steps else np.zeros((N_RIGID + m, cols)))[:, sl_0]
+    end = substeps * tau
+    free_end = (out[end - 1] if end else np.zeros((N_RIGID + m, cols)))[:, sl_0]
     # after tau MPC steps exactly: one more output evaluation is the same recursion; the
-    # last computed substep (tau*substeps - 1) is a conservative stand-in reported as is
-    c_r = out[:, :, sl_r].reshape(tau, substeps, N_RIGID + m, n_r).transpose(1, 0, 2, 3)
-    g_w = out[:, :, sl_w]
+    # last substep of the window (tau*substeps - 1) is a conservative stand-in reported as is
+    c_r = out[:end, :, sl_r].reshape(tau, substeps, N_RIGID + m, n_r).transpose(1, 0, 2, 3)
+    g_w = out[: substeps * (tau_omega or tau), :, sl_w]
     return ClosedLoopResponses(
         c_r=np.ascontiguousarray(c_r),
         g_w=g_w,
@@ -410,6 +423,8 @@ class TighteningResult:
     r_part_per_offset: np.ndarray  # (8, substeps)
     worst_offset: np.ndarray  # (8,) substep offset of the max
     initial_term: np.ndarray  # (8,) |free response| after tau steps per unit initial error
+    first_term: np.ndarray  # (8,) free response of a steady flight's start (module doc)
+    omega_tail: np.ndarray  # (8,) the omega part of the lags tau .. tau_omega (included)
     fluid_box: np.ndarray
     fluid_lags: int
     fluid_truncation: float
@@ -417,7 +432,7 @@ class TighteningResult:
 
     @property
     def difference(self) -> np.ndarray:
-        return self.omega_part + self.r_part
+        return self.omega_part + self.r_part + self.first_term
 
     @property
     def tightened(self) -> np.ndarray:
@@ -451,24 +466,39 @@ def tighten_constraints(
     intersample: bool = True,
     progress=None,
     kernel: FluidKernel | None = None,
+    tau_omega: int | None = None,
+    first_term: np.ndarray | None = None,
 ) -> TighteningResult:
     """The Table 1 analogue (module docstring); raises TighteningError if a bound is too big.
 
     ``kernel``: the fluid kernel of the FOM at the substep (computed if not given).
     ``intersample``: bound the outputs at every substep (one LP per offset, 5x the
-    cost; the default) or at the MPC sample times only (False).
+    cost; the default) or at the MPC sample times only (False).  ``tau_omega``: lags of
+    the omega part in MPC steps (default ``2 tau``: histories of up to 2 tau since an
+    equilibrium start).  ``first_term`` (8,): the first term to include (module
+    docstring; default none).
     """
     t0 = time.perf_counter()
     h = dt / substeps
     if kernel is None:
         kernel = fluid_kernel(fom, h, grid, max_lags=substeps * tau)
     t1 = time.perf_counter()
-    resp = closed_loop_responses(kernel, ar, br, cr, k_gain, lgain, h, substeps, tau)
+    n_out = N_RIGID + br.shape[1]
+    if first_term is not None:
+        first_term = np.asarray(first_term, dtype=float)
+        if first_term.shape != (n_out,) or not np.all(np.isfinite(first_term)):
+            raise ValueError(f"first_term must be {n_out} finite numbers, got {first_term}")
+    tau_omega = 2 * tau if tau_omega is None else int(tau_omega)
+    if tau_omega < tau:
+        raise ValueError(f"tau_omega must be >= tau = {tau}, got {tau_omega}")
+    resp = closed_loop_responses(
+        kernel, ar, br, cr, k_gain, lgain, h, substeps, tau, tau_omega=tau_omega
+    )
     t2 = time.perf_counter()
     w_box = np.concatenate([d_box, v_box])
     omega = omega_bound(resp.g_w, w_box)
+    omega_tail = omega_bound(resp.g_w[substeps * tau :], w_box)
     fbox, r_box = r_part_box(ad, bd, z_box_burn_in, u_box)
-    n_out = N_RIGID + br.shape[1]
     # per output: coefficients in time order for every offset, (substeps, tau, n + m)
     offsets = substeps if intersample else 1
     jobs = [
@@ -503,6 +533,8 @@ def tighten_constraints(
         r_part_per_offset=per_offset,
         worst_offset=worst,
         initial_term=np.abs(resp.free_end).sum(axis=1),
+        first_term=np.zeros(n_out) if first_term is None else np.abs(first_term),
+        omega_tail=omega_tail,
         fluid_box=fbox,
         fluid_lags=resp.fluid_lags,
         fluid_truncation=resp.fluid_truncation,

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# The guarantee campaign (docs/montecarlo.md) in one command, from a fresh clone: set up
+# the environment (the first call installs it), build the default controller bundle
+# (the offline pipeline, cached by its inputs and the code that produced them), then fly
+# 1,108 runs of each of scenarios A and B on a dask LocalCluster and check the
+# guarantee. Writes montecarlo.json/.md/_margins.png into out/ (another folder with
+# --out DIR); the other arguments go to `python -m offline.cli montecarlo`, e.g.
+#   scripts/montecarlo.sh --workers 8
+#   scripts/montecarlo.sh --scheduler tcp://10.0.0.5:8786
+# Exit code: 0 when the guarantee held in every run, 1 when it did not, 2 for bad input.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck source=scripts/setup_env.sh
+source "$ROOT/scripts/setup_env.sh"
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
+cd "$ROOT"
+
+OUT="out"
+args=("$@")
+for ((i = 0; i < ${#args[@]}; i++)); do
+    case "${args[$i]}" in
+    --out) OUT="${args[$((i + 1))]:-out}" ;;
+    --out=*) OUT="${args[$i]#--out=}" ;;
+    --bundle | --bundle=*)
+        echo "montecarlo.sh: flies the default bundle it builds; for another bundle run" \
+            "python -m offline.cli montecarlo --bundle FILE" >&2
+        exit 2
+        ;;
+    esac
+done
+
+python -m offline.cli run --out "$OUT" --quick
+python -m offline.cli montecarlo --bundle "$OUT/controller_bundle.npz" --out "$OUT" "$@"
