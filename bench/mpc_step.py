@@ -97,16 +97,34 @@ class SparseQP:
         state = sp.hstack([sp.kron(sp.eye(N - 1, N), d.hx), sp.csc_matrix(((N - 1) * p_x, N * m))])
         inputs = sp.hstack([sp.csc_matrix((N * p_u, N * n)), sp.kron(sp.eye(N), d.hu)])
         term = sp.hstack([sp.csc_matrix((p_f, (N - 1) * n)), d.Gf, sp.csc_matrix((p_f, N * m))])
-        self.rows = sp.vstack([dyn, state, inputs, term], format="csc")
-        self.rhs = np.concatenate([np.tile(d.hx_rhs, N - 1), np.tile(d.hu_rhs, N), d.gf])
+        blocks = [dyn, state, inputs, term]
+        rhs = [np.tile(d.hx_rhs, N - 1), np.tile(d.hu_rhs, N), d.gf]
+        # between samples, stage i: hx (A_s x_i + B_s u_i) <= hx_rhs (x_0 = x0 in the bound)
+        hxa = [d.hx @ a_s for a_s in d.sub_A] if d.n_sub else []
+        hxb = [d.hx @ b_s for b_s in d.sub_B] if d.n_sub else []
+        self.sub_x0 = np.vstack(hxa) if hxa else np.zeros((0, n))
+        if hxa:
+            x_part = sp.block_diag(
+                [sp.csc_matrix((len(hxa) * p_x, 0))] + [np.vstack(hxa)] * (N - 1)
+            )
+            x_part = sp.hstack([x_part, sp.csc_matrix((x_part.shape[0], N * n - x_part.shape[1]))])
+            blocks.append(sp.hstack([x_part, sp.kron(sp.eye(N), np.vstack(hxb))]))
+            rhs.append(np.tile(d.hx_rhs, len(hxa) * N))
+        self.rows = sp.vstack(blocks, format="csc")
+        self.rhs = np.concatenate(rhs)
         self.n_eq = N * n
 
     def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         eq = np.zeros(self.n_eq)
         eq[: self.d.n] = self.d.A @ x0
+        up = self.rhs.copy()
+        k = self.sub_x0.shape[0]  # stage 0 between samples: the last block's first rows
+        if k:
+            start = up.size - self.d.N * k
+            up[start : start + k] -= self.sub_x0 @ x0
         return (
             np.concatenate([eq, np.full(self.rhs.size, -np.inf)]),
-            np.concatenate([eq, self.rhs]),
+            np.concatenate([eq, up]),
         )
 
     def inputs(self, z: np.ndarray) -> np.ndarray:
@@ -224,6 +242,10 @@ class DoMpc:
         model.set_expression("stage", x.T @ ca.DM(d.Q) @ x + u.T @ ca.DM(d.R) @ u)
         model.set_expression("terminal", x.T @ ca.DM(d.P) @ x)
         model.set_expression("xf_rows", ca.DM(d.Gf) @ x_next - ca.DM(d.gf))
+        between = [ca.DM(d.hx @ a_s) @ x + ca.DM(d.hx @ b_s) @ u - ca.DM(d.hx_rhs)
+                   for a_s, b_s in zip(d.sub_A, d.sub_B, strict=True)] if d.n_sub else []  # fmt: skip
+        if between:
+            model.set_expression("between_rows", ca.vertcat(*between))
         model.setup()
         ctl = do_mpc.controller.MPC(model)
         ctl.settings.n_horizon = N
@@ -239,6 +261,8 @@ class DoMpc:
         ctl.bounds["lower", "_u", "u"] = -d.hu_rhs[:p_u]
         # X_f on x_N = A x_{N-1} + B u_{N-1}: on at stage N-1, 0 <= 0 elsewhere
         ctl.set_nl_cons("terminal_set", last * model.aux["xf_rows"], ub=0.0)
+        if between:  # every stage k = 0 .. N-1, on (x_k, u_k)
+            ctl.set_nl_cons("between_samples", model.aux["between_rows"], ub=0.0)
         tvp = ctl.get_tvp_template()
         tvp["_tvp", :, "last"] = 0.0
         tvp["_tvp", N - 1, "last"] = 1.0

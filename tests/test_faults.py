@@ -115,7 +115,7 @@ def test_estimate_and_nominal_input_carry_age_and_mode_and_reject_bad_ones():
 
 
 # -------------------------------------------------------------- solver failure
-def test_waveoff_law_is_a_steady_climb_inside_the_tightened_input_box(bundle_level1):
+def test_go_around_is_a_qp_to_a_steady_climb_inside_the_tightened_go_around_set(bundle_level1):
     b = bundle_level1
     planner = loop_parts(b).planner
     wo = WaveOff.from_planner(planner, b.dt, climb_rate=2.0)
@@ -126,14 +126,35 @@ def test_waveoff_law_is_a_steady_climb_inside_the_tightened_input_box(bundle_lev
     np.testing.assert_allclose(step, want, atol=1e-12)
     assert np.all(np.abs(wo.u_c) < b.u_tight)
     assert wo.x_c[4] == pytest.approx(2.0) and wo.x_c[3] == pytest.approx(0.0, abs=1e-12)
-    # from an offset start, the law converges to the climb (A + B K_t is stable)
+    # from the approach, the go-around QP converges to the climb and keeps the nominal
+    # inside the tightened set (but for the climb above dp_z's box) all the way
+    start = [10.0, -5.0, 0.0, 0.0, 0.0, 0.0]  # scenario A's: level, it must pitch up to climb
     x = np.zeros(d.n)
-    x[:6] = [5.0, 3.0, 0.05, 1.0, -1.0, 0.02]
+    x[:6] = start
+    top = np.abs(x[:6])
     for j in range(1200):  # 60 s
         u0, x_plan, _ = wo.next_input(x, d.N)
-        assert np.all(np.abs(u0) <= b.u_tight) and x_plan.shape == (d.N + 1, d.n)
+        assert np.all(np.abs(u0) <= b.u_tight * (1 + 1e-9)) and x_plan.shape == (d.N + 1, d.n)
         x = d.A @ x + d.B @ u0
+        top = np.maximum(top, np.abs(x[:6]))
+    assert wo.qp_failures == 0 and 0.0 < wo.scale <= 1.0
     np.testing.assert_allclose(x[:6] - wo.reference(1200)[:6], 0.0, atol=0.05)
+    others = [0, 2, 3, 4, 5]  # all but dp_z
+    assert np.all(top[others] <= b.z_tight[others] * (1 + 1e-9)), (top, b.z_tight)
+    assert x[1] > 100.0  # 2 m/s for 60 s, from -5 m
+    # the clipped law the go-around replaces overshoots the pitch rate from the same start
+    x = np.zeros(d.n)
+    x[:6] = start
+    wo2 = WaveOff.from_planner(planner, b.dt, climb_rate=2.0)
+    wo2.p0 = x[[0, 1]].copy()
+    clipped = 0.0
+    for j in range(200):
+        x = d.A @ x + d.B @ wo2.law(x, j)
+        clipped = max(clipped, abs(x[5]))
+    print(
+        f"\npitch rate: go-around QP {np.degrees(top[5]):.2f}, clipped law {np.degrees(clipped):.2f} deg/s"
+    )
+    assert clipped > b.z_tight[5] > top[5]
     with pytest.raises(ValueError, match="outside the tightened input box"):
         WaveOff.from_planner(planner, b.dt, climb_rate=500.0)
 

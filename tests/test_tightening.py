@@ -196,12 +196,15 @@ def test_a_bound_that_reaches_its_constraint_stops_with_the_row_named():
             r_part_per_offset=np.full((8, 1), 0.1),
             worst_offset=np.zeros(8, int),
             initial_term=np.zeros(8),
+            first_term=np.full(8, 0.05),
+            omega_tail=np.zeros(8),
             fluid_box=np.zeros(1),
             fluid_lags=1,
             fluid_truncation=0.0,
         )
 
-    check_bounds(result(np.full(8, 0.5)))  # 0.6 < 1: fine
-    with pytest.raises(TighteningError, match=r"dp_z \(bound 1\.1 >= constraint 1\)") as err:
-        check_bounds(result([0.5, 1.0, 0.5, 0.5, 0.5, 0.5, 0.5, 2.0]))
+    check_bounds(result(np.full(8, 0.5)))  # 0.65 < 1: fine
+    # the first term counts: 0.9 + 0.1 + 0.05 reaches the constraint
+    with pytest.raises(TighteningError, match=r"dp_z \(bound 1\.05 >= constraint 1\)") as err:
+        check_bounds(result([0.5, 0.9, 0.5, 0.5, 0.5, 0.5, 0.5, 2.0]))
     assert "dM_c" in str(err.value) and "dp_x " not in str(err.value)

@@ -15,7 +15,8 @@ Modes (the ``mode`` block of the ``nominal_input`` message):
   recursive-feasibility argument, inside the tightened sets when the previous plan
   was (X_f is invariant under ``K_t``).
 * :data:`WAVEOFF` (2): the approach is abandoned for good (latched): the nominal input
-  follows the climb-out law of :class:`WaveOff` instead of any plan.
+  is the go-around of :class:`WaveOff` (a QP on the deviation from a steady climb, held
+  to the go-around's constraints) instead of the approach's plan.
 
 The wave-off starts when the first QP fails (there is no plan to shift: the nominal
 state lies outside the feasible set, the precondition of the guarantee), when the
@@ -64,48 +65,56 @@ def input_box(hu: np.ndarray, hu_rhs: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 class WaveOff:
-    """The climb-out law: ``u_bar_j = clip_U(u_c + K_t (x_bar_j - x_ref_j))`` on the MPC grid.
+    """The go-around: a QP of eq. (14) on the deviation from a steady climb.
 
-    ``x_ref_j`` is the steady climb of the nominal ROM at ``climb_rate`` (m/s, up,
-    relative to the glideslope; ``dp_x_dot = 0``) through the position ``x_bar`` had
-    when the wave-off began: with the MPC model ``x+ = A x + B u`` (0.05 s, eq. 13),
-    ``(x_c, u_c)`` solves ``A x_c + B u_c = x_c + climb_rate T e_{dp_z}`` (the positions
-    are integrators, so their columns of ``A - I`` vanish and the remaining ``n``
-    unknowns are fixed); ``x_ref_j = x_c + [p_x0, p_z0 + climb_rate T j, 0, ...]``.
-    ``A + B K_t`` is stable (the terminal law), so ``x_bar`` converges to the climb; the
-    clip keeps ``u_bar`` inside the *tightened* input box ``U_bar`` of the QP. The
-    error dynamics (eq. 17) do not depend on ``u_bar``, so the applied
-    ``u = u_bar + K (x_hat - x_bar)`` stays inside the original input box as long as
-    the tube bounds hold (docs/graph.md has the argument and its limits).
+    The climb: the nominal ROM's steady state at ``climb_rate`` (m/s, up, relative to the
+    glideslope; ``dp_x_dot = 0``) through the position ``x_bar`` had when the wave-off
+    began.  With the MPC model ``x+ = A x + B u`` (0.05 s, eq. 13), ``(x_c, u_c)`` solves
+    ``A x_c + B u_c = x_c + climb_rate T e_{dp_z}`` (the positions are integrators, so
+    their columns of ``A - I`` vanish and the remaining ``n`` unknowns are fixed), and
+    ``x_ref_j = x_c + [p_x0, p_z0 + climb_rate T j, 0, ...]`` is a trajectory of the model
+    under ``u_c``.  The deviation ``z = x_bar - x_ref_j``, ``v = u_bar - u_c`` has the same
+    dynamics, so the go-around is the approach's QP in ``(z, v)`` with the go-around's
+    constraints (docs/synthesis.md §6): every tightened row of the approach (at the
+    samples and between them, on the inputs) shifted by the climb, ``hx z <= hx_rhs - hx
+    x_ref_0``, ``hu v <= hu_rhs - hu u_c``, except the upper bound of ``dp_z``, which the
+    climb leaves on purpose (the lower bound is kept with its value at the start, which
+    the climb only loosens); the terminal set ``lambda X_f`` with the largest ``lambda <=
+    1`` that keeps it inside the shifted rows (``X_f`` is invariant under ``K_t``, and so
+    is every scaled copy; it is admissible for the unshifted rows, so the ratio of each
+    shifted bound to its unshifted one is a valid ``lambda``).  The QP is time-invariant
+    in ``z``, so it is recursively feasible once its first solve is: the nominal then stays
+    in the tightened go-around set, and the tube keeps the aircraft in the original one.
+    If the first solve fails (the approach state was too far from the climb), the clipped
+    climb law ``u_bar = clip_Ubar(u_c + K_t z)`` is flown instead and says so in its
+    status: nothing proven then.  (The clipped law alone overshot the pitch-rate bound by
+    50-70 % on the default and level-1 bundles: 15-17 deg/s against 10.)
     """
 
-    def __init__(
-        self,
-        A: np.ndarray,
-        B: np.ndarray,
-        K_t: np.ndarray,
-        hu: np.ndarray,
-        hu_rhs: np.ndarray,
-        dt: float,
-        climb_rate: float = DEFAULT_CLIMB_RATE,
-    ) -> None:
-        A, B, K_t = (np.asarray(a, dtype=float) for a in (A, B, K_t))
-        n, m = B.shape
+    def __init__(self, data: Any, dt: float, climb_rate: float = DEFAULT_CLIMB_RATE) -> None:
+        from offline.control.mpc import MPCData
+
+        if not isinstance(data, MPCData):
+            raise TypeError(f"wave-off: data must be an MPCData, got {type(data).__name__}")
+        if data.K_t is None:
+            raise ValueError("wave-off: the planner has no terminal law K_t")
+        n, m = data.n, data.m
         if not np.isfinite(climb_rate):
             raise ValueError(f"wave-off: climb_rate must be a finite number, got {climb_rate}")
         if not np.isfinite(dt) or dt <= 0.0:
             raise ValueError(f"wave-off: dt must be a positive number of seconds, got {dt}")
-        a_i = A - np.eye(n)
+        a_i = data.A - np.eye(n)
         if np.any(a_i[:, [I_PX, I_PZ]] != 0.0):
             raise ValueError("wave-off: the positions dp_x, dp_z must be integrators of the model")
+        self.data = data
         self.n, self.m = n, m
-        self.A, self.B, self.K_t = A, B, K_t
-        self.lo, self.hi = input_box(hu, hu_rhs)
+        self.A, self.B, self.K_t = data.A, data.B, data.K_t
+        self.lo, self.hi = input_box(data.hu, data.hu_rhs)
         self.climb_rate, self.dt = float(climb_rate), float(dt)
         free = [i for i in range(n) if i not in (I_PX, I_PZ)]
         rhs = np.zeros(n)
         rhs[I_PZ] = self.climb_rate * self.dt
-        sol = np.linalg.solve(np.hstack([a_i[:, free], B]), rhs)
+        sol = np.linalg.solve(np.hstack([a_i[:, free], self.B]), rhs)
         self.x_c = np.zeros(n)
         self.x_c[free] = sol[: n - 2]
         self.u_c = sol[n - 2 :]
@@ -116,17 +125,16 @@ class WaveOff:
             )
         self.p0: np.ndarray | None = None  # positions at the start of the wave-off
         self.j = 0  # MPC steps since the start
+        self.planner = None  # the go-around QP, built at the start (it needs p0)
+        self.scale = np.nan  # lambda of the terminal set
+        self.qp_failures = 0  # go-around QPs that failed: the clipped law was flown
 
     @classmethod
     def from_planner(
         cls, planner: Any, dt: float, climb_rate: float = DEFAULT_CLIMB_RATE
     ) -> WaveOff:
-        """From an ``offline.control.mpc.ROMPC`` (its MPCData: A, B, K_t, hu, hu_rhs) whose
-        model steps ``dt`` seconds (the MPC period)."""
-        d = planner.data
-        if d.K_t is None:
-            raise ValueError("wave-off: the planner has no terminal law K_t")
-        return cls(d.A, d.B, d.K_t, d.hu, d.hu_rhs, dt, climb_rate)
+        """From an ``offline.control.mpc.ROMPC`` whose model steps ``dt`` seconds."""
+        return cls(planner.data, dt, climb_rate)
 
     @property
     def started(self) -> bool:
@@ -139,19 +147,44 @@ class WaveOff:
         ref[I_PZ] += self.p0[1] + self.climb_rate * self.dt * j
         return ref
 
+    def go_around_data(self, p0: np.ndarray) -> tuple[Any, float]:
+        """``(MPCData of the go-around QP in z, lambda)`` for the start positions ``p0``
+        (class docstring); ``lambda <= 0`` means no admissible terminal set (no QP)."""
+        from dataclasses import replace
+
+        d = self.data
+        ref0 = self.x_c.copy()
+        ref0[[I_PX, I_PZ]] = p0
+        keep = ~((d.hx[:, I_PZ] > 0.0) & (np.count_nonzero(d.hx, axis=1) == 1))  # dp_z upper
+        hx, hx_rhs = d.hx[keep], d.hx_rhs[keep] - d.hx[keep] @ ref0
+        hu_rhs = d.hu_rhs - d.hu @ self.u_c
+        ratios = np.concatenate([hx_rhs / d.hx_rhs[keep], hu_rhs / d.hu_rhs])
+        scale = float(min(1.0, ratios.min()))
+        data = replace(d, hx=hx, hx_rhs=hx_rhs, hu_rhs=hu_rhs, gf=max(scale, 1e-12) * d.gf)
+        return data, scale
+
     def law(self, xbar: np.ndarray, j: int) -> np.ndarray:
-        """``u_bar`` at step ``j`` from ``x_bar`` (no state change)."""
+        """The clipped climb law (the fallback): ``u_bar`` at step ``j`` from ``x_bar``."""
         return np.clip(self.u_c + self.K_t @ (xbar - self.reference(j)), self.lo, self.hi)
 
     def next_input(
         self, xbar: np.ndarray, horizon: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(u_bar, x_plan (N+1, n), u_plan (N, m))`` of the next MPC step; starts the
-        wave-off on the first call. The plan is the law flown forward on the 0.05 s model
-        (for the record; the nominal ROM itself is stepped by the caller)."""
+        wave-off on the first call (the go-around QP, or the clipped law if it fails)."""
+        from offline.control.mpc import ROMPC
+
         xbar = np.asarray(xbar, dtype=float)
         if self.p0 is None:
             self.p0 = xbar[[I_PX, I_PZ]].copy()
+            data, self.scale = self.go_around_data(self.p0)
+            self.planner = ROMPC(data) if self.scale > 0.0 else None
+        refs = np.array([self.reference(self.j + i) for i in range(horizon + 1)])
+        sol = None if self.planner is None else self.planner.solve(xbar - refs[0])
+        if sol is not None and sol.ok and sol.x_plan.shape[0] == horizon + 1:
+            self.j += 1
+            return sol.u0 + self.u_c, sol.x_plan + refs, sol.u_plan + self.u_c
+        self.qp_failures += 1
         x_plan = np.empty((horizon + 1, self.n))
         u_plan = np.empty((horizon, self.m))
         x_plan[0] = xbar

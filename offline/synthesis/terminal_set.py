@@ -126,10 +126,14 @@ def _max_over(c: np.ndarray, a_ub: np.ndarray, b_ub: np.ndarray) -> tuple[float,
 class _Polytope:
     """``max c.x`` over ``{x : A x <= b}`` (x free) as one HiGHS model that keeps its
     basis: rows are appended (the recursion), bounds changed (pruning) and objectives
-    changed (every test), each LP warm-started from the last.  Measured on the default
-    bundle with the rows between samples (1,134 rows in the end, 3,400 LPs): 129 s with
-    a fresh ``scipy.optimize.linprog`` per LP, which rebuilds the model each time.
-    Anything but an optimum or unboundedness is re-solved by :func:`_max_over`."""
+    changed (every test), each LP starting from the last basis.  Measured on the default
+    bundle with the rows between samples (1,134 rows in the end, about 3,400 LPs, one
+    run each at load about 2): 129 s with a fresh ``scipy.optimize.linprog`` per LP,
+    which rebuilds the model each time, 25 s here.  HiGHS's presolve stays on: without it
+    the 26-state ROM of the tests (whose X_f reaches 1e8 along weakly observed fluid
+    modes) got an invariance certificate of 1e-2 instead of 2e-10 with a multi-threaded
+    BLAS's K_t.  Anything but an optimum or unboundedness is re-solved by
+    :func:`_max_over`."""
 
     def __init__(self, n: int) -> None:
         import highspy
@@ -140,7 +144,6 @@ class _Polytope:
         for name, value in (
             ("output_flag", False),
             ("threads", 1),
-            ("presolve", "off"),  # keep the basis: every LP starts from the last one
             ("primal_feasibility_tolerance", LP_TOL),
             ("dual_feasibility_tolerance", LP_TOL),
         ):
