@@ -21,6 +21,8 @@ log = logging.getLogger(__name__)
 JSON_NAME = "montecarlo.json"
 MD_NAME = "montecarlo.md"
 RUNS_FOLDER = "montecarlo_runs"
+# the packages whose versions the result names (the solvers and the cluster)
+VERSIONS = ("numpy", "scipy", "daqp", "highspy", "osqp", "dask", "distributed")
 
 
 def montecarlo(
@@ -77,7 +79,7 @@ def montecarlo(
         summary["guarantee_holds"] = summary["guarantee_holds"] and summary["handover"]["holds"]
     meta = {
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": machine(),
+        "machine": machine(VERSIONS),
         "campaign_hash": spec.hash(),
         "campaign_dir": str(root),
         "bundle": bundle_path,
