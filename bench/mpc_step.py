@@ -19,7 +19,7 @@ m = 2, 536 inequality rows of which 228 terminal):
    running (preemption by other processes on the 2-core machine);
 3. exactness on every state: violation (:meth:`ROMPC.evaluate`, independent of the
    solver's matrices) and the objective relative to a high-accuracy reference: Clarabel's
-   interior-point method, tolerances 1e-12, on the sparse formulation (states as
+   interior-point method, tolerances 1e-10, on the sparse formulation (states as
    variables) built here from the data, not from ``ROMPC``'s matrices.  ``ROMPC.reference_solve`` (OSQP at
    eps 1e-10, ~0.2-0.4 s a state) checks every ``--ref-stride``-th state as well;
 4. peers, each on the same QP from the same states in the same order: plain sparse OSQP
@@ -63,7 +63,10 @@ TARGET_MAX_MS = 1.0
 TARGET_VIOLATION = 1e-7
 TARGET_REL_OBJECTIVE = 1e-6
 SCENARIOS = ("A", "B")
-REF_TOL = 1e-12
+# 1e-10: with the QP's rows between samples (2,402 rows) Clarabel at 1e-12 stalled
+# ("InsufficientProgress", primal residual 3.5e-10) on 98 of the 1600 states; at 1e-10
+# it solves all, far inside the 1e-6 objective target it judges
+REF_TOL = 1e-10
 FIFO_PAUSE = 2e-4  # s between solves in the SCHED_FIFO run (the node runs at 20 Hz)
 
 
@@ -133,10 +136,10 @@ class SparseQP:
 
 class ClarabelReference:
     """The reference: Clarabel's interior-point method on :class:`SparseQP` (built from
-    the data, not from ``ROMPC``'s matrices), gap and feasibility tolerances 1e-12; every
+    the data, not from ``ROMPC``'s matrices), gap and feasibility tolerances 1e-10; every
     state solved from Clarabel's default start (only ``b`` is updated, no warm start)."""
 
-    name = "Clarabel IPM, sparse QP, tol 1e-12 (reference)"
+    name = "Clarabel IPM, sparse QP, tol 1e-10 (reference)"
 
     def __init__(self, qp: SparseQP) -> None:
         import clarabel

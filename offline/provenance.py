@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import os
 import platform
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
 
 def machine(packages: tuple[str, ...] = ()) -> dict:
-    """Python, CPU, platform, load average at the time of the call and the installed
-    versions of ``packages`` (distribution names; None when not installed)."""
+    """Date (UTC), Python, CPU, platform, load average at the time of the call and the
+    installed versions of ``packages`` (distribution names; None when not installed)."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -27,6 +28,7 @@ def machine(packages: tuple[str, ...] = ()) -> dict:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return {
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu": cpu,

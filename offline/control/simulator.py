@@ -379,14 +379,13 @@ def simulate(
             plan_status.append(dec.status)
             plan_mode.append(dec.mode)
         # (3) eq. (16), with the pre-intercept nominal input before t = 0
-        ubar = ubar_j
-        u = law.compute(ubar, xhat, xbar)
+        u = law.compute(ubar_j, xhat, xbar)
         u_rec[k] = u
-        ubar_rec[k] = ubar
+        ubar_rec[k] = ubar_j
         # (4) plant, (5) estimator, (6) nominal ROM
         plant.advance(u, dist[k] if use_d else None)
         xhat = estimator.step(xhat, u, y)
-        xbar = nominal.step(xbar, ubar)
+        xbar = nominal.step(xbar, ubar_j)
     wall = time.perf_counter() - t_wall
     xi[n_steps] = plant.measure()
     xhat_rec[n_steps] = xhat
