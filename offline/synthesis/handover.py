@@ -29,6 +29,10 @@ facts about one deterministic trajectory, checked here once:
 * P3: the FOM's and the ROM's steady states of the same flight; their difference
   ``x^f(-lead) - V x_bar_B`` is reported (round-off with the static correction, exactly
   zero in exact arithmetic), and ``x_hat`` starts at ``x_bar``.
+
+The same steady flight leaves a first term in the error bounds of the windows that start
+in it (the free response of its non-position state): :func:`steady_flight_first_term`
+computes it for the controller stage, which adds it to the bounds.
 """
 
 from __future__ import annotations
