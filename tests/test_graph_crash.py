@@ -156,8 +156,15 @@ def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2
     recovery = {}
     for exe, kill_time in killed:
         if exe == "estimator":
-            after = t_est > kill_time
-            k_first, t_first = int(k_est[after][0]), float(t_est[after][0])
+            # the new process's estimates: after the outage (the old one's last messages
+            # can still be on their way at kill_time), from the first one that reached
+            # the controller (one it commanded: before the new writer is matched, DDS
+            # discovery, 0.8-2 s here and longer under load, its messages go nowhere)
+            idx = np.flatnonzero(t_est > kill_time)
+            gaps = np.diff(t_est[idx])
+            start = idx[int(np.argmax(gaps)) + 1] if gaps.size and gaps.max() > 0.5 else idx[0]
+            used = (np.arange(k_est.size) >= start) & np.isin(k_est, k_cmd)
+            k_first, t_first = int(k_est[used][0]), float(t_est[used][0])
         else:
             after = t_plan > kill_time
             k_first, t_first = int(k_plan[after][0]), float(t_plan[after][0])
