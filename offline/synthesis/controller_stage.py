@@ -125,8 +125,10 @@ def build_controller_stage(
     t0 = time.perf_counter()
     sc_b, free_b = _scenario_b(build, stage, kernel)
     # the first term of the error bounds for windows that start on B's pre-intercept flight
+    plant_b = ConvolutionPlant(stage.fom, dt=h, kernel=kernel)
+    plant_b.register_free_response(sc_b.xf0[N_RIGID:], free_b)  # computed once
     first_b = steady_flight_first_term(
-        ConvolutionPlant(stage.fom, dt=h, kernel=kernel),
+        plant_b,
         ReducedOrderEstimator(rom.Ar, rom.Br, rom.Cr, g.L, dt=h),
         NominalROM(rom.Ar, rom.Br, dt=h),
         ControlLaw(g.K),

@@ -43,7 +43,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from offline.control.assembly import mpc_data, scenario_from_bundle
-from offline.control.mpc import ROMPC
+from offline.control.mpc import ROMPC, MPCSolution
 from offline.control.nominal import NominalROM
 from offline.control.scenarios import Scenario
 from offline.control.simulator import simulate
@@ -73,15 +73,6 @@ class HandoverCertificate:
         return asdict(self)
 
 
-@dataclass
-class _Rest:
-    u0: np.ndarray
-    x_plan: np.ndarray
-    u_plan: np.ndarray
-    ok: bool = True
-    status: str = "nominal at rest"
-
-
 class RestPlanner:
     """The nominal held at rest, ``x_bar = 0``, ``u_bar = 0`` (the planner protocol of
     :func:`offline.control.simulator.simulate`): the loop then flies its free response."""
@@ -89,8 +80,9 @@ class RestPlanner:
     def __init__(self, n: int, m: int) -> None:
         self.n, self.m = n, m
 
-    def solve(self, x0: np.ndarray) -> _Rest:
-        return _Rest(np.zeros(self.m), np.zeros((2, self.n)), np.zeros((1, self.m)))
+    def solve(self, x0: np.ndarray) -> MPCSolution:
+        zero_u, zero_x = np.zeros((1, self.m)), np.zeros((2, self.n))
+        return MPCSolution(zero_u[0], zero_x, zero_u, True, "nominal at rest", 0, 0.0, 0.0, 0.0)
 
 
 def steady_flight_first_term(

@@ -65,6 +65,9 @@ from offline.synthesis.gains import dlqr
 log = logging.getLogger(__name__)
 
 LP_TOL = 1e-9
+# certificate LPs whose warm-started value comes this close to the bound are solved anew
+# (default bundle: the warm-started certificate alone gave an invariance slack of 4.8e-8)
+CERTIFY_NEAR = 1e-6
 LP_OPTIONS = {"primal_feasibility_tolerance": LP_TOL, "dual_feasibility_tolerance": LP_TOL}
 # tight dual simplex first; HiGHS' defaults (1e-7) and its interior point only if that fails
 LP_ATTEMPTS = (("highs-ds", LP_OPTIONS), ("highs-ds", {}), ("highs-ipm", {}))
@@ -129,7 +132,10 @@ class _Polytope:
     changed (every test), each LP starting from the last basis.  Measured on the default
     bundle with the rows between samples (1,134 rows in the end, about 3,400 LPs, one
     run each at load about 2): 129 s with a fresh ``scipy.optimize.linprog`` per LP,
-    which rebuilds the model each time, 25 s here.  HiGHS's presolve stays on: without it
+    which rebuilds the model each time, 22 s here; the certificate then solves every
+    row that comes within ``CERTIFY_NEAR`` of its bound again with a fresh model (the
+    warm-started values alone certified invariance to 4.8e-8 only, the fresh ones to
+    3e-14), 46 s in all.  HiGHS's presolve stays on: without it
     the 26-state ROM of the tests (whose X_f reaches 1e8 along weakly observed fluid
     modes) got an invariance certificate of 1e-2 instead of 2e-10 with a multi-threaded
     BLAS's K_t.  Anything but an optimum or unboundedness is re-solved by
@@ -321,20 +327,26 @@ def invariance_certificate(
     is positively invariant under ``a_cl`` and inside ``{g x <= g_rhs}``.
     """
     lps = 0
-    inv = -np.inf
     poly = _Polytope(gf.shape[1])
     poly.add_rows(gf, gf_rhs)
-    rows, rhs = _normalise(gf @ a_cl, gf_rhs)
-    for c, d in zip(rows, rhs, strict=True):
+
+    def slack(c: np.ndarray, d: float) -> float:
+        # the warm-started model first; a row it finds within CERTIFY_NEAR of its bound
+        # is solved again by a fresh model (_max_over): the certificate's value is that one
+        nonlocal lps
         value = poly.maximise(c)
         lps += 1
-        inv = max(inv, value - d)
+        if value - d > -CERTIFY_NEAR:
+            value, _ = _max_over(c, gf, gf_rhs)
+            lps += 1
+        return value - d
+
+    rows, rhs = _normalise(gf @ a_cl, gf_rhs)
+    inv = max((slack(c, d) for c, d in zip(rows, rhs, strict=True)), default=-np.inf)
     adm = -np.inf
     if g_rows is not None and g_rhs is not None:
-        for c, d in zip(*_normalise(g_rows, g_rhs), strict=True):
-            value = poly.maximise(c)
-            lps += 1
-            adm = max(adm, value - d)
+        pairs = zip(*_normalise(g_rows, g_rhs), strict=True)
+        adm = max((slack(c, d) for c, d in pairs), default=-np.inf)
     return float(inv), float(adm), lps
 
 
