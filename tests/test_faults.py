@@ -157,6 +157,8 @@ def test_go_around_is_a_qp_to_a_steady_climb_inside_the_tightened_go_around_set(
     assert clipped > b.z_tight[5] > top[5]
     with pytest.raises(ValueError, match="outside the tightened input box"):
         WaveOff.from_planner(planner, b.dt, climb_rate=500.0)
+    with pytest.raises(ValueError, match="climb_rate must be a positive number"):
+        WaveOff.from_planner(planner, b.dt, climb_rate=-1.0)
 
 
 class _Sol:

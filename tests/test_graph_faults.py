@@ -384,8 +384,9 @@ def test_run_graph_flies_injected_faults_and_the_report_shows_the_wave_off(
         ("plant", {"mode": "realtime", "blackout_duration": -1.0}, "duration >= 0"),
         ("mpc", {"inject_qp_failures": [3, -1]}, "'inject_qp_failures' must be a list"),
         ("mpc", {"waveoff_climb_rate": 400.0}, "outside the tightened input box"),
+        ("mpc", {"waveoff_climb_rate": -1.0}, "climb_rate must be a positive number"),
     ],
-    ids=["lockstep-drops", "negative-blackout", "negative-step", "impossible-climb"],
+    ids=["lockstep-drops", "negative-blackout", "negative-step", "impossible-climb", "descent"],
 )
 def test_bad_fault_parameters_stop_the_node_naming_them(bundle_path, node, params, message):
     import rclpy

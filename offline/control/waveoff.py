@@ -99,8 +99,11 @@ class WaveOff:
         if data.K_t is None:
             raise ValueError("wave-off: the planner has no terminal law K_t")
         n, m = data.n, data.m
-        if not np.isfinite(climb_rate):
-            raise ValueError(f"wave-off: climb_rate must be a finite number, got {climb_rate}")
+        if not np.isfinite(climb_rate) or climb_rate <= 0.0:
+            # a go-around climbs; the QP's dp_z floor at its start value relies on it
+            raise ValueError(
+                f"wave-off: climb_rate must be a positive number of m/s, got {climb_rate}"
+            )
         if not np.isfinite(dt) or dt <= 0.0:
             raise ValueError(f"wave-off: dt must be a positive number of seconds, got {dt}")
         a_i = data.A - np.eye(n)
