@@ -31,10 +31,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from offline.cfd.build import build_cfd_model, peak_rss_mb
-from offline.config import CFDConfig
+from offline.cfd.build import CFDConfig, build_cfd_model, peak_rss_mb
 from offline.reduction import balanced_truncation, frequency_response
-from offline.systems import DescriptorSystem
+from rompc_core.systems import DescriptorSystem
 
 TARGET_SECONDS = 60.0
 

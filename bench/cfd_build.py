@@ -25,9 +25,8 @@ TARGET_RSS_MB = 4096.0
 
 def one_level(level: int) -> dict:
     """Build the model of ``level`` without cache; return timings (runs in the child)."""
-    from offline.cfd.build import build_cfd_model, peak_rss_mb
+    from offline.cfd.build import CFDConfig, build_cfd_model, peak_rss_mb
     from offline.cfd.mesh import MeshSpec
-    from offline.config import CFDConfig
 
     t0 = time.perf_counter()
     build = build_cfd_model(CFDConfig(mesh=MeshSpec(level=level)), cache_dir=None)

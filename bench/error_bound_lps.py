@@ -30,7 +30,6 @@ import numpy as np
 from bench.common import machine, merge_bench_json
 from offline.cfd.build import build_cfd_model
 from offline.config import cfd_config_from_dict, load_config, synthesis_config_from_dict
-from offline.control.fluid_kernel import fluid_kernel
 from offline.synthesis.rom_stage import build_rom_stage
 from offline.synthesis.tightening import (
     OUTPUT_NAMES,
@@ -38,6 +37,7 @@ from offline.synthesis.tightening import (
     closed_loop_responses,
     r_part_box,
 )
+from rompc_core.fluid_kernel import fluid_kernel
 
 AGREE_REL = 1e-6
 

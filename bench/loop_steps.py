@@ -35,10 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import merge_bench_json
-from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator, is_plain
-from offline.control.nominal import NominalROM
-from offline.controller_bundle import load_controller_bundle
+from rompc_core.control_law import ControlLaw
+from rompc_core.controller_bundle import load_controller_bundle
+from rompc_core.estimator import ReducedOrderEstimator, is_plain
+from rompc_core.nominal import NominalROM
 
 TARGET_US = 50.0
 

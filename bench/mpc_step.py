@@ -54,9 +54,9 @@ import scipy.sparse as sp
 
 from bench.common import machine as common_machine
 from bench.common import merge_bench_json
-from offline.control.assembly import mpc_data
-from offline.control.mpc import ROMPC, MPCData
-from offline.controller_bundle import load_controller_bundle
+from rompc_core.assembly import mpc_data
+from rompc_core.controller_bundle import load_controller_bundle
+from rompc_core.mpc import ROMPC, MPCData
 
 TARGET_MEDIAN_MS = 0.2
 TARGET_MAX_MS = 1.0

@@ -1,7 +1,7 @@
 """Benchmark of the plant step: backward Euler on the FOM (paper V.C), per solver and mesh level.
 
 Two exact implementations of the same step ``(E - h A) x+ = E x + h (B u + Bw d)``
-(:mod:`offline.control.plant`):
+(:mod:`rompc_core.plant`):
 
 * :class:`BackwardEulerPlant` (full state, one sparse solve a step), with each
   factorisation of ``E - h A`` on offer: our :class:`BorderedLU` (nested dissection
@@ -50,13 +50,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from bench.common import merge_bench_json
-from offline.cfd.build import build_cfd_model, peak_rss_mb
+from offline.cfd.build import CFDConfig, build_cfd_model, peak_rss_mb
 from offline.cfd.mesh import MeshSpec
-from offline.cfd.ordering import OrderedLU, grid_permutation
-from offline.config import CFDConfig
-from offline.control.fluid_kernel import fluid_kernel
-from offline.control.plant import BackwardEulerPlant, ConvolutionPlant
-from offline.fom import N_RIGID, BorderedLU, assemble_fom
+from offline.fom import assemble_fom
+from rompc_core.fluid_kernel import fluid_kernel
+from rompc_core.plant import BackwardEulerPlant, ConvolutionPlant
+from rompc_core.sparse_lu import BorderedLU, OrderedLU, grid_permutation
+from rompc_core.vehicle import N_RIGID
 
 TARGET_MS = 1.0
 DT = 0.01

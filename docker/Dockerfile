@@ -33,7 +33,8 @@ RUN apt-get update \
 RUN pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0 \
         osqp==1.1.3 daqp==0.11.0 highspy==1.16.0
 
-# The offline package (core algorithms the nodes import). --no-deps keeps the apt
+# The offline pipeline (CFD, reduction, synthesis, reports); it imports the runtime core
+# rompc_core, which colcon builds below with the ROS packages. --no-deps keeps the apt
 # numpy/scipy/matplotlib instead of the versions pinned in pyproject.toml.
 WORKDIR /opt/uav-rompc
 COPY pyproject.toml README.md ./
@@ -43,7 +44,7 @@ RUN pip3 install --break-system-packages --no-deps .
 # The run script of the node graph; on this image it starts each node with `ros2 run`.
 COPY scripts/run_graph.sh ./scripts/run_graph.sh
 
-# The three ament_python packages, built with colcon.
+# The four ament_python packages (the runtime core and the nodes), built with colcon.
 WORKDIR /ws
 COPY ros_ws/src ./src
 RUN source /opt/ros/jazzy/setup.bash \
@@ -51,7 +52,7 @@ RUN source /opt/ros/jazzy/setup.bash \
     && rosdep update --rosdistro jazzy \
     && rosdep install --from-paths src --ignore-src --rosdistro jazzy -y \
     && rm -rf /var/lib/apt/lists/* \
-    && colcon build --symlink-install --packages-select msgs_util fom_sim uav_rompc \
+    && colcon build --symlink-install --packages-select rompc_core msgs_util fom_sim uav_rompc \
     && for exe in fom_sim/lib/fom_sim/plant uav_rompc/lib/uav_rompc/estimator \
         uav_rompc/lib/uav_rompc/mpc uav_rompc/lib/uav_rompc/controller \
         uav_rompc/lib/uav_rompc/recorder uav_rompc/lib/uav_rompc/container \

@@ -224,7 +224,7 @@ def _seconds(text: str) -> float:
 
 
 def _scenarios(text: str) -> tuple[str, ...]:
-    from offline.control.assembly import SCENARIO_NAMES
+    from rompc_core.assembly import SCENARIO_NAMES
 
     names = tuple(s.strip() for s in text.split(",") if s.strip())
     bad = [s for s in names if s not in SCENARIO_NAMES]

@@ -7,42 +7,22 @@ Unknown keys and wrong types are errors that name the field, e.g.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from offline.cfd.build import CFDConfig
 from offline.cfd.flux import FluxOptions
 from offline.cfd.mesh import MeshSpec
 from offline.cfd.steady import SteadyOptions
-from offline.synthesis.settings import (
-    ConstraintBounds,
-    ControlSettings,
-    DisturbanceBounds,
-    NoiseBounds,
-    ROMSettings,
-    SynthesisConfig,
-)
+from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from offline.uav import FlightCondition, UAVParams
+from rompc_core.bounds import ConstraintBounds, DisturbanceBounds, NoiseBounds
 
 
 class ConfigError(ValueError):
     """Invalid configuration; the message names the field."""
-
-
-@dataclass(frozen=True)
-class CFDConfig:
-    """Everything that determines the CFD model (and so its cache key)."""
-
-    mesh: MeshSpec = field(default_factory=MeshSpec)
-    flux: FluxOptions = field(default_factory=FluxOptions)
-    steady: SteadyOptions = field(default_factory=SteadyOptions)
-    uav: UAVParams = field(default_factory=UAVParams)
-    flight: FlightCondition = field(default_factory=FlightCondition)
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
 
 _SECTIONS = {

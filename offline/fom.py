@@ -23,13 +23,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from offline.cfd.linearise import LinearAeroModel
-from offline.cfd.ordering import OrderedLU, grid_permutation
-from offline.systems import DescriptorSystem
-
-RIGID_STATES = ("dp_x", "dp_z", "dtheta", "dp_x_dot", "dp_z_dot", "dtheta_dot")
-INPUTS = ("dT_c", "dM_c")
-DISTURBANCES = ("d_x", "d_z", "d_theta")
-N_RIGID = 6
+from rompc_core.sparse_lu import BorderedLU
+from rompc_core.systems import DescriptorSystem
+from rompc_core.vehicle import DISTURBANCES, INPUTS, N_RIGID, RIGID_STATES
 
 
 def assemble_fom(model: LinearAeroModel) -> DescriptorSystem:
@@ -103,43 +99,6 @@ def fluid_subsystem(model: LinearAeroModel) -> DescriptorSystem:
         input_names=list(RIGID_STATES),
         output_names=["f_x", "f_z", "M_aero"],
     )
-
-
-class BorderedLU:
-    """Solver for FOM-shaped matrices ``[[M11, M12], [M21, M22]]`` with a grid block ``M22``.
-
-    The 6 rigid-body rows and columns couple to almost every fluid cell (``G0``,
-    ``C0`` are dense columns), which would ruin the sparsity of a plain LU.  Instead
-    ``M22`` (fluid, n_CFD x n_CFD) is factorised in nested-dissection order and the
-    rigid-body unknowns are eliminated through the 6 x 6 Schur complement
-    ``S = M11 - M12 M22^-1 M21`` (block elimination; exact up to round-off).
-    """
-
-    def __init__(self, matrix: sp.spmatrix, ni: int, nj: int, n_head: int = N_RIGID) -> None:
-        m = sp.csr_matrix(matrix)
-        self.n_head = n_head
-        self.shape = m.shape
-        self.m11 = m[:n_head, :n_head].toarray()
-        self.m12 = m[:n_head, n_head:].tocsr()
-        self.m21 = m[n_head:, :n_head].tocsc()
-        self.lu22 = OrderedLU(m[n_head:, n_head:], grid_permutation(ni, nj))
-        self.y21 = self.lu22.solve(self.m21.toarray())  # M22^-1 M21
-        self.schur = self.m11 - self.m12 @ self.y21
-        self.z12 = self.lu22.solve(self.m12.toarray().T, trans="T")  # M22^-T M12^T
-
-    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
-        """Solve ``M x = rhs`` (``trans="T"``: ``M^T x = rhs``); rhs (n,) or (n, k)."""
-        h = self.n_head
-        b1, b2 = rhs[:h], rhs[h:]
-        if trans == "N":
-            t2 = self.lu22.solve(b2)
-            x1 = np.linalg.solve(self.schur, b1 - self.m12 @ t2)
-            x2 = t2 - self.y21 @ x1
-        else:
-            t2 = self.lu22.solve(b2, trans="T")
-            x1 = np.linalg.solve(self.schur.T, b1 - self.m21.T @ t2)
-            x2 = t2 - self.z12 @ x1
-        return np.concatenate([x1, x2], axis=0)
 
 
 def rightmost_eigenvalues(

@@ -1,6 +1,6 @@
 """Import your own linear model: descriptor systems from MATLAB, MatrixMarket or ``.npz``.
 
-The pipeline's one model type is :class:`~offline.systems.DescriptorSystem`,
+The pipeline's one model type is :class:`~rompc_core.systems.DescriptorSystem`,
 
     E x' = A x + B u + Bw w,      y = C x + D u,
 
@@ -129,8 +129,8 @@ import scipy.sparse.linalg as spla
 from scipy.io.matlab import MatReadError
 from scipy.sparse.csgraph import structural_rank
 
-from offline.artifacts import atomic_path
-from offline.systems import DescriptorSystem, SystemShapeError
+from rompc_core.files import atomic_path
+from rompc_core.systems import DescriptorSystem, SystemShapeError
 
 log = logging.getLogger(__name__)
 

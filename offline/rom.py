@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from offline.fom import N_RIGID
+from rompc_core.vehicle import N_RIGID
 
 
 @dataclass

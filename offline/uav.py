@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from offline.cfd.gas import GAMMA, sound_speed
+from offline.air import GAMMA, sound_speed
 
 
 @dataclass(frozen=True)

@@ -192,7 +192,7 @@ if [ -n "$EXTRA_PARAMS" ]; then
 fi
 BUNDLE="$(cd "$(dirname "$BUNDLE")" && pwd)/$(basename "$BUNDLE")"
 # The configuration check before any node starts (each node checks it again): the
-# bundle's header only (offline/bundle.py layout), with numpy.
+# bundle's header only (ros_ws/src/rompc_core/rompc_core/bundle.py layout), with numpy.
 bundle_config_hash() { # bundle_config_hash PYTHON -> the hash, or a one-line error (exit 1)
     "$1" - "$BUNDLE" <<'PY'
 import json, sys

@@ -55,6 +55,7 @@ _uav_rompc_install() {
                 --progress-bar off \
                 -r requirements-ros.txt \
                 -e ".[dev]" \
+                -e ros_ws/src/rompc_core \
                 -e ros_ws/src/msgs_util \
                 -e ros_ws/src/fom_sim \
                 -e ros_ws/src/uav_rompc

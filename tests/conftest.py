@@ -2,9 +2,8 @@
 
 import pytest
 
-from offline.cfd.build import build_cfd_model
+from offline.cfd.build import CFDConfig, build_cfd_model
 from offline.cfd.mesh import MeshSpec
-from offline.config import CFDConfig
 
 
 @pytest.fixture(scope="session")
@@ -31,9 +30,9 @@ def rom_level1(cfd_level1):
 @pytest.fixture(scope="session")
 def bundle_level1(cfd_level1, rom_level1, tmp_path_factory):
     """Controller bundle of the level-1 model (ROM order 8, the paper's tau = 1000)."""
-    from offline.controller_bundle import load_controller_bundle
     from offline.synthesis.controller_stage import build_controller_stage
     from offline.synthesis.settings import ROMSettings, SynthesisConfig
+    from rompc_core.controller_bundle import load_controller_bundle
 
     path = tmp_path_factory.mktemp("bundle") / "controller_bundle.npz"
     build_controller_stage(
@@ -52,7 +51,7 @@ def _loopback_only(monkeypatch):
 @pytest.fixture(scope="session")
 def bundle_level1_file(bundle_level1, tmp_path_factory):
     """The level-1 bundle saved as a file, as the graph's nodes load it."""
-    from offline.controller_bundle import save_controller_bundle
+    from rompc_core.controller_bundle import save_controller_bundle
 
     path = tmp_path_factory.mktemp("bundle_file") / "controller_bundle.npz"
     b = bundle_level1

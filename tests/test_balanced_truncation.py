@@ -21,7 +21,7 @@ from offline.reduction import (
     penzl_shifts,
 )
 from offline.reduction.balanced_truncation import _choose_order
-from offline.systems import DescriptorSystem, SystemShapeError
+from rompc_core.systems import DescriptorSystem, SystemShapeError
 
 # ------------------------------------------------------------------------ systems
 

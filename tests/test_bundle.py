@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
 
 
 @pytest.fixture
@@ -61,7 +61,7 @@ def test_a_write_that_fails_half_way_leaves_no_file(bundle, tmp_path, monkeypatc
         f.write(b"PK\x03\x04 half a zip")
         raise OSError("disk full")
 
-    monkeypatch.setattr("offline.bundle.np.savez", broken_savez)
+    monkeypatch.setattr("rompc_core.bundle.np.savez", broken_savez)
     with pytest.raises(OSError, match="disk full"):
         save_bundle(bundle, tmp_path / "b.npz")
     assert not list(tmp_path.iterdir())

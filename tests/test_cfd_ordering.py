@@ -6,9 +6,9 @@ import scipy.sparse.linalg as spla
 
 from offline.cfd.jacobian import colour_cells
 from offline.cfd.mesh import MeshSpec, build_mesh
-from offline.cfd.ordering import OrderedLU, grid_permutation, nested_dissection_cells
 from offline.cfd.residual import EulerResidual, FlowCondition
 from offline.cfd.steady import residual_jacobian
+from rompc_core.sparse_lu import OrderedLU, grid_permutation, nested_dissection_cells
 
 
 def test_nested_dissection_is_a_permutation_of_the_cells():

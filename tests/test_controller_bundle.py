@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from offline.bundle import BundleError, load_bundle, save_bundle
-from offline.controller_bundle import (
+from rompc_core.bundle import BundleError, load_bundle, save_bundle
+from rompc_core.controller_bundle import (
     FIELDS,
     META,
     load_controller_bundle,
@@ -46,7 +46,7 @@ def test_missing_field_is_refused_on_save_and_on_load(tmp_path):
 
 
 def load_bundle_like(tmp_path, arrays):
-    from offline.bundle import Bundle
+    from rompc_core.bundle import Bundle
 
     path = tmp_path / "raw.npz"
     save_bundle(Bundle(arrays=arrays, config={}, meta=_meta() | {"schema": "controller/1"}), path)

@@ -4,11 +4,11 @@ and scenario A flown by the reference simulator on the bundle's numbers."""
 import numpy as np
 import pytest
 
-from offline.control.assembly import loop_parts, scenario_from_bundle
-from offline.control.simulator import metrics
 from offline.reports.scenario_report import fly, named, plan_violation
 from offline.synthesis.controller_stage import build_controller_stage
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
+from rompc_core.assembly import loop_parts, scenario_from_bundle
+from rompc_core.simulator import metrics
 
 # the paper's tau = 1000; order 8 keeps the LPs small (16 variables per step); the same
 # configuration as the session fixture bundle_level1

@@ -7,21 +7,14 @@ import numpy as np
 import pytest
 from test_graph_loops import _Graph  # the four loops wired like the lockstep graph
 
-from fom_sim.plant_loop import PlantLoop
 from msgs_util import convert
-from offline.control.assembly import loop_parts, scenario_from_bundle
-from offline.control.faults import FaultyPlanner
-from offline.control.simulator import metrics
-from offline.control.waveoff import (
-    FALLBACK,
-    NOMINAL,
-    WAVEOFF,
-    NoPlan,
-    PlanSupervisor,
-    WaveOff,
-)
 from offline.reports.scenario_report import fly, named
-from uav_rompc.loops import EstimatorLoop, MPCLoop
+from rompc_core.assembly import loop_parts, scenario_from_bundle
+from rompc_core.faults import FaultyPlanner
+from rompc_core.loops import EstimatorLoop, MPCLoop
+from rompc_core.plant_loop import PlantLoop
+from rompc_core.simulator import metrics
+from rompc_core.waveoff import FALLBACK, NOMINAL, WAVEOFF, NoPlan, PlanSupervisor, WaveOff
 
 SEED = 11
 
@@ -303,7 +296,7 @@ def test_monte_carlo_counts_a_run_that_waved_off_as_a_failed_approach(bundle_lev
 def test_a_waveoff_is_held_to_the_go_arounds_constraints():
     """After a wave-off the upper bound of dp_z no longer applies (the go-around climbs
     away on purpose); its lower bound and every other constraint still do."""
-    from offline.control.simulator import SimulationResult
+    from rompc_core.simulator import SimulationResult
 
     k = 40
     xi = np.zeros((k + 1, 6))

@@ -3,14 +3,9 @@
 import numpy as np
 import scipy.sparse as sp
 
-from offline.fom import (
-    N_RIGID,
-    BorderedLU,
-    assemble_fom,
-    fluid_subsystem,
-    rightmost_eigenvalues,
-    standard_form,
-)
+from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
+from rompc_core.sparse_lu import BorderedLU
+from rompc_core.vehicle import N_RIGID
 
 
 def test_standard_form_has_the_blocks_of_eq5(cfd_level1):

@@ -116,7 +116,7 @@ def test_mpc_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
     assert "respawning it (restart 1)" in stderr
     section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off")
     # the crash stalled the run but did not change it
-    assert section["equivalence_max_abs_diff"] <= 1e-9, section["equivalence_max_abs_diff"]
+    assert section["equivalence_max_abs_diff"] == 0.0, section["equivalence_max_abs_diff"]
     assert not section["violated"], section["min_margin"]
     plant = last_statuses(read_recording(bag))["/plant"]
     assert int(plant["retransmissions"]) >= 1  # how the graph noticed

@@ -13,7 +13,7 @@ import pytest
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
 SEED = 7
-EQUIVALENCE_TOL = 1e-9  # as in test_graph_lockstep.py: the trim round trip of the command
+EQUIVALENCE_TOL = 0.0  # as in test_graph_lockstep.py: one closed loop, exactly
 
 
 def _domain_id(offset: int) -> int:
@@ -214,8 +214,8 @@ def test_injected_qp_failures_fly_the_shifted_plans_and_the_run_still_lands(
     """Four failed QPs (three in a row): the MPC uses the shifted plans, says so (mode 1
     in nominal_input, ``fallback_plans`` on /diagnostics), and the lockstep flight is the
     reference simulator's with the same failures."""
-    from offline.control.faults import FaultyPlanner
     from offline.reports.scenario_report import fly
+    from rompc_core.faults import FaultyPlanner
 
     b = bundle_level1
     failures = [10, 11, 12, 200]
@@ -275,8 +275,8 @@ def test_wave_off_is_published_flown_within_the_input_bounds_and_climbs_away(
     node used to exit 3 there): the MPC waves off for good, both nodes say so, the
     controller flies eq. (16) around the climb-out nominal, every command is inside the
     original input bounds, the aircraft climbs; the flight is the reference's."""
-    from offline.control.faults import FaultyPlanner
     from offline.reports.scenario_report import fly
+    from rompc_core.faults import FaultyPlanner
 
     b = bundle_level1
     graph = _Graph(

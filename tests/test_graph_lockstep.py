@@ -27,10 +27,9 @@ PLANT_YAML = ROOT / "ros_ws/src/fom_sim/config/plant.yaml"
 BIN = Path(sys.executable).parent
 NODES = ("plant", "estimator", "mpc", "controller")
 SEED = 7
-# Equivalence bound of the issue. What is left is the trim: the controller sends the
-# absolute command trim + u and the plant subtracts the trim again, which rounds u to
-# the ulp of the trim thrust (~1e-14 N); all else is bit-exact (test_graph_loops.py).
-EQUIVALENCE_TOL = 1e-9
+# One closed loop: the reference simulator composes the nodes' loops and sends the
+# command as trim + u, as the controller does, so the lockstep graph reproduces it exactly.
+EQUIVALENCE_TOL = 0.0
 
 
 def _domain_id(offset: int) -> int:

@@ -1,8 +1,8 @@
-"""The nodes' loops (fom_sim.plant_loop, uav_rompc.loops) against the reference simulator.
+"""The nodes' loops (rompc_core.plant_loop, rompc_core.loops) against the reference simulator.
 
 No ROS here: the loops are wired together in Python in the order the lockstep graph
 delivers messages (and in scrambled orders), to show that splitting
-``offline.control.simulator.simulate`` over four nodes changes no floating-point
+``rompc_core.simulator.simulate`` over four nodes changes no floating-point
 operation: the trajectories agree bit for bit. The ROS graph itself is tested in
 test_graph_lockstep.py.
 """
@@ -12,10 +12,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fom_sim.plant_loop import PlantLoop
-from offline.control.assembly import loop_parts, scenario_from_bundle
 from offline.reports.scenario_report import fly
-from uav_rompc.loops import ControllerLoop, EstimatorLoop, MPCLoop, PlannerFailure
+from rompc_core.assembly import loop_parts, scenario_from_bundle
+from rompc_core.loops import ControllerLoop, EstimatorLoop, MPCLoop, PlannerFailure
+from rompc_core.plant_loop import PlantLoop
 
 SEED = 11
 
@@ -46,6 +46,7 @@ class _Graph:
         self.est = EstimatorLoop(q.estimator, sc.xhat0, b.rom_Cr, realtime=False)
         self.ctl = ControllerLoop(q.nominal, q.law, sc, self.n_pre, s, realtime=False)
         self.mpc = MPCLoop(wrap(q.planner), q.nominal, self.n_pre, s)
+        self.trim = b.trim  # the controller sends trim + u, the plant takes the trim off
         self.rng = rng  # shuffles the deliveries of one substep when given
         self.commands = {}
         self.clock = 0
@@ -85,7 +86,7 @@ class _Graph:
         self._deliver([("measurement", 0, self.plant.measurement())])
         while not self.plant.done:
             k = self.plant.k
-            u = self.commands.pop(k)
+            u = (self.trim + self.commands.pop(k)) - self.trim
             self.plant.advance(u)
             truth.append(self.plant.truth())
             self.clock = self.plant.k

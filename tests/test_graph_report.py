@@ -22,7 +22,7 @@ N = 300
 @pytest.fixture(scope="module", params=["none", "all"], ids=["processes", "composed"])
 def flown(request, bundle_level1, tmp_path_factory):
     """The level-1 bundle as a file and the bag of one lockstep run of scenario A."""
-    from offline.controller_bundle import save_controller_bundle
+    from rompc_core.controller_bundle import save_controller_bundle
 
     tmp = tmp_path_factory.mktemp(f"graph_report_{request.param}")
     b = bundle_level1
@@ -53,7 +53,7 @@ def test_report_from_the_recording_matches_the_reference_simulator(flown):
     bundle, bag = flown
     section, md, files = graph_section(bag, bundle, "A", DURATION, 0, "off")
     assert section["mode"] == "lockstep"
-    assert section["equivalence_max_abs_diff"] <= 1e-9
+    assert section["equivalence_max_abs_diff"] == 0.0
     assert section["ground_truth_samples"] == N + 1
     assert not section["violated"], section["min_margin"]
     assert min(section["min_margin"].values()) > 0.0

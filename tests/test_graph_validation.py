@@ -24,8 +24,8 @@ REALTIME_YAML = ROOT / "ros_ws/src/uav_rompc/config/realtime.yaml"
 PLANT_YAML = ROOT / "ros_ws/src/fom_sim/config/plant.yaml"
 BIN = Path(sys.executable).parent
 SEED = 7
-# equivalence bound of the issue (test_graph_lockstep.py says what the 1e-14 rest is)
-EQUIVALENCE_TOL = 1e-9
+# one closed loop: the graph reproduces the reference simulator exactly (test_graph_lockstep.py)
+EQUIVALENCE_TOL = 0.0
 
 
 def _domain_id(offset: int) -> int:
@@ -138,7 +138,7 @@ def test_frames_of_measurements_and_commands_are_checked():
 def test_bundle_id_is_a_digest_of_the_content_not_only_of_the_configuration(
     bundle_level1, tmp_path
 ):
-    from offline.controller_bundle import load_controller_bundle, save_controller_bundle
+    from rompc_core.controller_bundle import load_controller_bundle, save_controller_bundle
 
     b = bundle_level1
     first, second, other = tmp_path / "a.npz", tmp_path / "b.npz", tmp_path / "c.npz"
@@ -467,7 +467,7 @@ def test_garbage_on_every_input_topic_is_counted_and_leaves_a_lockstep_flight_un
     )
     assert diff <= EQUIVALENCE_TOL
     # what the plant integrated: one command per substep, finite, in the original bounds,
-    # and the reference's (the trim round trip aside, test_graph_lockstep.py)
+    # and the reference's, exactly
     trim = nodes["plant"].cfg.trim
     assert sorted(stream.applied) == list(range(steps))
     assert all(len(v) == 1 for v in stream.applied.values())
@@ -695,7 +695,7 @@ def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses, co
     for name, code in codes.items():
         assert code == 0, f"{name} exited {code}:\n{logs[name][-3000:]}"
         assert "Traceback" not in logs[name], logs[name][-3000:]
-    trim = np.array([float(b.meta["trim"]["thrust0_N"]), float(b.meta["trim"]["moment0_Nm"])])
+    trim = b.trim
     steps = round(seconds / b.h)
     # best effort: the listener may lose a sample; the plant's are one per substep
     have = [k for k in range(steps) if k in stream.applied and k + 1 in stream.truth]

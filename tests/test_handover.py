@@ -6,11 +6,11 @@ infeasible now starts the MPC feasibly and keeps the guarantee."""
 import numpy as np
 import pytest
 
-from offline.control.assembly import loop_parts, scenario_from_bundle
-from offline.control.simulator import metrics, simulate
-from offline.control.waveoff import WaveOff
 from offline.reports.scenario_report import named
 from offline.synthesis.handover import handover_certificate, pre_intercept_nominal
+from rompc_core.assembly import loop_parts, scenario_from_bundle
+from rompc_core.simulator import metrics, simulate
+from rompc_core.waveoff import WaveOff
 
 AFTER = 10.0  # s flown after the intercept
 

@@ -6,9 +6,9 @@ import pickle
 import numpy as np
 import pytest
 
-from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator
-from offline.control.nominal import NominalROM
+from rompc_core.control_law import ControlLaw
+from rompc_core.estimator import ReducedOrderEstimator
+from rompc_core.nominal import NominalROM
 
 N, M, P = 7, 2, 3
 

@@ -18,7 +18,7 @@ from offline.model_import import (
     split_algebraic,
     transfer_function,
 )
-from offline.systems import DescriptorSystem
+from rompc_core.systems import DescriptorSystem
 
 S_POINTS = (0.3j, 1.0 + 2.0j, 10.0j, -0.5 + 0.1j, 0.05)
 

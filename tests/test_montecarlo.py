@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from offline import cli
-from offline.controller_bundle import save_controller_bundle
 from offline.montecarlo import runner
 from offline.montecarlo.report import aggregate, confidence, markdown
 from offline.montecarlo.run import run_one
@@ -26,6 +25,7 @@ from offline.montecarlo.spec import (
 )
 from offline.montecarlo.store import CampaignStore
 from offline.reports.scenario_report import NAMES
+from rompc_core.controller_bundle import save_controller_bundle
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = 1.0  # s after t = 0: enough to exercise the loop, short enough for unit tests

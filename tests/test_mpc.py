@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from offline.control.mpc import ROMPC, MPCData, MPCSolution
-from offline.control.nominal import NominalROM
-from offline.synthesis.gains import dlqr, zoh
+from offline.synthesis.gains import dlqr
 from offline.synthesis.terminal_set import terminal_ingredients
+from rompc_core.mpc import ROMPC, MPCData, MPCSolution
+from rompc_core.nominal import NominalROM
+from rompc_core.systems import zoh
 
 ROM26 = Path(__file__).parent / "data" / "rom26.npz"
 X_MAX = np.array([50.0, 10.0, np.deg2rad(10.0), 20.0, 5.0, np.deg2rad(10.0)])

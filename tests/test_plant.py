@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from offline.control.plant import BackwardEulerPlant, ConvolutionPlant
 from offline.fom import assemble_fom
-from offline.systems import DescriptorSystem
+from rompc_core.plant import BackwardEulerPlant, ConvolutionPlant
+from rompc_core.systems import DescriptorSystem
 
 
 def test_scalar_backward_euler_recursion():
@@ -47,7 +47,7 @@ def test_bad_step_is_refused():
 
 
 def test_convolution_plant_equals_backward_euler_to_round_off(cfd_level1):
-    """The kernel form of the backward-Euler step (offline.control.fluid_kernel) flies
+    """The kernel form of the backward-Euler step (rompc_core.fluid_kernel) flies
     the same trajectory as the sparse-LU plant, including an initial fluid state."""
     fom = assemble_fom(cfd_level1.model)
     grid = (cfd_level1.mesh.ni, cfd_level1.mesh.nj)

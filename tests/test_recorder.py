@@ -758,7 +758,11 @@ def test_run_graph_refuses_a_bundle_of_another_configuration_before_starting_any
     # too, load_controller_bundle(expected_config_hash=...): test_graph_lockstep.py).
     import numpy as np
 
-    from offline.controller_bundle import FIELDS, load_controller_bundle, save_controller_bundle
+    from rompc_core.controller_bundle import (
+        FIELDS,
+        load_controller_bundle,
+        save_controller_bundle,
+    )
 
     bundle = tmp_path / "other_config.npz"
     meta = {

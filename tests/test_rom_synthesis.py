@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from offline.cfd.ordering import grid_lu
-from offline.fom import N_RIGID, assemble_fom, standard_form
+from offline.fom import assemble_fom, standard_form
 from offline.rom import couple_rom
 from offline.synthesis.error_system import assemble_error_system, error_system_eigenvalues
-from offline.synthesis.gains import design_gains, zoh
+from offline.synthesis.gains import design_gains
+from rompc_core.sparse_lu import grid_lu
+from rompc_core.systems import zoh
+from rompc_core.vehicle import N_RIGID
 
 D_MAX = np.array([1.0, 10.0, 0.1])
 V_MAX = np.array([0.1, 0.1, np.radians(0.5), 0.1, 0.1, np.radians(1.0)])

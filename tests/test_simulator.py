@@ -2,7 +2,7 @@
 
 The planner used here is a TEST PLANNER (:class:`LQRTestPlanner`): unconstrained
 finite-horizon LQR by Riccati recursion with the same ``solve(x0)`` protocol and
-fields as ``offline.control.mpc.ROMPC``; it is not the ROMPC of eq. (14).  The
+fields as ``rompc_core.mpc.ROMPC``; it is not the ROMPC of eq. (14).  The
 level-1 CFD model (``cfd_level1``) with a small rational Krylov fluid basis stands
 in for the pipeline's balanced-truncation ROM, so that these checks stay fast.
 """
@@ -14,30 +14,24 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from offline.cfd.ordering import grid_lu
-from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator
-from offline.control.nominal import NominalROM
-from offline.control.plant import BackwardEulerPlant
-from offline.control.scenarios import (
+from offline.fom import assemble_fom, standard_form
+from offline.rom import couple_rom
+from offline.synthesis.gains import design_gains, estimator_gain, lqr
+from rompc_core.control_law import ControlLaw
+from rompc_core.draws import DISTURBANCE_BOX, NOISE_BOX, draw_box
+from rompc_core.estimator import ReducedOrderEstimator
+from rompc_core.nominal import NominalROM
+from rompc_core.plant import BackwardEulerPlant
+from rompc_core.scenarios import (
     Scenario,
     flight_from_meta,
     relative_velocity,
     scenario_a,
     scenario_b,
 )
-from offline.control.simulator import (
-    DISTURBANCE_BOX,
-    NOISE_BOX,
-    PAPER_CONSTRAINTS,
-    draw_box,
-    metrics,
-    simulate,
-)
-from offline.fom import assemble_fom, standard_form
-from offline.rom import couple_rom
-from offline.synthesis.gains import design_gains, estimator_gain, lqr, zoh
-from offline.systems import DescriptorSystem
+from rompc_core.simulator import PAPER_CONSTRAINTS, metrics, simulate
+from rompc_core.sparse_lu import grid_lu
+from rompc_core.systems import DescriptorSystem, zoh
 
 
 @dataclass
@@ -80,6 +74,14 @@ class LQRTestPlanner:
             nan = np.full((len(us), us[0].size), np.nan)
             return _TestSolution(nan[0], np.array(xs) * np.nan, nan, ok=False, status="failed")
         return _TestSolution(us[0], np.array(xs), np.array(us))
+
+    def shifted_plan(self, previous: _TestSolution) -> _TestSolution:
+        """The previous plan one step on, its last input repeated (the fallback)."""
+        u_plan = np.vstack([previous.u_plan[1:], previous.u_plan[-1:]])
+        x_plan = np.vstack(
+            [previous.x_plan[1:], self.ad @ previous.x_plan[-1] + self.bd @ u_plan[-1]]
+        )
+        return _TestSolution(u_plan[0].copy(), x_plan, u_plan, ok=True, status="shifted")
 
 
 # ----------------------------------------------------------------- synthetic model

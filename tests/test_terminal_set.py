@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from offline.synthesis.gains import dlqr, zoh
+from offline.synthesis.gains import dlqr
 from offline.synthesis.terminal_set import (
     TerminalSetError,
     invariance_certificate,
@@ -15,6 +15,7 @@ from offline.synthesis.terminal_set import (
     prune_redundant,
     terminal_ingredients,
 )
+from rompc_core.systems import zoh
 
 ROM26 = Path(__file__).parent / "data" / "rom26.npz"
 # paper V bounds, [dp_x, dp_z, dtheta, dp_x_dot, dp_z_dot, dtheta_dot] and [dT_c, dM_c]

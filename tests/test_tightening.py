@@ -6,9 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
-from offline.control.plant import BackwardEulerPlant
-from offline.synthesis.gains import zoh
-from offline.synthesis.settings import ConstraintBounds, ControlSettings
+from offline.synthesis.settings import ControlSettings
 from offline.synthesis.tightening import (
     closed_loop_responses,
     estimator_zoh,
@@ -19,6 +17,9 @@ from offline.synthesis.tightening import (
     r_part_lp,
     tighten_constraints,
 )
+from rompc_core.bounds import ConstraintBounds
+from rompc_core.plant import BackwardEulerPlant
+from rompc_core.systems import zoh
 
 H, SUB = 0.01, 5
 

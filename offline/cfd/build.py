@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import resource
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -13,13 +14,15 @@ import numpy as np
 from offline import __version__
 from offline.artifacts import config_hash
 from offline.artifacts import source_digest as artifact_source_digest
+from offline.cfd.flux import FluxOptions
 from offline.cfd.jacobian import colour_cells
 from offline.cfd.linearise import LinearAeroModel, linearise
-from offline.cfd.mesh import Mesh, build_mesh
+from offline.cfd.mesh import Mesh, MeshSpec, build_mesh
 from offline.cfd.residual import EulerResidual
+from offline.cfd.steady import SteadyOptions
 from offline.cfd.storage import ModelFileError, load_linear_model, save_linear_model
 from offline.cfd.trim import make_problem, trim
-from offline.config import CFDConfig
+from offline.uav import FlightCondition, UAVParams
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +30,21 @@ log = logging.getLogger(__name__)
 def source_digest() -> str:
     """Digest of the CFD sources (:func:`offline.artifacts.source_digest`): any change to
     the discretisation invalidates caches."""
-    return artifact_source_digest("cfd/*.py", "uav.py", "config.py")
+    return artifact_source_digest("cfd/*.py", "uav.py", "air.py", "rompc_core:sparse_lu.py")
+
+
+@dataclass(frozen=True)
+class CFDConfig:
+    """Everything that determines the CFD model (and so its cache key)."""
+
+    mesh: MeshSpec = field(default_factory=MeshSpec)
+    flux: FluxOptions = field(default_factory=FluxOptions)
+    steady: SteadyOptions = field(default_factory=SteadyOptions)
+    uav: UAVParams = field(default_factory=UAVParams)
+    flight: FlightCondition = field(default_factory=FlightCondition)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
 
 
 @dataclass

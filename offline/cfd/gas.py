@@ -16,8 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-GAMMA = 1.4
-GAS_CONSTANT_AIR = 287.05  # J / (kg K)
+from offline.air import GAMMA
 
 
 def primitive(w: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
@@ -67,8 +66,3 @@ class Scales:
     def moment_per_span(self) -> float:
         """Newton metre per metre of span per solver moment unit, rho c^2 L^2."""
         return self.rho * self.sound_speed**2 * self.chord**2
-
-
-def sound_speed(temperature: float, gamma: float = GAMMA) -> float:
-    """Speed of sound of air in m/s at ``temperature`` kelvin."""
-    return float(np.sqrt(gamma * GAS_CONSTANT_AIR * temperature))

@@ -2,7 +2,7 @@
 
 Each iteration solves ``(A / dt_k + J) dw = -F(w)`` with the exact Jacobian ``J``
 (:mod:`offline.cfd.jacobian`) by sparse LU in nested-dissection order
-(:mod:`offline.cfd.ordering`); ``dt_k`` is the local time step times a
+(:mod:`rompc_core.sparse_lu`); ``dt_k`` is the local time step times a
 CFL number that grows by switched evolution relaxation, ``CFL_{k+1} = CFL_k
 ||F_{k-1}|| / ||F_k||`` (Mulder & van Leer 1985), so the iteration turns into pure
 Newton (quadratic convergence) once the residual falls.  Convergence is measured
@@ -22,8 +22,8 @@ import scipy.sparse as sp
 from offline.cfd.gas import primitive
 from offline.cfd.jacobian import colour_cells, structured_jacobian
 from offline.cfd.mesh import Mesh, build_mesh, coarser, prolong
-from offline.cfd.ordering import OrderedLU, grid_permutation
 from offline.cfd.residual import EulerResidual
+from rompc_core.sparse_lu import OrderedLU, grid_permutation
 
 log = logging.getLogger(__name__)
 

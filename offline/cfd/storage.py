@@ -1,6 +1,6 @@
 """Saving and loading the linear aerodynamic model (eqs. 3-4) with its metadata.
 
-The model is stored as a :mod:`offline.bundle` (versioned ``.npz``, a SHA-256 per
+The model is stored as a :mod:`rompc_core.bundle` (versioned ``.npz``, a SHA-256 per
 array, atomic write) whose metadata carry the mesh level, flow state, trim, UAV
 and scales, and ``kind = "linear-aero"``.
 """
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import os
 
-from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
 from offline.cfd.linearise import LinearAeroModel
+from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
 
 KIND = "linear-aero"
 FIELDS = ("A0", "H0", "C0", "G0", "P0", "E0", "E1", "B0", "D0", "M", "w0")

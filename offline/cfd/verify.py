@@ -16,9 +16,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from offline.cfd.linearise import LinearAeroModel, NondimensionalDerivatives
-from offline.cfd.ordering import OrderedLU, grid_lu
 from offline.cfd.residual import EulerResidual
 from offline.cfd.steady import SteadyOptions, SteadySolver
+from rompc_core.sparse_lu import OrderedLU, grid_lu
 
 
 def freestream_residual(problem: EulerResidual, xi: np.ndarray, xi_dot: np.ndarray) -> float:
@@ -184,7 +184,7 @@ def fluid_eigenvalues(
     real part.
 
     ``grid = (ni, nj)``: factorise ``J - i w I`` in the mesh's nested-dissection order
-    (:func:`offline.cfd.ordering.grid_lu`; on the default mesh 109 s against 157 s
+    (:func:`rompc_core.sparse_lu.grid_lu`; on the default mesh 109 s against 157 s
     for letting ARPACK call SuperLU with COLAMD, same eigenvalues to 6e-8, one run at
     load ~11) instead of letting ARPACK call SuperLU itself.
     """

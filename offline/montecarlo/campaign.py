@@ -9,13 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from offline.artifacts import write_json, write_text
-from offline.controller_bundle import ControllerBundle, load_controller_bundle
 from offline.montecarlo.report import FIGURE, aggregate, markdown, plot_margins
 from offline.montecarlo.runner import CampaignResult, run_campaign
 from offline.montecarlo.spec import DEFAULT_RUNS, CampaignSpec, bundle_digest, code_digest
 from offline.montecarlo.store import CampaignStore
 from offline.provenance import machine
 from offline.synthesis.handover import handover_certificate
+from rompc_core.controller_bundle import ControllerBundle, load_controller_bundle
 
 log = logging.getLogger(__name__)
 JSON_NAME = "montecarlo.json"

@@ -29,9 +29,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from offline.controller_bundle import ControllerBundle
 from offline.reports.scenario_report import NAMES, named
 from offline.reports.tightening_report import UNITS
+from rompc_core.controller_bundle import ControllerBundle
 
 FIGURE = "montecarlo_margins.png"
 
@@ -304,7 +304,7 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         )
         lines.append(
             f"- **waved off** (failed approaches): {summary['waveoffs']} runs abandoned the "
-            "approach and flew the climb-out law (offline.control.waveoff), held to the "
+            "approach and flew the climb-out law (rompc_core.waveoff), held to the "
             "go-around's constraints; not in the ratios: " + runs
         )
     if summary["errors"]:

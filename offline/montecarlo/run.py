@@ -11,7 +11,7 @@ The record holds only what the campaign checks (paper IV.E guarantees, DESIGN.md
   ``..._at_samples`` the same at the MPC sample times only, for information;
 * ``converged``, ``planner_failures`` and the largest violation of the tightened sets
   by a nominal plan (<= 0: every plan inside them);
-* ``waved_off``: the run abandoned the approach (``offline.control.waveoff``: the first
+* ``waved_off``: the run abandoned the approach (``rompc_core.waveoff``: the first
   QP was infeasible, say), with ``waveoff_time``, ``waveoff_reason`` and
   ``waveoff_climb_m``; its ``violations`` and margins hold the go-around to its own
   constraints from the wave-off on (``simulator.metrics``), and the campaign counts the
@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from offline.control.simulator import metrics
-from offline.controller_bundle import ControllerBundle
 from offline.montecarlo.spec import BOUNDS_AT, SCHEMA, code_digest, draw_mode, run_seed
 from offline.reports.scenario_report import fly, named, plan_violation
+from rompc_core.controller_bundle import ControllerBundle
+from rompc_core.simulator import metrics
 
 
 def run_one(

@@ -21,10 +21,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from offline.controller_bundle import ControllerBundle
 from offline.montecarlo.run import run_one
 from offline.montecarlo.spec import CampaignSpec, SpecError
 from offline.montecarlo.store import CampaignStore
+from rompc_core.controller_bundle import ControllerBundle
 
 log = logging.getLogger(__name__)
 CONNECT_TIMEOUT = "20s"

@@ -32,15 +32,14 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from offline.artifacts import source_digest
-from offline.control.assembly import SCENARIO_NAMES
-from offline.controller_bundle import ControllerBundle
+from rompc_core.assembly import SCENARIO_NAMES
+from rompc_core.controller_bundle import ControllerBundle
 
 SCHEMA = "montecarlo/1"
 # the sources that decide a run's numbers: the closed loop, the scenario runner, the
 # settings and this package's per-run code (a change in any of them is a new campaign)
 CODE_FILES = (
-    "control/*.py",
-    "controller_bundle.py",
+    "rompc_core:*.py",
     "fom.py",
     "synthesis/settings.py",
     "reports/scenario_report.py",

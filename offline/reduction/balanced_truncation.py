@@ -105,7 +105,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
 
-from offline.systems import DescriptorSystem, SystemShapeError
+from rompc_core.systems import DescriptorSystem, SystemShapeError
 
 _SUPERLU_ORDERINGS = ("NATURAL", "MMD_ATA", "MMD_AT_PLUS_A", "COLAMD")
 _EPS = np.finfo(float).eps

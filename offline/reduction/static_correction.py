@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from offline.systems import DescriptorSystem
+from rompc_core.systems import DescriptorSystem
 
 
 def static_correction(

@@ -18,7 +18,6 @@ from offline.cfd.gas import primitive
 from offline.cfd.jacobian import colour_cells
 from offline.cfd.linearise import nondimensional_derivatives
 from offline.cfd.mesh import build_mesh, prolong
-from offline.cfd.ordering import grid_lu
 from offline.cfd.residual import EulerResidual
 from offline.cfd.steady import SteadySolver, sequenced_solve
 from offline.cfd.trim import make_problem
@@ -30,6 +29,7 @@ from offline.cfd.verify import (
     lift_slope_theory,
     linear_vs_nonlinear,
 )
+from rompc_core.sparse_lu import grid_lu
 
 log = logging.getLogger(__name__)
 

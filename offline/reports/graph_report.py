@@ -6,9 +6,9 @@ MCAP recording (not from memory), compared with the reference simulator.
 
 reads the bag with the ``mcap`` reader and ``rclpy.serialization`` (the CDR payloads
 as recorded), plots the rigid-body states and the commands like the scenario figures,
-flies the same scenario with :func:`offline.control.simulator.simulate` (same seed,
+flies the same scenario with :func:`rompc_core.simulator.simulate` (same seed,
 ``offline.reports.scenario_report.fly``), scores the recorded flight with
-:func:`offline.control.simulator.metrics` (convergence, margins to the original
+:func:`rompc_core.simulator.metrics` (convergence, margins to the original
 constraints, from the ground truth and the applied commands) and adds the section
 (DESIGN.md §8: ``graph`` by default, ``--section graph_realtime`` for a realtime run)
 to ``report.json`` and ``report.md``.
@@ -28,8 +28,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from offline.artifacts import write_json, write_text
-from offline.controller_bundle import load_controller_bundle
-from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
+from rompc_core.controller_bundle import load_controller_bundle
+from rompc_core.vehicle import INPUTS, RIGID_STATES
 
 
 def _mcap_file(bag: Path) -> Path:
@@ -70,12 +70,12 @@ def last_statuses(recording: dict) -> dict[str, dict[str, str]]:
 
 
 def recorded_result(xi: np.ndarray, u: np.ndarray, b, n_pre: int, waveoff_step: int | None = None):
-    """A :class:`~offline.control.simulator.SimulationResult` of a graph run for
-    :func:`~offline.control.simulator.metrics`: ground truth ``xi`` (one row per substep
+    """A :class:`~rompc_core.simulator.SimulationResult` of a graph run for
+    :func:`~rompc_core.simulator.metrics`: ground truth ``xi`` (one row per substep
     from 0, ``n_pre`` of them before ``t = 0``) and the applied command deviations ``u``;
     ``waveoff_step``: the substep where the MPC waved off (None: it did not); the fields
     the metrics do not read are empty."""
-    from offline.control.simulator import SimulationResult
+    from rompc_core.simulator import SimulationResult
 
     n = b.rom_Ar.shape[0]
     empty = np.zeros((0, 0))
@@ -109,7 +109,7 @@ def flight_metrics(
     """``converged``, ``violated``, ``min_margin`` (per original constraint), ``waved_off``
     of a graph run (and ``waveoff_time``, ``waveoff_climb_m`` of one that waved off at
     substep ``waveoff_step``: the go-around's constraints from then on, see ``metrics``)."""
-    from offline.control.simulator import CONSTRAINT_NAMES, metrics
+    from rompc_core.simulator import CONSTRAINT_NAMES, metrics
 
     limits = dict(zip(CONSTRAINT_NAMES, np.concatenate([b.z_box, b.u_box]), strict=True))
     out = metrics(recorded_result(xi, u, b, n_pre, waveoff_step), limits)
@@ -120,7 +120,7 @@ def flight_metrics(
 def recorded_waveoff(recording: dict, b) -> int | None:
     """The substep of the first ``nominal_input`` of mode 2 (wave-off), None if there is none."""
     from msgs_util.convert import nominal_input_of
-    from offline.control.waveoff import WAVEOFF
+    from rompc_core.waveoff import WAVEOFF
 
     m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
     steps = []
@@ -164,7 +164,7 @@ def graph_section(
     t_gt, xi = _series(rec, "/ground_truth", odometry_state)
     t_cmd, tau = _series(rec, "/command", wrench_command)
     _, applied = _series(rec, "/applied_command", wrench_command)
-    trim = np.array([b.meta["trim"]["thrust0_N"], b.meta["trim"]["moment0_Nm"]])
+    trim = b.trim
     u = tau - trim
     ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
     waveoff_step = recorded_waveoff(rec, b)
@@ -182,8 +182,8 @@ def graph_section(
         "ground_truth_samples": int(xi.shape[0]),
         ("equivalence_max_abs_diff" if mode == "lockstep" else "difference_from_reference"): diff,
         "max_abs": {
-            **{n: float(np.max(np.abs(xi[:, i]))) for i, n in enumerate(RIGID_NAMES)},
-            **{n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(INPUT_NAMES)},
+            **{n: float(np.max(np.abs(xi[:, i]))) for i, n in enumerate(RIGID_STATES)},
+            **{n: float(np.max(np.abs(u[:, i]))) for i, n in enumerate(INPUTS)},
         },
         "final_rigid_state": xi[-1].tolist(),
         # from the ground truth and the commands the plant integrated (realtime: held ones)
@@ -198,7 +198,7 @@ def graph_section(
     if "deadline_misses" in plant:
         section["deadline_misses"] = int(plant["deadline_misses"])
     fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
-    names = RIGID_NAMES + INPUT_NAMES
+    names = RIGID_STATES + INPUTS
     box = np.concatenate([b.z_box, b.u_box])
     for i, (ax, name) in enumerate(zip(axes.ravel(), names, strict=True)):
         scale = np.degrees(1.0) if name in ("dtheta", "dtheta_dot") else 1.0

@@ -19,8 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from offline.control.simulator import ANGLE_NAMES, SimulationResult
-from offline.fom import INPUTS, RIGID_STATES
+from rompc_core.simulator import ANGLE_NAMES, SimulationResult
+from rompc_core.vehicle import INPUTS, RIGID_STATES
 
 LABELS = {
     "dp_x": r"$\delta p_x$ (m)",

@@ -11,17 +11,17 @@ from typing import Any
 
 import numpy as np
 
-from offline.control.assembly import loop_parts, scenario_from_bundle
-from offline.control.simulator import SimulationResult, metrics, simulate
-from offline.control.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
-from offline.controller_bundle import ControllerBundle
 from offline.reports.scenario_plots import plot_scenario
 from offline.synthesis.handover import handover_certificate
-from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES
+from rompc_core.assembly import loop_parts, scenario_from_bundle
+from rompc_core.controller_bundle import ControllerBundle
+from rompc_core.simulator import SimulationResult, metrics, simulate
+from rompc_core.vehicle import INPUTS, RIGID_STATES
+from rompc_core.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
 
 log = logging.getLogger(__name__)
 
-NAMES = RIGID_NAMES + INPUT_NAMES
+NAMES = RIGID_STATES + INPUTS
 RUNS = (("A", False), ("A_disturbed", True), ("B", False), ("B_disturbed", True))
 
 
@@ -37,7 +37,7 @@ def plan_violation(result: SimulationResult, b: ControllerBundle) -> float:
     keep = mode != WAVEOFF
     if not np.any(keep):
         return float("-inf")
-    z = np.abs(result.x_plan[keep, 1:, : len(RIGID_NAMES)]) - b.z_tight
+    z = np.abs(result.x_plan[keep, 1:, : len(RIGID_STATES)]) - b.z_tight
     u = np.abs(result.u_plan[keep]) - b.u_tight
     return float(max(z.max(), u.max()))
 
@@ -56,9 +56,11 @@ def fly(
     """The reference run of ``scenario`` on the bundle's numbers; ``draws`` is the mode of
     both the disturbance and the noise draws (``"off"``, ``"uniform"``, ``"vertices"``).
     ``wrap_planner`` replaces the planner by ``wrap_planner(planner)`` (fault injection).
-    ``waveoff``: fly the wave-off of :mod:`offline.control.waveoff` (climb at
+    ``waveoff``: fly the wave-off of :mod:`rompc_core.waveoff` (climb at
     ``climb_rate`` m/s) when the QP cannot be used, as the MPC node does; else a failure
-    of the first QP raises (RuntimeError)."""
+    of the first QP raises (RuntimeError). The commands travel as ``trim + u``, as on
+    the graph (``simulate``'s ``command_offset``), so a lockstep graph reproduces this
+    run exactly."""
     parts = loop_parts(b)
     law = WaveOff.from_planner(parts.planner, b.dt, climb_rate) if waveoff else None
     planner = parts.planner if wrap_planner is None else wrap_planner(parts.planner)
@@ -79,6 +81,7 @@ def fly(
         rng=seed,
         waveoff=law,
         max_fallbacks=max_fallbacks,
+        command_offset=b.trim,
     )
 
 

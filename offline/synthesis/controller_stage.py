@@ -15,25 +15,25 @@ from pathlib import Path
 import numpy as np
 
 from offline.artifacts import config_hash, source_digest
-from offline.bundle import BundleError
 from offline.cfd.build import CFDBuild
-from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator
-from offline.control.fluid_kernel import FluidKernel, fluid_kernel
-from offline.control.nominal import NominalROM
-from offline.control.plant import ConvolutionPlant
-from offline.control.scenarios import SCENARIO_B_LEAD, flight_from_meta, scenario_b
-from offline.controller_bundle import (
+from offline.synthesis.handover import steady_flight_first_term
+from offline.synthesis.rom_stage import ROMStage
+from offline.synthesis.settings import SynthesisConfig
+from offline.synthesis.terminal_set import terminal_ingredients
+from offline.synthesis.tightening import tighten_constraints
+from rompc_core.bundle import BundleError
+from rompc_core.control_law import ControlLaw
+from rompc_core.controller_bundle import (
     ControllerBundle,
     load_controller_bundle,
     save_controller_bundle,
 )
-from offline.fom import N_RIGID
-from offline.synthesis.handover import steady_flight_first_term
-from offline.synthesis.rom_stage import ROMStage
-from offline.synthesis.settings import INPUT_NAMES, RIGID_NAMES, SynthesisConfig
-from offline.synthesis.terminal_set import terminal_ingredients
-from offline.synthesis.tightening import tighten_constraints
+from rompc_core.estimator import ReducedOrderEstimator
+from rompc_core.fluid_kernel import FluidKernel, fluid_kernel
+from rompc_core.nominal import NominalROM
+from rompc_core.plant import ConvolutionPlant
+from rompc_core.scenarios import SCENARIO_B_LEAD, flight_from_meta, scenario_b
+from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
 
 log = logging.getLogger(__name__)
 
@@ -51,13 +51,10 @@ def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, n
 # the code that decides the bundle's numbers (a change in any of it is a new bundle)
 SOURCES = (
     "synthesis/*.py",
-    "control/*.py",
     "reduction/*.py",
-    "controller_bundle.py",
-    "bundle.py",
     "fom.py",
     "rom.py",
-    "systems.py",
+    "rompc_core:*.py",
 )
 
 
@@ -263,8 +260,8 @@ def build_controller_stage(
         "tau": cs.tau,
         "grid": list(grid),
         "trim": {k: v for k, v in build.model.meta.items() if isinstance(v, (int, float, str))},
-        "state_names": list(RIGID_NAMES) + [f"fluid_{i}" for i in range(rom.n_fluid)],
-        "input_names": list(INPUT_NAMES),
+        "state_names": list(RIGID_STATES) + [f"fluid_{i}" for i in range(rom.n_fluid)],
+        "input_names": list(INPUTS),
         "tightening": tightening,
         "seconds": seconds,
         "kernel_truncation": kernel.truncation,
@@ -281,7 +278,7 @@ def build_controller_stage(
 
 
 def _copy(src: Path, dest: Path) -> None:
-    from offline.artifacts import atomic_path
+    from rompc_core.files import atomic_path
 
     with atomic_path(dest, suffix=".npz") as tmp:
         tmp.write_bytes(Path(src).read_bytes())

@@ -27,8 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from offline.fom import N_RIGID, rightmost_eigenvalues
+from offline.fom import rightmost_eigenvalues
 from offline.rom import ReducedOrderModel
+from rompc_core.vehicle import N_RIGID
 
 
 @dataclass

@@ -19,22 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from offline.fom import N_RIGID
 from offline.rom import ReducedOrderModel
+from rompc_core.systems import zoh
+from rompc_core.vehicle import N_RIGID
 
 # paper V: Q^f = diag(10, 10, 1000, 100, 100, 100, 0.001 ...), R^f = I
 Q_RIGID = (10.0, 10.0, 1000.0, 100.0, 100.0, 100.0)
 Q_FLUID = 1e-3
-
-
-def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(exp(A dt), int_0^dt exp(A s) ds B)``."""
-    n, m = b.shape
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = a
-    aug[:n, n:] = b
-    phi = sla.expm(aug * dt)
-    return phi[:n, :n], phi[:n, n:]
 
 
 def state_weight(rom: ReducedOrderModel, q_rigid=Q_RIGID, q_fluid: float = Q_FLUID) -> np.ndarray:

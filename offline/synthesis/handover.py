@@ -13,7 +13,7 @@ The guarantee of the tightened sets needs, at the intercept ``t = 0``:
   positions relaxed, ``|u_bar| <= u_max``, the fluid states in their box;
 * **(P3)** the error ``(x^f - V x_bar, x_hat - x_bar)`` is zero where the loop starts.
 
-With the hand-over of :mod:`offline.control.scenarios` the nominal ROM flies the ROM's
+With the hand-over of :mod:`rompc_core.scenarios` the nominal ROM flies the ROM's
 steady state of the pre-intercept flight open loop, ``x_bar_{k+1} = Phi_h x_bar_k +
 Gamma_h u_bar_B`` from ``x_bar_B``: no measurement enters it, so ``x_bar(0)`` and the
 whole pre-intercept ``r`` are the same for every ``d``, ``v`` history, and P1-P3 are
@@ -42,15 +42,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-from offline.control.assembly import mpc_data, scenario_from_bundle
-from offline.control.mpc import ROMPC, MPCSolution
-from offline.control.nominal import NominalROM
-from offline.control.scenarios import Scenario
-from offline.control.simulator import simulate
-from offline.controller_bundle import ControllerBundle
-from offline.fom import N_RIGID
-from offline.synthesis.settings import ConstraintBounds
 from offline.synthesis.tightening import r_part_box
+from rompc_core.assembly import mpc_data, scenario_from_bundle
+from rompc_core.bounds import ConstraintBounds
+from rompc_core.controller_bundle import ControllerBundle
+from rompc_core.mpc import ROMPC, MPCSolution
+from rompc_core.nominal import NominalROM
+from rompc_core.scenarios import Scenario
+from rompc_core.simulator import simulate
+from rompc_core.vehicle import N_RIGID
 
 
 @dataclass
@@ -75,7 +75,7 @@ class HandoverCertificate:
 
 class RestPlanner:
     """The nominal held at rest, ``x_bar = 0``, ``u_bar = 0`` (the planner protocol of
-    :func:`offline.control.simulator.simulate`): the loop then flies its free response."""
+    :func:`rompc_core.simulator.simulate`): the loop then flies its free response."""
 
     def __init__(self, n: int, m: int) -> None:
         self.n, self.m = n, m
@@ -83,6 +83,10 @@ class RestPlanner:
     def solve(self, x0: np.ndarray) -> MPCSolution:
         zero_u, zero_x = np.zeros((1, self.m)), np.zeros((2, self.n))
         return MPCSolution(zero_u[0], zero_x, zero_u, True, "nominal at rest", 0, 0.0, 0.0, 0.0)
+
+    def shifted_plan(self, previous: MPCSolution) -> MPCSolution:
+        """Rest shifted by one step is rest."""
+        return previous
 
 
 def steady_flight_first_term(

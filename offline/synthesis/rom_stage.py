@@ -30,9 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from offline.artifacts import config_hash, source_digest
-from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
 from offline.cfd.build import CFDBuild
-from offline.cfd.ordering import grid_lu
 from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
 from offline.reduction import balanced_truncation, hinf_error_on_grid, static_correction
 from offline.rom import ReducedOrderModel, couple_rom
@@ -43,7 +41,9 @@ from offline.synthesis.error_system import (
 )
 from offline.synthesis.gains import Gains, design_gains
 from offline.synthesis.settings import SynthesisConfig
-from offline.systems import DescriptorSystem
+from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.sparse_lu import grid_lu
+from rompc_core.systems import DescriptorSystem
 
 log = logging.getLogger(__name__)
 
@@ -78,8 +78,11 @@ SOURCES = (
     "synthesis/rom_stage.py",
     "rom.py",
     "fom.py",
-    "systems.py",
-    "bundle.py",
+    "rompc_core:systems.py",
+    "rompc_core:vehicle.py",
+    "rompc_core:sparse_lu.py",
+    "rompc_core:bundle.py",
+    "rompc_core:files.py",
 )
 
 

@@ -11,30 +11,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-RIGID_NAMES = ("dp_x", "dp_z", "dtheta", "dp_x_dot", "dp_z_dot", "dtheta_dot")
-INPUT_NAMES = ("dT_c", "dM_c")
-ANGULAR = (False, False, True, False, False, True)
+from rompc_core.bounds import ConstraintBounds, DisturbanceBounds, NoiseBounds, check_positive
+from rompc_core.vehicle import RIGID_STATES
+
 # solvers of the error-bound LPs (offline.synthesis.tightening.RPartLP)
 LP_SOLVERS = ("banded", "ipm", "simplex")
-
-
-def _rigid_vector(obj) -> np.ndarray:
-    """The six rigid-body entries of ``obj`` (fields named as RIGID_NAMES, angles with a
-    ``_deg`` suffix) in SI units and radians."""
-    return np.array(
-        [
-            np.radians(getattr(obj, f"{n}_deg")) if angular else getattr(obj, n)
-            for n, angular in zip(RIGID_NAMES, ANGULAR, strict=True)
-        ],
-        dtype=float,
-    )
-
-
-def _positive(section: str, obj, names) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if isinstance(value, bool) or not np.isfinite(value) or value <= 0.0:
-            raise ValueError(f"{section}.{name} must be a positive finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -75,11 +56,11 @@ class ControlSettings:
     r_moment: float = 1.0
 
     def __post_init__(self) -> None:
-        _positive("control", self, ("dt", "q_fluid", "r_thrust", "r_moment"))
+        check_positive("control", self, ("dt", "q_fluid", "r_thrust", "r_moment"))
         for name in ("substeps", "horizon", "tau"):
             if getattr(self, name) < 1:
                 raise ValueError(f"control.{name} must be a positive integer")
-        for name in RIGID_NAMES:
+        for name in RIGID_STATES:
             if getattr(self, f"q_{name}") < 0.0:
                 raise ValueError(f"control.q_{name} must be >= 0")
         if self.lp_solver not in LP_SOLVERS:
@@ -93,84 +74,11 @@ class ControlSettings:
 
     @property
     def q_rigid(self) -> tuple[float, ...]:
-        return tuple(getattr(self, f"q_{name}") for name in RIGID_NAMES)
+        return tuple(getattr(self, f"q_{name}") for name in RIGID_STATES)
 
     @property
     def r_input(self) -> np.ndarray:
         return np.diag([self.r_thrust, self.r_moment])
-
-
-@dataclass(frozen=True)
-class ConstraintBounds:
-    """Boxes Z and U (paper V), SI units with angles in degrees; symmetric."""
-
-    dp_x: float = 50.0
-    dp_z: float = 10.0
-    dtheta_deg: float = 10.0
-    dp_x_dot: float = 20.0
-    dp_z_dot: float = 5.0
-    dtheta_dot_deg: float = 10.0
-    dT_c: float = 100.0
-    dM_c: float = 50.0
-    burn_in_position: float = 500.0  # relaxed |dp_x|, |dp_z| for the error bounds only
-
-    def __post_init__(self) -> None:
-        _positive("constraints", self, tuple(asdict(self)))
-
-    @property
-    def state(self) -> np.ndarray:
-        """Bounds of the six rigid-body states (SI, rad)."""
-        return _rigid_vector(self)
-
-    @property
-    def input(self) -> np.ndarray:
-        return np.array([self.dT_c, self.dM_c])
-
-    @property
-    def state_burn_in(self) -> np.ndarray:
-        """State bounds with the integrator positions relaxed (paper V.B)."""
-        z = self.state.copy()
-        z[:2] = np.maximum(z[:2], self.burn_in_position)
-        return z
-
-
-@dataclass(frozen=True)
-class DisturbanceBounds:
-    """|d| box of paper V (N, N, N m)."""
-
-    d_x: float = 1.0
-    d_z: float = 10.0
-    d_theta: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"disturbance.{name} must be >= 0, got {value!r}")
-
-    @property
-    def box(self) -> np.ndarray:
-        return np.array([self.d_x, self.d_z, self.d_theta])
-
-
-@dataclass(frozen=True)
-class NoiseBounds:
-    """|v| box of the rigid-body measurement (paper V), angles in degrees."""
-
-    dp_x: float = 0.1
-    dp_z: float = 0.1
-    dtheta_deg: float = 0.5
-    dp_x_dot: float = 0.1
-    dp_z_dot: float = 0.1
-    dtheta_dot_deg: float = 1.0
-
-    def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"noise.{name} must be >= 0, got {value!r}")
-
-    @property
-    def box(self) -> np.ndarray:
-        return _rigid_vector(self)
 
 
 @dataclass(frozen=True)

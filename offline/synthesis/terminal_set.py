@@ -369,7 +369,7 @@ def terminal_ingredients(
     ``x+ = ad x + bd u`` is the ZOH ROM (eq. 13); the terminal cost of eq. (14) is
     ``||x_N||_P^2`` with the DARE solution P, so that ``||A_K x||_P^2 - ||x||_P^2 =
     -(||x||_Q^2 + ||K_t x||_R^2)`` and the QP value decreases along the closed loop.
-    ``sub = (A_s, B_s)`` (stacked, :meth:`offline.control.nominal.NominalROM.
+    ``sub = (A_s, B_s)`` (stacked, :meth:`rompc_core.nominal.NominalROM.
     intersample_maps`): X_f is admissible between samples as well, ``hx (A_s + B_s K_t) x
     <= hx_rhs`` for every ``s``, as the QP's rows between samples need.  ``x_rows = (G,
     g)``: further rows ``G x <= g`` that X_f lies in.  With ``sub`` they are needed: the

@@ -1,7 +1,7 @@
 """Constraint tightening by the error-bound method (paper IV.E, ref. [20]; DESIGN.md §5).
 
 **What is bounded.**  The bounds are computed for the closed loop exactly as it is
-implemented (:mod:`offline.control.simulator`, and the ROS nodes), not for an
+implemented (:mod:`rompc_core.simulator`, and the ROS nodes), not for an
 idealised continuous one, at every substep (``intersample=True``, the default: one LP
 per substep offset, five times the LPs of the MPC sample times alone, which the paper's
 discrete-time analysis covers and ``intersample=False`` computes): per substep
@@ -16,7 +16,7 @@ with ``j = k // substeps`` the MPC step.  The constrained quantities at *every*
 substep are ``H_z x^f_k = H_z C^r x_bar_k + H_z e_k`` with ``e_k = C x^f_k - C^r
 x_bar_k``, the deviation from the nominal ROM at the same substep (between MPC samples
 ``x_bar_k`` is the ZOH trajectory of eq. 12 under the held ``u_bar_j``, and the QP keeps
-it in the tightened set at every substep: :mod:`offline.control.mpc`, intersample
+it in the tightened set at every substep: :mod:`rompc_core.mpc`, intersample
 rows), and ``u_k = u_bar_j + K delta_k``, ``delta_k = x_hat_k - x_bar_k``.  (Measuring
 ``e`` from the nominal at the last MPC sample instead would put the nominal's own
 motion between samples into the error bound: on the default model that made the
@@ -89,16 +89,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from offline.control.fluid_kernel import FluidKernel, fluid_kernel
-from offline.fom import N_RIGID
 from offline.synthesis.banded_lp import BandedBoxLP
-from offline.synthesis.gains import zoh
-from offline.synthesis.settings import INPUT_NAMES, LP_SOLVERS, RIGID_NAMES
-from offline.systems import DescriptorSystem
+from offline.synthesis.settings import LP_SOLVERS
+from rompc_core.fluid_kernel import FluidKernel, fluid_kernel
+from rompc_core.systems import DescriptorSystem, zoh
+from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
 
 log = logging.getLogger(__name__)
 
-OUTPUT_NAMES = RIGID_NAMES + INPUT_NAMES
+OUTPUT_NAMES = RIGID_STATES + INPUTS
 # relative duality gap at which the banded interior point stops (its bound is valid anyway)
 BANDED_GAP_TOL = 1e-9
 

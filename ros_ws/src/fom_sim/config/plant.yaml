@@ -8,7 +8,7 @@
     # number of MPC steps (0.05 s).
     duration: 60.0
     # Seed of numpy.random.default_rng for the disturbance d and the sensor noise v,
-    # split like offline.control.simulator.simulate, so a run repeats that simulation.
+    # split like rompc_core.simulator.simulate, so a run repeats that simulation.
     seed: 0
     # off | uniform (in the bundle's boxes d_box, v_box) | vertices (+-bound, p = 1/2)
     disturbance: "off"

@@ -1,8 +1,8 @@
 """The plant node: the full-order model of the UAV, with disturbances and sensor noise.
 
-A thin shell around :class:`fom_sim.plant_loop.PlantLoop` (the FOM of the bundle
+A thin shell around :class:`rompc_core.plant_loop.PlantLoop` (the FOM of the bundle
 integrated by backward Euler at h = 0.01 s through its fluid kernel,
-``offline.control.assembly.plant_from_bundle``).
+``rompc_core.assembly.plant_from_bundle``).
 
 Topics (names and types: :mod:`msgs_util.topics`, layouts: :mod:`msgs_util.convert`)
     publishes ``measurement`` (Odometry, ``y_k`` with noise), ``ground_truth``
@@ -31,7 +31,7 @@ MPC and the controller have reported ``writers_matched`` on ``/diagnostics``, so
 message of the run is lost to a reader still being discovered (``wait_for_graph``
 false: the plant starts alone, as soon as the recorder, if any, is matched). If no
 command comes within ``step_timeout`` wall seconds, the plant re-publishes the current
-step (the other nodes answer a repeat with their latest output, ``uav_rompc.loops``).
+step (the other nodes answer a repeat with their latest output, ``rompc_core.loops``).
 
 Realtime: a 100 Hz steady-clock timer. At tick k + 1 the plant integrates substep
 k with the newest command received so far: the one stamped k if it arrived in time,
@@ -63,12 +63,12 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
-from fom_sim.plant_loop import PlantLoop
 from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
 from msgs_util.graph_config import declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, run_node, summary
 from msgs_util.validate import InputBox, check_step
+from rompc_core.plant_loop import PlantLoop
 
 PARAMETERS = {
     "duration": (60.0, "seconds to fly after t = 0 (a whole number of MPC steps)"),
@@ -160,7 +160,7 @@ class PlantNode(GraphNode):
         )
 
     def _make_loop(self) -> PlantLoop:
-        from offline.control.assembly import plant_from_bundle
+        from rompc_core.assembly import plant_from_bundle
 
         p = self.params
         if p["step_timeout"] <= 0.0:

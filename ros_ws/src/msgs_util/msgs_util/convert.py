@@ -585,7 +585,7 @@ def nominal_state_of(
     return ns, xbar
 
 
-# the MPC's mode (offline.control.waveoff): 0 plan, 1 fallback plan, 2 wave-off
+# the MPC's mode (rompc_core.waveoff): 0 plan, 1 fallback plan, 2 wave-off
 N_MODES = 3
 
 

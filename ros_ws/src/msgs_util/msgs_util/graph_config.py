@@ -5,10 +5,10 @@ to all nodes at once under ``/**``) and builds a :class:`GraphConfig` from them 
 :func:`graph_config`; so plant, estimator, MPC and controller agree on the numbers
 (one bundle), on the initial conditions (one scenario) and on the timing. Bad values
 raise :class:`GraphConfigError` naming the parameter; a node's ``main`` turns that
-(and :class:`offline.bundle.BundleError`) into a one-line message and exit code 2
+(and :class:`rompc_core.bundle.BundleError`) into a one-line message and exit code 2
 (:func:`msgs_util.node_main.run_node`).
 
-Scenarios: ``"A"`` and ``"B"`` of paper V.C (``offline.control.assembly.
+Scenarios: ``"A"`` and ``"B"`` of paper V.C (``rompc_core.assembly.
 scenario_from_bundle``), and ``"state"``: the plant starts at ``initial_state`` (the
 six rigid-body states, fluid at rest) at ``t = 0``, and the estimator and the
 nominal ROM start from the first measurement, as in scenario B.
@@ -61,8 +61,8 @@ class GraphConfigError(ValueError):
 class GraphConfig:
     """The run every node of one graph shares."""
 
-    bundle: Any  # offline.controller_bundle.ControllerBundle
-    scenario: Any  # offline.control.scenarios.Scenario
+    bundle: Any  # rompc_core.controller_bundle.ControllerBundle
+    scenario: Any  # rompc_core.scenarios.Scenario
     mode: str
     times: StepTimes  # stamps of the substeps, h = bundle.h
     n_pre: int  # substeps before t = 0 (scenario B: 5000)
@@ -130,9 +130,9 @@ def make_graph_config(
     join_in_flight: bool = False,
 ) -> GraphConfig:
     """:class:`GraphConfig` from parameter values (see :data:`GRAPH_PARAMETERS`)."""
-    from offline.control.assembly import scenario_from_bundle
-    from offline.control.scenarios import Scenario
-    from offline.controller_bundle import load_controller_bundle
+    from rompc_core.assembly import scenario_from_bundle
+    from rompc_core.controller_bundle import load_controller_bundle
+    from rompc_core.scenarios import Scenario
 
     if mode not in MODES:
         raise GraphConfigError(f"parameter 'mode' must be one of {MODES}, got {mode!r}")
@@ -178,7 +178,6 @@ def make_graph_config(
         raise GraphConfigError(
             f"scenario {scenario}: t_start = {sc.t_start} s is not a whole number of MPC steps"
         )
-    trim = bundle.meta["trim"]
     return GraphConfig(
         bundle=bundle,
         scenario=sc,
@@ -187,7 +186,7 @@ def make_graph_config(
         n_pre=n_pre,
         steps_per_solve=s,
         diagnostics_period=float(diagnostics_period),
-        trim=np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])]),
+        trim=bundle.trim,
         wait_for_recorder=wait_for_recorder,
         join_in_flight=join_in_flight,
     )

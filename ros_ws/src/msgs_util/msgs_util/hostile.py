@@ -248,17 +248,16 @@ def forger_for_bundle(rng: np.random.Generator, bundle_path: str | None) -> Forg
     """A :class:`Forger` that knows the bundle's sizes, trim, bounds and id (if given)."""
     if not bundle_path:
         return Forger(rng)
-    from offline.controller_bundle import load_controller_bundle
+    from rompc_core.controller_bundle import load_controller_bundle
 
     b = load_controller_bundle(bundle_path)
-    trim = b.meta["trim"]
     return Forger(
         rng,
         n=int(b.rom_Ar.shape[0]),
         m=int(b.rom_Br.shape[1]),
         h_ns=round(b.h * 1e9),
         bundle_id=b.bundle_id,
-        trim=np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])]),
+        trim=b.trim,
         u_box=b.u_box,
     )
 

@@ -7,7 +7,7 @@ keeps the counts:
 * :func:`check_step`: the substep of a stamp against the node's own substep ``now``.
   A stamp more than ``behind`` substeps older is stale (``stale_stamp``): older than
   what the node already handled and not one of the repeats the loops answer
-  (``uav_rompc.loops``: a lockstep plant that re-sends its current step makes the
+  (``rompc_core.loops``: a lockstep plant that re-sends its current step makes the
   nodes re-send their latest output; those repeats are at most one substep behind, one
   MPC step for plans). A stamp more than ``ahead`` substeps ahead is in the future
   (``future_stamp``); the window (:data:`FUTURE_WINDOW_S`) is wider than anything a

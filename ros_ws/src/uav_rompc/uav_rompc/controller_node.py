@@ -1,6 +1,6 @@
 """The controller node: the control law of paper eq. (16) every 0.01 s.
 
-A thin shell around :class:`uav_rompc.loops.ControllerLoop` (with the bundle's
+A thin shell around :class:`rompc_core.loops.ControllerLoop` (with the bundle's
 ``ControlLaw`` and ``NominalROM``): ``u_k = u_bar_j + K (x_hat_k - x_bar_k)`` with
 ``x_bar`` propagated at every substep under the held ``u_bar_j``; before ``t = 0``
 (scenario B) it flies the pre-intercept command and drives ``x_bar`` with
@@ -30,8 +30,8 @@ from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
 from msgs_util.graph_node import GraphNode, run_node
 from msgs_util.validate import InputBox
-from offline.control.waveoff import MODE_NAMES, NOMINAL, WAVEOFF
-from uav_rompc.loops import ControllerLoop
+from rompc_core.loops import ControllerLoop
+from rompc_core.waveoff import MODE_NAMES, NOMINAL, WAVEOFF
 
 
 class ControllerNode(GraphNode):
@@ -62,7 +62,7 @@ class ControllerNode(GraphNode):
         )
 
     def _make_loop(self) -> ControllerLoop:
-        from offline.control.assembly import loop_parts
+        from rompc_core.assembly import loop_parts
 
         parts, cfg = loop_parts(self.cfg.bundle), self.cfg
         return ControllerLoop(

@@ -1,7 +1,7 @@
 """The estimator node: the reduced order state estimate of paper eq. (15) every 0.01 s.
 
-A thin shell around :class:`uav_rompc.loops.EstimatorLoop` (with the bundle's
-``offline.control.estimator.ReducedOrderEstimator``, exact ZOH at h).
+A thin shell around :class:`rompc_core.loops.EstimatorLoop` (with the bundle's
+``rompc_core.estimator.ReducedOrderEstimator``, exact ZOH at h).
 
 Topics
     subscribes to ``measurement`` (Odometry, ``y_k``) and ``applied_command``
@@ -32,7 +32,7 @@ from std_msgs.msg import Float64MultiArray
 from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
 from msgs_util.graph_node import GraphNode, run_node
-from uav_rompc.loops import EstimatorLoop
+from rompc_core.loops import EstimatorLoop
 
 
 class EstimatorNode(GraphNode):
@@ -59,7 +59,7 @@ class EstimatorNode(GraphNode):
         )
 
     def _make_loop(self) -> EstimatorLoop:
-        from offline.control.assembly import loop_parts
+        from rompc_core.assembly import loop_parts
 
         b, sc = self.cfg.bundle, self.cfg.scenario
         return EstimatorLoop(

@@ -1,7 +1,7 @@
 """The MPC node: the ROMPC quadratic program of paper eq. (14) every 0.05 s.
 
-A thin shell around :class:`uav_rompc.loops.MPCLoop` (with the bundle's
-``offline.control.mpc.ROMPC`` and ``NominalROM``). The MPC plans from its own
+A thin shell around :class:`rompc_core.loops.MPCLoop` (with the bundle's
+``rompc_core.mpc.ROMPC`` and ``NominalROM``). The MPC plans from its own
 nominal state: it takes ``x_bar`` once from the controller's ``nominal_state`` at
 the hand-over ``t = 0`` and then propagates it itself (loops module docstring).
 
@@ -19,9 +19,9 @@ Faults (docs/graph.md, "Faults"): a QP that fails, or in realtime mode takes lon
 law (``nominal_input`` mode 1, logged); the first QP failing, an infeasible shifted
 plan, or a failure after ``waveoff_after_fallbacks`` fallback plans in a row start the
 wave-off (mode 2, latched, logged once as an error): the climb-out law of
-``offline.control.waveoff.WaveOff`` at ``waveoff_climb_rate``. ``inject_qp_failures``,
+``rompc_core.waveoff.WaveOff`` at ``waveoff_climb_rate``. ``inject_qp_failures``,
 ``inject_qp_overruns`` (MPC steps from t = 0) and ``inject_qp_delay`` inject solver
-faults (``offline.control.faults.FaultyPlanner``).
+faults (``rompc_core.faults.FaultyPlanner``).
 
 Pacing: plan j is solved once the graph is within one MPC step of ``k_j``: in
 lockstep when ``/clock`` reaches ``k_j - 5`` (the node stops listening to the
@@ -47,7 +47,8 @@ from msgs_util import convert, topics
 from msgs_util.convert import ConversionError, Status
 from msgs_util.graph_config import GraphConfigError, declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, NodeFailure, run_node, summary
-from offline.control.waveoff import (
+from rompc_core.loops import MPCLoop, Plan, PlannerFailure
+from rompc_core.waveoff import (
     DEFAULT_CLIMB_RATE,
     DEFAULT_MAX_FALLBACKS,
     FALLBACK,
@@ -55,7 +56,6 @@ from offline.control.waveoff import (
     NOMINAL,
     WAVEOFF,
 )
-from uav_rompc.loops import MPCLoop, Plan, PlannerFailure
 
 MAX_CATCH_UP_SOLVES = 2  # realtime: catch up by at most this many plans per nominal state
 
@@ -102,9 +102,9 @@ class MPCNode(GraphNode):
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.qos(topics.CLOCK))
 
     def _make_loop(self) -> MPCLoop:
-        from offline.control.assembly import loop_parts
-        from offline.control.faults import FaultyPlanner
-        from offline.control.waveoff import WaveOff
+        from rompc_core.assembly import loop_parts
+        from rompc_core.faults import FaultyPlanner
+        from rompc_core.waveoff import WaveOff
 
         declare_parameters(self, PARAMETERS)
         p = parameter_values(self, PARAMETERS)

@@ -22,6 +22,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from rompc_core.vehicle import N_RIGID
+
 log = logging.getLogger(__name__)
 
 
@@ -118,3 +120,40 @@ class OrderedLU:
 def grid_lu(matrix: sp.spmatrix, ni: int, nj: int) -> OrderedLU:
     """:class:`OrderedLU` of a fluid-sized matrix of the ``ni x nj`` grid."""
     return OrderedLU(matrix, grid_permutation(ni, nj))
+
+
+class BorderedLU:
+    """Solver for FOM-shaped matrices ``[[M11, M12], [M21, M22]]`` with a grid block ``M22``.
+
+    The 6 rigid-body rows and columns couple to almost every fluid cell (``G0``,
+    ``C0`` are dense columns), which would ruin the sparsity of a plain LU.  Instead
+    ``M22`` (fluid, n_CFD x n_CFD) is factorised in nested-dissection order and the
+    rigid-body unknowns are eliminated through the 6 x 6 Schur complement
+    ``S = M11 - M12 M22^-1 M21`` (block elimination; exact up to round-off).
+    """
+
+    def __init__(self, matrix: sp.spmatrix, ni: int, nj: int, n_head: int = N_RIGID) -> None:
+        m = sp.csr_matrix(matrix)
+        self.n_head = n_head
+        self.shape = m.shape
+        self.m11 = m[:n_head, :n_head].toarray()
+        self.m12 = m[:n_head, n_head:].tocsr()
+        self.m21 = m[n_head:, :n_head].tocsc()
+        self.lu22 = OrderedLU(m[n_head:, n_head:], grid_permutation(ni, nj))
+        self.y21 = self.lu22.solve(self.m21.toarray())  # M22^-1 M21
+        self.schur = self.m11 - self.m12 @ self.y21
+        self.z12 = self.lu22.solve(self.m12.toarray().T, trans="T")  # M22^-T M12^T
+
+    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
+        """Solve ``M x = rhs`` (``trans="T"``: ``M^T x = rhs``); rhs (n,) or (n, k)."""
+        h = self.n_head
+        b1, b2 = rhs[:h], rhs[h:]
+        if trans == "N":
+            t2 = self.lu22.solve(b2)
+            x1 = np.linalg.solve(self.schur, b1 - self.m12 @ t2)
+            x2 = t2 - self.y21 @ x1
+        else:
+            t2 = self.lu22.solve(b2, trans="T")
+            x1 = np.linalg.solve(self.schur.T, b1 - self.m21.T @ t2)
+            x2 = t2 - self.z12 @ x1
+        return np.concatenate([x1, x2], axis=0)

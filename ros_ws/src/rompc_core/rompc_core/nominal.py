@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from offline.control.estimator import check_dt, check_matrix, check_vector, is_plain
-from offline.synthesis.gains import zoh
+from rompc_core.estimator import check_dt, check_matrix, check_vector, is_plain
+from rompc_core.systems import zoh
 
 
 class NominalROM:
@@ -41,7 +41,7 @@ class NominalROM:
         """``(A_s, B_s)`` for ``s = 1 .. substeps - 1`` (stacked): ``s`` steps of
         :meth:`step` from ``x`` under a held ``u`` give ``A_s x + B_s u``, where the MPC
         step is ``substeps`` of these (the QP's rows between samples,
-        :mod:`offline.control.mpc`)."""
+        :mod:`rompc_core.mpc`)."""
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ValueError(f"nominal.substeps must be a positive integer, got {substeps!r}")
         a_s, b_s = np.eye(self.n), np.zeros((self.n, self.m))

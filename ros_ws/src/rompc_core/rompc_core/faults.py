@@ -1,6 +1,6 @@
 """Solver fault injection: a planner whose chosen QPs fail or overrun (no rclpy).
 
-:class:`FaultyPlanner` wraps an ``offline.control.mpc.ROMPC`` for tests and for the MPC
+:class:`FaultyPlanner` wraps an ``rompc_core.mpc.ROMPC`` for tests and for the MPC
 node (parameters ``inject_qp_failures``, ``inject_qp_overruns``, ``inject_qp_delay``),
 and for the reference simulator (``scenario_report.fly(wrap_planner=...)``), so both fly
 the same faults. The MPC steps are counted from the first solve (``j = 0`` at ``t = 0``).

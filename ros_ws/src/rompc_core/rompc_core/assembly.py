@@ -2,7 +2,7 @@
 
 The reference simulator, the ROS nodes and the tests construct their plant,
 estimator, nominal ROM, control law and MPC here, so they all run on the same
-numbers (:mod:`offline.controller_bundle`).
+numbers (:mod:`rompc_core.controller_bundle`).
 """
 
 from __future__ import annotations
@@ -11,15 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator
-from offline.control.fluid_kernel import FluidKernel
-from offline.control.mpc import ROMPC, MPCData
-from offline.control.nominal import NominalROM
-from offline.control.plant import ConvolutionPlant
-from offline.control.scenarios import SCENARIO_B_LEAD, Scenario, scenario_a
-from offline.controller_bundle import ControllerBundle
-from offline.fom import N_RIGID
+from rompc_core.control_law import ControlLaw
+from rompc_core.controller_bundle import ControllerBundle
+from rompc_core.estimator import ReducedOrderEstimator
+from rompc_core.fluid_kernel import FluidKernel
+from rompc_core.mpc import ROMPC, MPCData
+from rompc_core.nominal import NominalROM
+from rompc_core.plant import ConvolutionPlant
+from rompc_core.scenarios import SCENARIO_B_LEAD, Scenario, scenario_a
+from rompc_core.vehicle import N_RIGID
 
 SCENARIO_NAMES = ("A", "B")
 
@@ -86,7 +86,7 @@ def loop_parts(b: ControllerBundle, **mpc_settings) -> LoopParts:
 
 def scenario_from_bundle(b: ControllerBundle, name: str) -> Scenario:
     """Scenario ``"A"`` (paper V.C.1) or ``"B"`` (paper V.C.2, with the hand-over of
-    :mod:`offline.control.scenarios`) for the bundle's model."""
+    :mod:`rompc_core.scenarios`) for the bundle's model."""
     n_rom, n_fom = b.rom_Ar.shape[0], b.fom_A.shape[0]
     if name == "A":
         return scenario_a(n_rom, n_fom)

@@ -15,7 +15,7 @@ propagated as three rows by transposed solves with the nested-dissection LU of
 ``S22`` until the kernel has decayed to ``rel_tol`` of its peak (the fluid's slowest
 mode is about -4 1/s: ~900 lags of 0.01 s for 1e-14).  This is the same backward
 Euler, rearranged: used by the constraint tightening (impulse responses of the
-closed loop) and by :class:`offline.control.plant.ConvolutionPlant` (a plant step
+closed loop) and by :class:`rompc_core.plant.ConvolutionPlant` (a plant step
 that costs a 6 x 6L product instead of a sparse solve).
 """
 
@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offline.cfd.ordering import grid_lu
-from offline.fom import N_RIGID
-from offline.systems import DescriptorSystem
+from rompc_core.sparse_lu import grid_lu
+from rompc_core.systems import DescriptorSystem
+from rompc_core.vehicle import N_RIGID
 
 
 @dataclass

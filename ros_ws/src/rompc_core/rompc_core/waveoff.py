@@ -2,8 +2,8 @@
 
 What happens when a QP of eq. (14) cannot be used (it failed, or, in the graph, overran
 its time budget), shared by the reference simulator
-(:func:`offline.control.simulator.simulate`) and the MPC node
-(:class:`uav_rompc.loops.MPCLoop`), so both take the same decisions with the same
+(:func:`rompc_core.simulator.simulate`) and the MPC node
+(:class:`rompc_core.loops.MPCLoop`), so both take the same decisions with the same
 floating-point operations (docs/graph.md, "Faults: lost measurements, solver failure,
 wave-off").
 
@@ -35,7 +35,7 @@ import numpy as np
 
 NOMINAL, FALLBACK, WAVEOFF = 0, 1, 2
 MODE_NAMES = {NOMINAL: "nominal", FALLBACK: "fallback", WAVEOFF: "waveoff"}
-# rigid-body states of the ROM (offline.fom.RIGID_STATES): dp_x, dp_z, dtheta, dp_x_dot, ...
+# rigid-body states of the ROM (rompc_core.vehicle.RIGID_STATES): dp_x, dp_z, dtheta, dp_x_dot, ...
 I_PX, I_PZ, I_VX, I_VZ = 0, 1, 3, 4
 DEFAULT_CLIMB_RATE = 2.0  # m/s relative to the glideslope, inside the tightened |dp_z_dot|
 DEFAULT_MAX_FALLBACKS = 10  # 0.5 s of shifted plans before a further failure waves off
@@ -92,7 +92,7 @@ class WaveOff:
     """
 
     def __init__(self, data: Any, dt: float, climb_rate: float = DEFAULT_CLIMB_RATE) -> None:
-        from offline.control.mpc import MPCData
+        from rompc_core.mpc import MPCData
 
         if not isinstance(data, MPCData):
             raise TypeError(f"wave-off: data must be an MPCData, got {type(data).__name__}")
@@ -136,7 +136,7 @@ class WaveOff:
     def from_planner(
         cls, planner: Any, dt: float, climb_rate: float = DEFAULT_CLIMB_RATE
     ) -> WaveOff:
-        """From an ``offline.control.mpc.ROMPC`` whose model steps ``dt`` seconds."""
+        """From an ``rompc_core.mpc.ROMPC`` whose model steps ``dt`` seconds."""
         return cls(planner.data, dt, climb_rate)
 
     @property
@@ -175,7 +175,7 @@ class WaveOff:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(u_bar, x_plan (N+1, n), u_plan (N, m))`` of the next MPC step; starts the
         wave-off on the first call (the go-around QP, or the clipped law if it fails)."""
-        from offline.control.mpc import ROMPC
+        from rompc_core.mpc import ROMPC
 
         xbar = np.asarray(xbar, dtype=float)
         if self.p0 is None:

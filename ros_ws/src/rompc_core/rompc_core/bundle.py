@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from offline.artifacts import atomic_path, jsonable
+from rompc_core.files import atomic_path, jsonable
 
 FORMAT = "uav-rompc/bundle"
 VERSION = 1

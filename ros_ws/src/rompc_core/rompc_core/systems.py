@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 
@@ -100,3 +101,13 @@ class DescriptorSystem:
     @property
     def n_disturbances(self) -> int:
         return 0 if self.Bw is None else int(self.Bw.shape[1])
+
+
+def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(exp(A dt), int_0^dt exp(A s) ds B)``."""
+    n, m = b.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = a
+    aug[:n, n:] = b
+    phi = sla.expm(aug * dt)
+    return phi[:n, :n], phi[:n, n:]

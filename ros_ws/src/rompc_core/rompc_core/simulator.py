@@ -1,35 +1,42 @@
 """Reference closed-loop simulator of paper V.C: the FOM plant with the ROMPC scheme.
 
+One closed loop: :func:`simulate` composes the very loop classes the nodes run
+(:class:`~rompc_core.plant_loop.PlantLoop` of the plant node,
+:class:`~rompc_core.loops.EstimatorLoop`, :class:`~rompc_core.loops.MPCLoop` and
+:class:`~rompc_core.loops.ControllerLoop`) and hands each one's output to the next in
+the order a lockstep graph delivers them, so a lockstep graph reproduces it exactly
+(max abs difference 0.0; docs/graph.md, "One closed loop").
+
 Time runs in substeps of ``dt = 0.01 s``; the planner (the ROMPC QP, eq. 14) is
 solved every ``steps_per_solve = 5`` substeps (0.05 s).  With ``k`` the substep and
 ``j = k // 5`` the MPC step, each substep does, in this order (the constraint-
 tightening bounds are computed for exactly this algebra and these discretisations):
 
-1. if ``k % 5 == 0`` and the MPC phase is active: ``u_bar_j = planner.solve(x_bar_k).u0``
-   (the plan is kept for plots);
-2. ``y_k = C x^f_k + v_k``;
+1. ``y_k = C x^f_k + v_k`` (the plant's measurement; the estimator has ``x_hat_k``);
+2. if ``k % 5 == 0`` and the MPC phase is active: ``u_bar_j = planner.solve(x_bar_k).u0``
+   on the MPC's own copy of ``x_bar_k`` (the plan is kept for plots);
 3. ``u_k = u_bar_j + K (x_hat_k - x_bar_k)`` (eq. 16);
-4. plant: ``plant.advance(u_k, d_k)``: x^f_{k+1} by backward Euler (paper V.C);
+4. plant: ``x^f_{k+1}`` by backward Euler (paper V.C) with ``u_k`` and ``d_k`` held;
 5. ``x_hat_{k+1} = estimator.step(x_hat_k, u_k, y_k)`` (eq. 15, exact ZOH at dt);
 6. ``x_bar_{k+1} = nominal.step(x_bar_k, u_bar_j)`` (eq. 12, exact ZOH at dt).
 
-(Steps 1 and 2 are independent: the solve uses ``x_bar_k`` only.  The measurement
-is taken first so that a scenario that initialises from it can do so at ``k = 0``.)
+``command_offset`` (the trim): the command travels as the absolute ``trim + u_k``, as
+on the graph, and the plant and the estimator use ``(trim + u_k) - trim``, which
+rounds ``u_k`` to the ulp of the trim (about 1e-14 N); None applies ``u_k`` itself.
 
 Pre-intercept phase (scenario B, paper V.C.2), ``t < 0``: no MPC; the nominal input is
 the scenario's constant ``u_bar_pre`` (the ROM's steady input of the pre-intercept
 flight) and steps 3-6 run as above, so eq. (16) flies the plant along that nominal
 flight, and ``x_bar`` at ``t = 0`` depends on neither ``d`` nor ``v``
-(:mod:`offline.control.scenarios`, "Hand-over").  At the first substep ``x_bar = x_hat =
+(:mod:`rompc_core.scenarios`, "Hand-over").  At the first substep ``x_bar = x_hat =
 [y^f_0; 0]`` if the scenario says so.  At ``t = 0`` the MPC takes over; its first solve
 uses ``x_bar`` at ``t = 0``.
 
-Disturbances ``d_k`` and noise ``v_k`` are drawn once per substep (held over it) from
-the boxes ``|d| <= DISTURBANCE_BOX``, ``|v| <= NOISE_BOX`` (paper V), each switchable:
-``"off"``, ``"uniform"`` (uniform in the box) or ``"vertices"`` (each component
-``+-bound`` with probability 1/2, for worst-case Monte Carlo).  Both come from one
-seeded :class:`numpy.random.Generator`, split into two independent streams, so
-switching one of them leaves the other's realisation unchanged.
+Disturbances ``d_k`` and noise ``v_k`` (:mod:`rompc_core.draws`) are drawn once per
+substep (held over it) from the boxes ``|d| <= DISTURBANCE_BOX``, ``|v| <= NOISE_BOX``
+(paper V), each switchable: ``"off"``, ``"uniform"`` or ``"vertices"``, or given whole.
+Both come from one seeded :class:`numpy.random.Generator`, split into two independent
+streams, so switching one of them leaves the other's realisation unchanged.
 
 Recorded: states at ``t_0 .. t_K`` (``K + 1`` rows: true rigid-body state, ``x_hat``,
 ``x_bar``), inputs at ``t_0 .. t_{K-1}`` (``K`` rows: ``u``, ``u_bar``, ``d``, ``v``) and,
@@ -46,23 +53,17 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from offline.control.control_law import ControlLaw
-from offline.control.estimator import ReducedOrderEstimator, check_vector
-from offline.control.nominal import NominalROM
-from offline.control.scenarios import Scenario
-from offline.control.waveoff import (
-    DEFAULT_MAX_FALLBACKS,
-    NoPlan,
-    PlanSupervisor,
-    WaveOff,
-)
-from offline.fom import INPUTS, N_RIGID, RIGID_STATES
-from offline.synthesis.settings import ConstraintBounds, DisturbanceBounds, NoiseBounds
+from rompc_core.bounds import ConstraintBounds
+from rompc_core.control_law import ControlLaw
+from rompc_core.draws import DISTURBANCE_BOX, NOISE_BOX
+from rompc_core.estimator import ReducedOrderEstimator, check_vector
+from rompc_core.loops import ControllerLoop, EstimatorLoop, MPCLoop, PlannerFailure
+from rompc_core.nominal import NominalROM
+from rompc_core.plant_loop import PlantLoop
+from rompc_core.scenarios import Scenario
+from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
+from rompc_core.waveoff import DEFAULT_MAX_FALLBACKS, WaveOff
 
-# the paper-V defaults, from the one place that defines them (offline.synthesis.settings)
-DISTURBANCE_BOX = DisturbanceBounds().box  # N, N, N m
-NOISE_BOX = NoiseBounds().box  # m, m, rad, m/s, m/s, rad/s
-DRAW_MODES = ("off", "uniform", "vertices")
 ON_FAILURE = ("shift", "raise")
 
 CONSTRAINT_NAMES = RIGID_STATES + INPUTS
@@ -85,10 +86,14 @@ CONVERGENCE_WINDOW = 1.0  # s
 
 
 class Planner(Protocol):
-    """What the simulator needs of the ROMPC (``offline.control.mpc.ROMPC``)."""
+    """What the simulator needs of the ROMPC (``rompc_core.mpc.ROMPC``)."""
 
     def solve(self, x0: np.ndarray) -> Any:
         """A solution with ``u0`` (m,), ``x_plan`` (N+1, n), ``u_plan`` (N, m), ``ok``, ``status``."""
+        ...
+
+    def shifted_plan(self, previous: Any) -> Any:
+        """``previous`` shifted by one MPC step (the fallback plan)."""
         ...
 
 
@@ -104,7 +109,7 @@ class SimulationResult:
     xi: np.ndarray  # (K+1, 6) true rigid-body state C x^f
     xhat: np.ndarray  # (K+1, n)
     xbar: np.ndarray  # (K+1, n)
-    u: np.ndarray  # (K, m) applied command
+    u: np.ndarray  # (K, m) the command the plant integrated (deviation from trim)
     ubar: np.ndarray  # (K, m) nominal input
     d: np.ndarray  # (K, 3) disturbance
     v: np.ndarray  # (K, 6) measurement noise
@@ -116,7 +121,7 @@ class SimulationResult:
     solve_seconds: np.ndarray  # (J,) wall time of each planner.solve
     wall_seconds: float
     meta: dict = field(default_factory=dict)
-    # (J,) offline.control.waveoff mode of each MPC step: 0 plan, 1 fallback, 2 wave-off
+    # (J,) rompc_core.waveoff mode of each MPC step: 0 plan, 1 fallback, 2 wave-off
     plan_mode: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
@@ -145,39 +150,6 @@ class SimulationResult:
         return (self.xhat[:-1] - self.xbar[:-1]) @ self.gain.T
 
 
-def draw_box(rng: np.random.Generator, bound: np.ndarray, count: int, mode: str) -> np.ndarray:
-    """``count`` draws from the box ``|w| <= bound`` (``mode`` in :data:`DRAW_MODES`)."""
-    bound = np.asarray(bound, dtype=float)
-    if mode == "off":
-        return np.zeros((count, bound.size))
-    if mode == "uniform":
-        return rng.uniform(-1.0, 1.0, size=(count, bound.size)) * bound
-    if mode == "vertices":
-        return (2.0 * rng.integers(0, 2, size=(count, bound.size)) - 1.0) * bound
-    raise ValueError(f"draw mode must be one of {DRAW_MODES}, got {mode!r}")
-
-
-def _sequence(name: str, spec, rng: np.random.Generator, bound: np.ndarray, count: int):
-    """``count`` values of ``name`` held over the substeps: drawn (``spec`` a mode of
-    :data:`DRAW_MODES`) or given (an array of shape ``(count, len(bound))`` inside the box,
-    e.g. a worst-case vertex sequence)."""
-    if isinstance(spec, str):
-        if spec not in DRAW_MODES:
-            raise ValueError(
-                f"simulate: {name} must be one of {DRAW_MODES} or an array, got {spec!r}"
-            )
-        return draw_box(rng, bound, count, spec)
-    seq = np.asarray(spec, dtype=float)
-    if seq.shape != (count, bound.size) or not np.all(np.isfinite(seq)):
-        raise ValueError(
-            f"simulate: {name} must be a finite array of shape {(count, bound.size)} "
-            f"(one row per substep), got shape {seq.shape}"
-        )
-    if np.any(np.abs(seq) > bound * (1.0 + 1e-12)):
-        raise ValueError(f"simulate: {name} leaves its box |{name}| <= {bound}")
-    return seq
-
-
 def _check_box(name: str, bound, size: int) -> np.ndarray:
     out = np.asarray(bound, dtype=float)
     if out.shape != (size,) or not np.all(np.isfinite(out)) or np.any(out < 0.0):
@@ -199,28 +171,8 @@ def _steps(name: str, seconds: float, dt: float, multiple: int) -> int:
     return n
 
 
-@dataclass
-class _Shifted:
-    u0: np.ndarray
-    x_plan: np.ndarray
-    u_plan: np.ndarray
-    ok: bool
-    status: str
-
-
 def _failed(k: int, status: str, why: str) -> RuntimeError:
     return RuntimeError(f"simulate: planner.solve failed at substep {k} ({status}); {why}")
-
-
-def _fallback(planner: Planner, last: Any) -> Any:
-    """The previous ok plan shifted by one MPC step (see ``simulate``'s ``on_failure``)."""
-    if hasattr(planner, "shifted_plan"):
-        sol = planner.shifted_plan(last)
-    else:
-        u_plan = np.vstack([last.u_plan[1:], last.u_plan[-1:]])
-        x_plan = np.vstack([last.x_plan[1:], np.full((1, last.x_plan.shape[1]), np.nan)])
-        sol = _Shifted(u_plan[0].copy(), x_plan, u_plan, True, "shifted")
-    return sol
 
 
 def simulate(
@@ -241,14 +193,15 @@ def simulate(
     on_failure: str = "shift",
     waveoff: WaveOff | None = None,
     max_fallbacks: int = DEFAULT_MAX_FALLBACKS,
+    command_offset: np.ndarray | None = None,
     progress: bool = False,
 ) -> SimulationResult:
     """Run the closed loop of paper V.C from ``scenario.t_start`` to ``duration`` s after t = 0.
 
-    ``plant`` has the stateful interface of :mod:`offline.control.plant`
+    ``plant`` has the stateful interface of :mod:`rompc_core.plant`
     (``n``, ``p``, ``reset(x0)``, ``advance(u, d)``, ``measure()``; e.g.
-    :class:`~offline.control.plant.ConvolutionPlant` or
-    :class:`~offline.control.plant.BackwardEulerPlant`); its step must be ``estimator.dt``.
+    :class:`~rompc_core.plant.ConvolutionPlant` or
+    :class:`~rompc_core.plant.BackwardEulerPlant`); its step must be ``estimator.dt``.
     ``disturbance``, ``noise``: a draw mode of :data:`DRAW_MODES` or the whole sequence,
     one row per substep (worst cases).  ``rng``: a Generator, or a seed for
     :func:`numpy.random.default_rng`; required when a mode draws.
@@ -259,7 +212,7 @@ def simulate(
     argument, consistent with ``x_bar``, which followed that plan), ``"raise"`` stops
     with RuntimeError.  The first solve has no fallback.  ``plan_ok`` records the
     solver's verdict and ``plan_status`` what was used.
-    ``waveoff`` (with ``"shift"``): the climb-out law of :mod:`offline.control.waveoff`,
+    ``waveoff`` (with ``"shift"``): the climb-out law of :mod:`rompc_core.waveoff`,
     flown for good from the first failed QP, a shifted plan outside the tightened sets,
     or a failure after ``max_fallbacks`` fallback plans in a row (instead of raising);
     ``plan_mode`` and ``meta["waveoff_step"]`` record it.
@@ -303,39 +256,36 @@ def simulate(
     drawn = [m for m in (disturbance, noise) if isinstance(m, str) and m != "off"]
     if rng is None and drawn:
         raise ValueError("simulate: rng (a numpy Generator or a seed) is required for draws")
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    rng_d, rng_v = gen.spawn(2)
 
     n_steps = n_pre + n_mpc
-    dist = _sequence("disturbance", disturbance, rng_d, d_max, n_steps)
-    vnoise = _sequence("noise", noise, rng_v, v_max, n_steps)
-    use_d = not (isinstance(disturbance, str) and disturbance == "off")
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    plant_loop = PlantLoop(
+        plant,
+        scenario,
+        float(duration),
+        steps_per_solve=s,
+        disturbance=disturbance,
+        noise=noise,
+        d_max=d_max,
+        v_max=v_max,
+        seed=gen,
+    )
+    offset = None if command_offset is None else check_vector("command_offset", command_offset, m)
+    init = scenario.init_from_measurement
+    est = EstimatorLoop(estimator, None if init else scenario.xhat0, estimator.cr, realtime=False)
+    ctl = ControllerLoop(nominal, law, scenario, n_pre, s, realtime=False)
+    mpc = MPCLoop(
+        planner, nominal, n_pre, s, lookahead=0, waveoff=waveoff, max_fallbacks=max_fallbacks
+    )
 
-    plant.reset(np.array(scenario.xf0, dtype=float))
     p = estimator.p
     xi = np.empty((n_steps + 1, p))
     xhat_rec = np.empty((n_steps + 1, n))
     xbar_rec = np.empty((n_steps + 1, n))
     u_rec = np.empty((n_steps, m))
     ubar_rec = np.empty((n_steps, m))
-    plan_k: list[int] = []
-    x_plans: list[np.ndarray] = []
-    u_plans: list[np.ndarray] = []
-    plan_ok: list[bool] = []
-    plan_status: list[str] = []
+    plans: list = []
     solve_s: list[float] = []
-
-    if scenario.init_from_measurement:
-        xhat = xbar = None
-    else:
-        xhat = np.array(scenario.xhat0, dtype=float)
-        xbar = np.array(scenario.xbar0, dtype=float)
-    ubar_j = np.zeros(m) if scenario.ubar_pre is None else scenario.ubar_pre.copy()
-    horizon = int(getattr(getattr(planner, "data", None), "N", 1))
-    supervisor = PlanSupervisor(
-        lambda last: _fallback(planner, last), horizon, waveoff, max_fallbacks
-    )
-    plan_mode: list[int] = []
 
     steps = range(n_steps)
     if progress:
@@ -343,53 +293,44 @@ def simulate(
 
         steps = tqdm(steps, desc=f"scenario {scenario.name}", unit="step", mininterval=1.0)
     t_wall = time.perf_counter()
+    xbar_of: dict[int, np.ndarray] = {}  # the controller's nominal states, by substep
     for k in steps:
-        # (2) measurement (taken first: the initialisation below may need it)
-        y_true = plant.measure()
-        xi[k] = y_true
-        y = y_true + vnoise[k]
-        if xhat is None:
-            xhat = np.zeros(n)
-            xhat[:p] = y
-            xbar = xhat.copy()
-        xhat_rec[k] = xhat
-        xbar_rec[k] = xbar
-        # (1) planner on the nominal state at the MPC grid time (from t = 0 on)
-        if k >= n_pre and (k - n_pre) % s == 0:
-            if supervisor.waved_off:  # latched: no QP any more
-                dec = supervisor.decide(k, xbar)
-                solve_s.append(0.0)
-            else:
-                t0 = time.perf_counter()
-                sol = planner.solve(xbar)
-                solve_s.append(time.perf_counter() - t0)
-                ok = bool(getattr(sol, "ok", True))
-                status = str(getattr(sol, "status", ""))
-                if not ok and on_failure == "raise":
-                    raise _failed(k, status, "on_failure='raise'")
-                try:
-                    dec = supervisor.decide(k, xbar, sol, None if ok else status)
-                except NoPlan:
-                    raise _failed(k, status, "no earlier ok plan to shift") from None
-            ubar_j = check_vector(f"planner.solve(...).u0 at substep {k}", dec.u0, m)
-            plan_k.append(k)
-            x_plans.append(np.asarray(dec.x_plan, dtype=float))
-            u_plans.append(np.asarray(dec.u_plan, dtype=float))
-            plan_ok.append(dec.ok)
-            plan_status.append(dec.status)
-            plan_mode.append(dec.mode)
-        # (3) eq. (16), with the pre-intercept nominal input before t = 0
-        u = law.compute(ubar_j, xhat, xbar)
-        u_rec[k] = u
-        ubar_rec[k] = ubar_j
-        # (4) plant, (5) estimator, (6) nominal ROM
-        plant.advance(u, dist[k] if use_d else None)
-        xhat = estimator.step(xhat, u, y)
-        xbar = nominal.step(xbar, ubar_j)
+        # (1) the measurement; x_hat_k is the estimator's (from y_0 at k = 0)
+        xi[k] = plant_loop.truth()
+        est.add_measurement(k, plant_loop.measurement())
+        xhat_rec[k] = est.xhat
+        commands = _outputs(ctl.add_estimate(k, est.xhat), xbar_of)
+        if k not in commands:
+            # (2) a grid substep: the MPC takes x_bar_k (once, at t = 0) and plans
+            mpc.add_nominal_state(k, xbar_of[k])
+            t0 = time.perf_counter()
+            try:
+                plan = mpc.solve()
+            except PlannerFailure as exc:
+                raise _failed(k, exc.status, "no earlier ok plan to shift") from None
+            solve_s.append(time.perf_counter() - t0 if plan.solved else 0.0)
+            if on_failure == "raise" and not plan.ok:
+                raise _failed(k, plan.status, "on_failure='raise'")
+            plans.append(plan)
+            commands = _outputs(ctl.add_plan(plan.step, plan.u_bar, plan.x_bar, plan.mode), xbar_of)
+        # (3) eq. (16); (6) the controller's x_bar_{k+1}
+        u = commands[k]
+        xbar_rec[k] = xbar_of.pop(k)
+        # (4) plant, (5) estimator, with the command as it arrives
+        applied = u if offset is None else (offset + u) - offset
+        u_rec[k] = applied
+        ubar_rec[k] = ctl.ubar
+        plant_loop.advance(applied)
+        est.add_applied(k, applied)
     wall = time.perf_counter() - t_wall
-    xi[n_steps] = plant.measure()
-    xhat_rec[n_steps] = xhat
-    xbar_rec[n_steps] = xbar
+    xi[n_steps] = plant_loop.truth()
+    xhat_rec[n_steps] = est.xhat
+    xbar_rec[n_steps] = ctl.xbar
+    supervisor = mpc.supervisor
+    plan_k = [plan.step for plan in plans]
+    x_plans = [plan.x_plan for plan in plans]
+    u_plans = [plan.u_plan for plan in plans]
+    dist, vnoise = plant_loop.d, plant_loop.v
 
     t = dt * (np.arange(n_steps + 1) - n_pre)
     j = len(plan_k)
@@ -409,8 +350,8 @@ def simulate(
         plan_k=np.asarray(plan_k, dtype=int),
         x_plan=np.stack(x_plans) if j else np.zeros((0, 0, n)),
         u_plan=np.stack(u_plans) if j else np.zeros((0, 0, m)),
-        plan_ok=np.asarray(plan_ok, dtype=bool),
-        plan_status=plan_status,
+        plan_ok=np.asarray([plan.ok for plan in plans], dtype=bool),
+        plan_status=[plan.status for plan in plans],
         solve_seconds=np.asarray(solve_s),
         wall_seconds=wall,
         meta={
@@ -425,8 +366,16 @@ def simulate(
             "planner_failures": supervisor.failures,
             "fallbacks": supervisor.fallbacks,
         },
-        plan_mode=np.asarray(plan_mode, dtype=int),
+        plan_mode=np.asarray([plan.mode for plan in plans], dtype=int),
     )
+
+
+def _outputs(out: list, xbar_of: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """The controller's commands by substep; its nominal states go into ``xbar_of``."""
+    commands = {}
+    for kind, k, value in out:
+        (commands if kind == "command" else xbar_of)[k] = value
+    return commands
 
 
 def _check_named(name: str, values: Mapping[str, float]) -> dict[str, float]:
@@ -466,7 +415,7 @@ def metrics(
       :meth:`SimulationResult.control_error_term` (inputs), at every substep
       (``bounds_at="all"``, where the default tightening's bounds hold) or at the MPC
       sample times only (``"samples"``).
-    * a run that waved off (``result.waveoff_step``, :mod:`offline.control.waveoff`) has
+    * a run that waved off (``result.waveoff_step``, :mod:`rompc_core.waveoff`) has
       left the approach: it has not ``converged``, and ``waved_off``, ``waveoff_time`` (s)
       and ``waveoff_climb_m`` (``dp_z`` gained since) say so.  A wave-off is a go-around
       that climbs away from the glideslope on purpose, so from the wave-off on the state

@@ -13,7 +13,7 @@ simulator and the plant node:
   fluid block, otherwise by SuperLU's default) and each step is one sparse solve;
 * :class:`ConvolutionPlant`: the FOM of eqs. (5)-(6), whose inputs enter the
   rigid-body rows only, as the exact block elimination of
-  :mod:`offline.control.fluid_kernel`: a 6-state recursion plus the convolution of
+  :mod:`rompc_core.fluid_kernel`: a 6-state recursion plus the convolution of
   the rigid-body history with the fluid kernel.  A step costs a 3 x 6L product
   (L ~ 900 lags) instead of a sparse solve with millions of fill entries, and does
   not grow with n_CFD.  It keeps the rigid-body state only (the fluid state is
@@ -29,9 +29,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from offline.control.fluid_kernel import FluidKernel, fluid_kernel
-from offline.fom import N_RIGID, BorderedLU
-from offline.systems import DescriptorSystem
+from rompc_core.fluid_kernel import FluidKernel, fluid_kernel
+from rompc_core.sparse_lu import BorderedLU
+from rompc_core.systems import DescriptorSystem
+from rompc_core.vehicle import N_RIGID
 
 
 class StepSolver(Protocol):

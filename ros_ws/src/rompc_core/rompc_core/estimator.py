@@ -12,7 +12,7 @@ zero-order-hold solution is::
     x_hat+ = Phi_e x_hat + Gamma_u u + Gamma_y y,
     [Phi_e, Gamma_u, Gamma_y] = first n rows of expm([[A^r - L C^r, B^r, L], [0, 0, 0]] dt)
 
-(the same augmented exponential as :func:`offline.synthesis.gains.zoh`).
+(the same augmented exponential as :func:`rompc_core.systems.zoh`).
 
 This module also holds the small validation helpers the other run-time core
 classes share (:func:`check_matrix`, :func:`check_vector`): every error names the
@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from offline.synthesis.gains import zoh
+from rompc_core.systems import zoh
 
 
 def check_matrix(name: str, a, shape: tuple[int | None, int | None]) -> np.ndarray:
@@ -87,6 +87,7 @@ class ReducedOrderEstimator:
         lgain = check_matrix("estimator.lgain", lgain, (n, p))
         self.dt = check_dt("estimator.dt", dt)
         self.n, self.m, self.p = n, br.shape[1], p
+        self.cr = cr  # C^r: the prediction C^r x_hat that replaces a lost measurement
         phi, gam = zoh(ar - lgain @ cr, np.hstack([br, lgain]), self.dt)
         self.phi = phi
         self.gamma_u = np.ascontiguousarray(gam[:, : self.m])

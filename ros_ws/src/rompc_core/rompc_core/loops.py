@@ -1,6 +1,6 @@
 """The estimator's, controller's and MPC's parts of the closed loop (plain Python, no rclpy).
 
-:func:`offline.control.simulator.simulate` is the reference: one loop over the
+:func:`rompc_core.simulator.simulate` is the reference: one loop over the
 substeps ``k`` (``h = 0.01 s``) that, in this order, (1) solves the QP on ``x_bar_k``
 when ``k`` is on the MPC grid, (2) measures ``y_k``, (3) commands
 ``u_k = u_bar_j + K (x_hat_k - x_bar_k)``, (4) advances the plant, (5) updates
@@ -8,7 +8,7 @@ when ``k`` is on the MPC grid, (2) measures ``y_k``, (3) commands
 nominal.step(x_bar_k, u_bar_j)``. The classes here split that loop over the nodes
 with the very same core objects and the very same floating-point operations, so
 a graph in lockstep reproduces ``simulate`` bit for bit (the plant's part is
-``fom_sim.plant_loop.PlantLoop``). They are driven by messages, keyed by the substep
+``rompc_core.plant_loop.PlantLoop``). They are driven by messages, keyed by the substep
 of their stamp, and hold what arrived early until it is needed; they return what
 the node has to publish.
 
@@ -31,7 +31,7 @@ Who owns what
   previous plan shifted by one step (``planner.shifted_plan``), as
   ``simulate(on_failure="shift")`` does; with a wave-off law, repeated failures, an
   infeasible shifted plan or a failure of the first QP switch to the latched wave-off
-  (:mod:`offline.control.waveoff`, the same decisions as ``simulate(waveoff=...)``);
+  (:mod:`rompc_core.waveoff`, the same decisions as ``simulate(waveoff=...)``);
   without one, a failure of the very first QP is fatal (:class:`PlannerFailure`).
 * :class:`ControllerLoop` owns ``x_bar`` at the substeps. It applies eq. (16) every
   substep: before ``t = 0`` with the scenario's pre-intercept nominal input
@@ -66,18 +66,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offline.control.estimator import check_vector
-from offline.control.waveoff import (
-    DEFAULT_MAX_FALLBACKS,
-    NOMINAL,
-    NoPlan,
-    PlanSupervisor,
-    WaveOff,
-)
+from rompc_core.estimator import check_vector
+from rompc_core.waveoff import DEFAULT_MAX_FALLBACKS, NOMINAL, NoPlan, PlanSupervisor, WaveOff
 
 
 class PlannerFailure(RuntimeError):
-    """The QP failed with no earlier plan to fall back on."""
+    """The QP failed with no earlier plan to fall back on (``status``: the solver's)."""
+
+    def __init__(self, message: str, status: str = "") -> None:
+        super().__init__(message)
+        self.status = status
 
 
 # ------------------------------------------------------------------ estimator
@@ -204,7 +202,7 @@ class Plan:
     ok: bool  # the solver's verdict (False: a shifted earlier plan, or the wave-off, is used)
     status: str
     solve_seconds: float
-    mode: int = NOMINAL  # offline.control.waveoff: 0 plan, 1 fallback plan, 2 wave-off
+    mode: int = NOMINAL  # rompc_core.waveoff: 0 plan, 1 fallback plan, 2 wave-off
     solved: bool = True  # a QP was solved for it (not in wave-off)
 
 
@@ -213,7 +211,7 @@ class MPCLoop:
 
     A QP that fails, or takes longer than ``time_budget`` s, is replaced by the shifted
     plan, and repeated failures or an infeasible start wave off
-    (:class:`offline.control.waveoff.PlanSupervisor`); ``waveoff`` None: no wave-off, a
+    (:class:`rompc_core.waveoff.PlanSupervisor`); ``waveoff`` None: no wave-off, a
     failure of the first QP raises :class:`PlannerFailure`.
     """
 
@@ -245,7 +243,7 @@ class MPCLoop:
 
     @property
     def mode(self) -> int:
-        """0 plans, 1 flying a fallback plan, 2 waved off (:mod:`offline.control.waveoff`)."""
+        """0 plans, 1 flying a fallback plan, 2 waved off (:mod:`rompc_core.waveoff`)."""
         return self.supervisor.mode
 
     @property
@@ -295,7 +293,7 @@ class MPCLoop:
                 dec = self.supervisor.decide(k, xbar, sol, failed)
             except NoPlan:
                 raise PlannerFailure(
-                    f"mpc: the QP failed at substep {k} ({status}), no plan yet"
+                    f"mpc: the QP failed at substep {k} ({status}), no plan yet", status
                 ) from None
         ubar = check_vector(f"planner.solve(...).u0 at substep {k}", dec.u0, self.nominal.m)
         plan = Plan(
@@ -339,7 +337,7 @@ class ControllerLoop:
         self.late_plans = 0
         self.skipped = 0
         self.repeats = 0
-        self.mode = NOMINAL  # the MPC's mode of the plan in use (offline.control.waveoff)
+        self.mode = NOMINAL  # the MPC's mode of the plan in use (rompc_core.waveoff)
         self._xhat: dict[int, np.ndarray] = {}
         self._plans: dict[int, tuple[np.ndarray, np.ndarray, int]] = {}
         self._sent = -1  # last substep whose x_bar was output

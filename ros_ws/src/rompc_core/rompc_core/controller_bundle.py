@@ -1,6 +1,6 @@
 """The controller bundle: the one artifact the nodes load (DESIGN.md §1-2).
 
-Schema on top of :mod:`offline.bundle` (versioned npz, SHA-256 per field, config
+Schema on top of :mod:`rompc_core.bundle` (versioned npz, SHA-256 per field, config
 hash, atomic write).  Everything a node needs is precomputed here, so that the
 nodes, the reference simulator and the tests use the very same numbers:
 
@@ -12,7 +12,7 @@ nodes, the reference simulator and the tests use the very same numbers:
   ``rom_*`` at the substep themselves (exact ZOH, deterministic);
 * the fluid kernel of the backward-Euler FOM at the substep (``kernel_f``,
   ``kernel_sigma``, ``kernel_e11``, ``kernel_hb1``, ``kernel_hbw1``;
-  :mod:`offline.control.fluid_kernel`), so the plant needs no sparse factorisation;
+  :mod:`rompc_core.fluid_kernel`), so the plant needs no sparse factorisation;
 * the QP data of eq. (14): ``Q, R, P, K_t, hx, hx_rhs, hu, hu_rhs, Gf, gf``;
 * the constraint boxes: ``z_box, u_box`` (original), ``z_tight, u_tight``
   (tightened), ``error_bound`` (8 rows), ``d_box, v_box``;
@@ -21,7 +21,7 @@ nodes, the reference simulator and the tests use the very same numbers:
   ``scenario_b_free`` (the loads of its fluid state, for the convolution plant), and
   the ROM's steady state of the same flight, ``scenario_b_xbar0`` at t = -50 s and
   ``scenario_b_ubar``, where the estimator and the nominal ROM start and what the
-  nominal flies until the hand-over (:mod:`offline.control.scenarios`);
+  nominal flies until the hand-over (:mod:`rompc_core.scenarios`);
 * ``V_cfd, T_cfd``: the lift of reduced fluid states (for initialising and plots).
 
 ``meta`` holds ``dt, substeps, horizon, tau, grid, trim`` and the names.
@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from offline.bundle import Bundle, BundleError, load_bundle, save_bundle
-from offline.systems import DescriptorSystem
+from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.systems import DescriptorSystem
 
 SCHEMA = "controller/2"  # 2: scenario B's hand-over, the QP's rows between samples
 FIELDS = (
@@ -98,7 +98,7 @@ class ControllerBundle:
     meta: dict[str, Any]
     config: dict[str, Any]
     config_hash: str
-    content_hash: str = ""  # offline.bundle.Bundle.content_hash of the file it came from
+    content_hash: str = ""  # rompc_core.bundle.Bundle.content_hash of the file it came from
 
     @property
     def bundle_id(self) -> str:
@@ -127,6 +127,13 @@ class ControllerBundle:
     @property
     def horizon(self) -> int:
         return int(self.meta["horizon"])
+
+    @property
+    def trim(self) -> np.ndarray:
+        """``[T_c0, M_c0]`` (N, N m): the trim command; the graph's commands are absolute,
+        ``trim + u``."""
+        trim = self.meta["trim"]
+        return np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])])
 
     @property
     def grid(self) -> tuple[int, int]:

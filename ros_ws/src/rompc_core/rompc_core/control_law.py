@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from offline.control.estimator import check_matrix, check_vector, is_plain
+from rompc_core.estimator import check_matrix, check_vector, is_plain
 
 
 class ControlLaw:

@@ -1,15 +1,16 @@
 """The plant's part of the closed loop, substep by substep (plain Python, no rclpy).
 
-:func:`offline.control.simulator.simulate` runs plant, estimator, nominal ROM,
+:func:`rompc_core.simulator.simulate` runs plant, estimator, nominal ROM,
 control law and planner in one loop. :class:`PlantLoop` is its plant side, with
 the same objects, the same order of operations and the same random draws, so the
 plant node reproduces that simulation bit for bit when the other nodes do their
 part:
 
 * the disturbance ``d`` and the sensor noise ``v`` are drawn once, up front, for
-  all ``n_steps`` substeps, from ``numpy.random.default_rng(seed).spawn(2)`` with
-  :func:`offline.control.simulator.draw_box` (``d`` from the first stream, ``v``
-  from the second), exactly like ``simulate(..., rng=seed)``;
+  all ``n_steps`` substeps, from ``numpy.random.default_rng(seed).spawn(2)`` (or
+  ``seed.spawn(2)`` for a Generator) with :func:`rompc_core.draws.draw_box` (``d`` from
+  the first stream, ``v`` from the second), or given whole (one row per substep, a
+  worst case);
 * at substep ``k``: ``truth()`` is the true rigid-body state ``C x^f_k``,
   ``measurement()`` is ``y_k = C x^f_k + v_k`` (noise ``"off"`` adds zeros), and
   ``advance(u)`` integrates the FOM over ``[t_k, t_k+1]`` by backward Euler with
@@ -32,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from offline.control.simulator import DRAW_MODES, draw_box
+from rompc_core.draws import box_sequence
 
 
 def whole_steps(name: str, seconds: float, h: float, multiple: int) -> int:
@@ -56,32 +57,36 @@ class PlantLoop:
         duration: float,
         *,
         steps_per_solve: int = 5,
-        disturbance: str = "off",
-        noise: str = "off",
+        disturbance: str | np.ndarray = "off",
+        noise: str | np.ndarray = "off",
         d_max: np.ndarray,
         v_max: np.ndarray,
-        seed: int = 0,
+        seed: int | np.random.Generator = 0,
         drop_probability: float = 0.0,
         blackout_start: float = 0.0,
         blackout_duration: float = 0.0,
     ) -> None:
         h = plant.dt
-        for name, mode in (("disturbance", disturbance), ("noise", noise)):
-            if mode not in DRAW_MODES:
-                raise ValueError(f"{name} must be one of {DRAW_MODES}, got {mode!r}")
-        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        if isinstance(seed, np.random.Generator):
+            if drop_probability > 0.0:
+                raise ValueError("seed must be an integer when measurements are dropped")
+            rng_d, rng_v = seed.spawn(2)
+            seed_int = 0
+        else:
+            if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+                raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+            seed_int = int(seed)
+            rng_d, rng_v = np.random.default_rng(seed_int).spawn(2)
         if not np.isfinite(duration) or duration <= 0.0:
             raise ValueError(f"duration must be a positive number of seconds, got {duration}")
         self.n_pre = whole_steps("-t_start", -scenario.t_start, h, steps_per_solve)
         self.n_steps = self.n_pre + whole_steps("duration", duration, h, steps_per_solve)
-        rng_d, rng_v = np.random.default_rng(int(seed)).spawn(2)
-        self.d = draw_box(rng_d, d_max, self.n_steps, disturbance)
-        self.v = draw_box(rng_v, v_max, self.n_steps, noise)
+        self.d = box_sequence("disturbance", disturbance, rng_d, d_max, self.n_steps)
+        self.v = box_sequence("noise", noise, rng_v, v_max, self.n_steps)
         self.lost = self._losses(
-            int(seed), h, scenario.t_start, drop_probability, blackout_start, blackout_duration
+            seed_int, h, scenario.t_start, drop_probability, blackout_start, blackout_duration
         )
-        self.use_d = disturbance != "off"
+        self.use_d = not (isinstance(disturbance, str) and disturbance == "off")
         self.plant = plant
         plant.reset(np.array(scenario.xf0, dtype=float))
         self.k = 0

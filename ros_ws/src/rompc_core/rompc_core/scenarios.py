@@ -27,7 +27,7 @@ equilibrium is a *linear FOM steady state with constant velocity*:
   fluid rows ``0 = -H0 dw - G0 xi - C0 xi_dot`` (eq. 3 with ``dw' = 0``); the standard
   form gives the same solution.  The matrix is bordered: three dense leading
   columns ``[A[3:, 2], B[3:]]`` and rows, then the fluid block ``A[6:, 6:]``, so it is
-  solved with :class:`offline.fom.BorderedLU` (nested dissection on the fluid grid)
+  solved with :class:`rompc_core.sparse_lu.BorderedLU` (nested dissection on the fluid grid)
   when the grid is given, otherwise with SuperLU.  The kinematic rows 0..2
   (``dxi' = dxi_dot``) hold by construction and are checked in the residual.
   Positions do not enter (checked: the columns of ``A`` for ``dp_x, dp_z`` vanish),
@@ -62,8 +62,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from offline.fom import N_RIGID, BorderedLU
-from offline.systems import DescriptorSystem
+from rompc_core.sparse_lu import BorderedLU
+from rompc_core.systems import DescriptorSystem
+from rompc_core.vehicle import N_RIGID
 
 SCENARIO_A_SHIFT = (10.0, -5.0)  # paper V.C.1: dp_x = +10 m, dp_z = -5 m
 SCENARIO_B_FLIGHT = (35.0, np.radians(-2.0))  # paper V.C.2: V = 35 m/s, gamma = -2 deg
