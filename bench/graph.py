@@ -49,18 +49,18 @@ def _load() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
-def plant_status(rec: dict) -> dict[str, str]:
-    """The plant's last ``/diagnostics`` status in a recording (``read_recording``)."""
+def plant_status(bag: Path) -> dict[str, str]:
+    """The plant's last ``/diagnostics`` status in the recording ``bag``."""
     from offline.reports.graph_report import last_statuses
 
-    return next(v for k, v in last_statuses(rec).items() if k.endswith("plant"))
+    return next(v for k, v in last_statuses(bag).items() if k.endswith("plant"))
 
 
 def run_once(
     config: str, mode: str, duration: float, out: Path, bundle: Path, rt_priority: int = 0
 ) -> dict:
     """One run of run_graph.sh; the plant's last status and the recorded counts."""
-    from offline.reports.graph_report import read_recording
+    from uav_rompc.mcap_bag import read_bag
 
     executor, compose = config.split("-")
     env = {**os.environ, "UAV_ROMPC_EXECUTOR": executor}
@@ -90,8 +90,9 @@ def run_once(
     if proc.returncode != 0:
         result["error"] = proc.stderr[-2000:]
         return result
-    rec = read_recording(run_out / f"graph_A_{mode}")
-    plant = plant_status(rec)
+    bag = run_out / f"graph_A_{mode}"
+    rec = read_bag(bag, decode=False)
+    plant = plant_status(bag)
     n = round(duration / 0.01)
     counts = {t: len(m) for t, m in rec.items()}
     result.update(

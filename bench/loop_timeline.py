@@ -117,8 +117,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bundle", type=Path, default=ROOT / "out/controller_bundle.npz")
     parser.add_argument("--out", type=Path, default=ROOT / "out")
     args = parser.parse_args(argv)
-    from offline.reports.graph_report import read_recording
-
     venv_bin = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="loop_timeline_") as tmp:
         bin_dir, events_path = Path(tmp) / "bin", Path(tmp) / "events.json"
@@ -148,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
             print(proc.stderr[-3000:], file=sys.stderr)
             return 1
         events = json.loads(events_path.read_text())
-        plant = plant_status(read_recording(run_out / "graph_A_realtime"))
+        plant = plant_status(run_out / "graph_A_realtime")
     seen, spans, tick_to_command = chains(events)
     table = {
         key: {

@@ -41,7 +41,6 @@ _SYNTHESIS_SECTIONS = {
     "disturbance": DisturbanceBounds,
     "noise": NoiseBounds,
 }
-_OTHER_SECTIONS = {"graph", "scenario"}
 
 
 def _build(section: str, cls: type, values: Any) -> Any:
@@ -80,7 +79,7 @@ def cfd_config_from_dict(data: dict | None) -> CFDConfig:
     data = data or {}
     if not isinstance(data, dict):
         raise ConfigError("config: top level must be a mapping")
-    known = set(_SECTIONS) | set(_SYNTHESIS_SECTIONS) | _OTHER_SECTIONS
+    known = set(_SECTIONS) | set(_SYNTHESIS_SECTIONS)
     unknown = sorted(set(data) - known)
     if unknown:
         raise ConfigError(

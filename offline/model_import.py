@@ -117,6 +117,7 @@ from __future__ import annotations
 
 import logging
 import os
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,7 +128,6 @@ import scipy.io
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.io.matlab import MatReadError
-from scipy.sparse.csgraph import structural_rank
 
 from rompc_core.files import atomic_path
 from rompc_core.systems import DescriptorSystem, SystemShapeError
@@ -199,7 +199,7 @@ def _read_mat(path: Path) -> tuple[dict[str, Any], str]:
         raise ModelImportError(
             f"{path}: {exc}; re-save with '-v7' or export to .npz/MatrixMarket"
         ) from exc
-    except (MatReadError, ValueError, OSError) as exc:
+    except (MatReadError, ValueError, OSError, zlib.error) as exc:  # zlib: a broken v7 stream
         raise ModelImportError(f"{path} could not be read as a MAT-file (v4/v6/v7): {exc}") from exc
     variables = {k: v for k, v in data.items() if not k.startswith("__")}
     lower = _lower_map(variables, str(path))
@@ -610,8 +610,8 @@ def _lu_solver(M: sp.spmatrix) -> Callable[[np.ndarray], np.ndarray] | None:
     n = M.shape[0]
     if n == 0:
         return lambda b: np.zeros((0,) + np.shape(b)[1:])
-    if structural_rank(M) < n:
-        return None
+    # no structural_rank pre-check: scipy's matching stalls on some real mesh patterns
+    # (10k-1M states); SuperLU itself reports a structurally singular M as exactly singular
     rmax = np.asarray(abs(M).max(axis=1).todense()).ravel()
     if np.any(rmax == 0):
         return None

@@ -34,6 +34,20 @@ _uav_rompc_want() {
     )
 }
 
+# What an installed venv must have besides its packages: the nodes' console scripts and
+# the ament index entries of our packages. A venv whose stamp matches but that lacks one
+# (deleted by hand, a pip uninstall, an interrupted reinstall) is installed again.
+_uav_rompc_complete() {
+    local venv="$1" exe pkg
+    for exe in plant estimator mpc controller recorder container hostile_traffic \
+        uav-rompc-offline; do
+        [ -x "$venv/bin/$exe" ] || return 1
+    done
+    for pkg in rompc_core msgs_util fom_sim uav_rompc; do
+        [ -e "$venv/share/$pkg/package.xml" ] || return 1
+    done
+}
+
 # Create the venv if needed and install into it; run in a subshell holding the lock.
 _uav_rompc_install() {
     local root="$1" venv="$1/.venv" py="${PYTHON:-python3}" want
@@ -45,7 +59,11 @@ _uav_rompc_install() {
         }
     fi
     want="$(_uav_rompc_want "$root")"
-    [ "$want" = "$(cat "$venv/.uav-rompc-stamp" 2>/dev/null)" ] && return 0 # done meanwhile
+    if [ "$want" = "$(cat "$venv/.uav-rompc-stamp" 2>/dev/null)" ]; then
+        _uav_rompc_complete "$venv" && return 0 # done meanwhile
+        echo "setup_env: $venv is missing console scripts or ament index entries;" \
+            "installing again" >&2
+    fi
 
     echo "setup_env: installing the pinned Python and ROS 2 packages into $venv" \
         "(about a minute on a fresh machine)" >&2
@@ -79,7 +97,8 @@ _uav_rompc_setup() {
     venv="$root/.venv"
 
     if [ ! -x "$venv/bin/python" ] ||
-        [ "$(_uav_rompc_want "$root")" != "$(cat "$venv/.uav-rompc-stamp" 2>/dev/null)" ]; then
+        [ "$(_uav_rompc_want "$root")" != "$(cat "$venv/.uav-rompc-stamp" 2>/dev/null)" ] ||
+        ! _uav_rompc_complete "$venv"; then
         mkdir -p "$venv" || return 1
         if command -v flock >/dev/null; then
             (flock 9 && _uav_rompc_install "$root") 9>"$venv/.setup.lock" || return 1
@@ -115,5 +134,5 @@ _uav_rompc_setup() {
 
 # Status of the last command is the status of `source` (or of the script when executed).
 if _uav_rompc_setup; then _uav_rompc_ok=1; else _uav_rompc_ok=0; fi
-unset -f _uav_rompc_setup _uav_rompc_install _uav_rompc_want
+unset -f _uav_rompc_setup _uav_rompc_install _uav_rompc_want _uav_rompc_complete
 [ "$_uav_rompc_ok" = 1 ] && unset _uav_rompc_ok

@@ -29,6 +29,8 @@ def _run(tmp_path, *args):
         (["--set", "flight.v0=400"], "flight.v0"),
         (["--set", "uav.mass=heavy"], "uav.mass"),
         (["--set", "mesh.levl=2"], "mesh.levl"),
+        (["--set", "graph.mode=realtime"], "unknown section(s) graph"),
+        (["--set", "scenario.name=B"], "unknown section(s) scenario"),
     ],
 )
 def test_invalid_parameter_is_named_and_leaves_no_report(tmp_path, capsys, args, field):

@@ -94,7 +94,8 @@ def _fly(bundle: Path, out: Path, mode: str, duration: float, kills: list[tuple[
 def _stamps_and_times(rec: dict, topic: str) -> tuple[np.ndarray, np.ndarray]:
     """Substep of each message of ``topic`` (header stamp or data[0]) and its log time."""
     k, t = [], []
-    for log_time, msg in rec[topic]:
+    for rec_msg in rec[topic]:
+        log_time, msg = rec_msg.log_time, rec_msg.message
         if hasattr(msg, "header"):
             ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         else:
@@ -107,7 +108,7 @@ def _stamps_and_times(rec: dict, topic: str) -> tuple[np.ndarray, np.ndarray]:
 def test_mpc_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
     bundle_file, tmp_path
 ):
-    from offline.reports.graph_report import graph_section, last_statuses, read_recording
+    from offline.reports.graph_report import graph_section, last_statuses
 
     duration = 10.0
     code, stderr, bag, killed = _fly(bundle_file, tmp_path, "lockstep", duration, [(1.0, "mpc")])
@@ -115,24 +116,30 @@ def test_mpc_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
     assert [exe for exe, _ in killed] == ["mpc"], stderr[-2000:]
     assert "respawning it (restart 1)" in stderr
     section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off")
-    # the crash stalled the run but did not change it
+    # the crash did not change the run
     assert section["equivalence_max_abs_diff"] == 0.0, section["equivalence_max_abs_diff"]
     assert not section["violated"], section["min_margin"]
-    plant = last_statuses(read_recording(bag))["/plant"]
-    assert int(plant["retransmissions"]) >= 1  # how the graph noticed
+    # the respawned MPC took over in flight: it planned every MPC step of the run (a plan
+    # that came late stalled the lockstep loop, and the plant re-sent its step until it
+    # came; a respawn quicker than the next plan was due needed no re-send, seen at load)
+    statuses = last_statuses(bag)
+    mpc, plant = statuses["/mpc"], statuses["/plant"]
+    assert int(mpc["next_plan_step"]) >= round(duration / 0.01), mpc
+    assert plant["done"] == "true", plant
 
 
 def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2_s(
     bundle_file, tmp_path
 ):
-    from offline.reports.graph_report import graph_section, last_statuses, read_recording
+    from offline.reports.graph_report import graph_section, last_statuses
+    from uav_rompc.mcap_bag import read_bag
 
     duration = 20.0
     kills = [(5.0, "estimator"), (12.0, "mpc")]
     code, stderr, bag, killed = _fly(bundle_file, tmp_path, "realtime", duration, kills)
     assert code == 0, stderr[-3000:]
     assert [exe for exe, _ in killed] == ["estimator", "mpc"], stderr[-2000:]
-    rec = read_recording(bag)
+    rec = read_bag(bag)
 
     k_est, t_est = _stamps_and_times(rec, "/estimate")
     k_cmd, t_cmd = _stamps_and_times(rec, "/command")
@@ -179,7 +186,7 @@ def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2
     for exe, r in recovery.items():
         assert r["back_to_nominal_s"] <= RECOVERY_LIMIT_S, (exe, recovery)
 
-    statuses = last_statuses(rec)
+    statuses = last_statuses(bag)
     plant = statuses["/plant"]
     # while the estimator was down the plant held, then flew the safe command
     assert int(plant["safe_command_steps"]) > 0

@@ -84,13 +84,9 @@ PUBLISHED = {
 
 def _raw_messages(bag: Path) -> list[tuple[str, int, int, bytes]]:
     """(topic, log_time, sequence, data) of every message, in file order."""
-    from mcap.reader import make_reader
+    from uav_rompc.mcap_bag import iter_bag
 
-    out = []
-    with open(next(bag.glob("*.mcap")), "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            out.append((channel.topic, message.log_time, message.sequence, message.data))
-    return out
+    return [(t, m.log_time, m.sequence, m.data) for t, _, m in iter_bag(bag, decode=False)]
 
 
 def _stamp_ns(msg) -> int:
@@ -106,10 +102,11 @@ def test_every_message_published_is_recorded_in_order(flown):
     import yaml
 
     from msgs_util import topics
-    from offline.reports.graph_report import last_statuses, read_recording
+    from offline.reports.graph_report import last_statuses
+    from uav_rompc.mcap_bag import read_bag
 
     _, bag = flown
-    rec = read_recording(bag)
+    rec = read_bag(bag)
     assert set(rec) == {t if t.startswith("/") else "/" + t for t in topics.ALL_TOPICS}
     counts = {topic: len(msgs) for topic, msgs in rec.items()}
     for topic, n in PUBLISHED.items():
@@ -136,16 +133,16 @@ def test_every_message_published_is_recorded_in_order(flown):
     for topic, msgs in rec.items():
         if topic in ("/plan", "/nominal_input", "/diagnostics"):
             continue
-        stamps = np.array([_stamp_ns(m) for _, m in msgs])
+        stamps = np.array([_stamp_ns(m.message) for m in msgs])
         np.testing.assert_array_equal(stamps, h_ns * np.arange(counts[topic]), err_msg=topic)
     for topic in ("/plan", "/nominal_input"):  # MPC step j at 5 j h
-        stamps = np.array([_stamp_ns(m) for _, m in rec[topic]])
+        stamps = np.array([_stamp_ns(m.message) for m in rec[topic]])
         np.testing.assert_array_equal(stamps, 5 * h_ns * np.arange(counts[topic]), err_msg=topic)
 
     # /diagnostics: every status of all four nodes, numbered 1, 2, ... by each node
     numbers = defaultdict(list)
-    for _, msg in rec["/diagnostics"]:
-        for status in msg.status:
+    for rec_msg in rec["/diagnostics"]:
+        for status in rec_msg.message.status:
             values = {kv.key: kv.value for kv in status.values}
             numbers[status.name].append(int(values["status_number"]))
     assert set(numbers) == {"/plant", "/estimator", "/mpc", "/controller"}
@@ -153,7 +150,7 @@ def test_every_message_published_is_recorded_in_order(flown):
         assert seq == list(range(1, len(seq) + 1)), (name, seq)
     # the last one of each is the node's final status, sent as it stopped, with its counters
     # as they ended
-    last = last_statuses(rec)
+    last = last_statuses(bag)
     for name in numbers:
         assert last[name]["final"] == "true", (name, last[name])
     assert last["/plant"]["done"] == "true" and last["/plant"]["step"] == str(N)

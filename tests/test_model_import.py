@@ -118,6 +118,21 @@ def test_mat_junk_file_gives_clear_error(tmp_path):
         load_descriptor_system(path)
 
 
+def test_mat_with_a_broken_compressed_stream_gives_clear_error(tmp_path):
+    # a v7 MAT-file whose zlib stream is damaged (a bad copy, a cut download): before,
+    # a raw zlib.error escaped the loader
+    path = tmp_path / "broken.mat"
+    n = 60
+    sio.savemat(path, {"A": -np.eye(n), "B": np.ones((n, 1)), "C": np.ones((1, n))},
+                do_compression=True)  # fmt: skip
+    data = bytearray(path.read_bytes())
+    for i in range(160, 200):  # inside the first compressed element, after its tag
+        data[i] ^= 0x5A
+    path.write_bytes(bytes(data))
+    with pytest.raises(ModelImportError, match="broken.mat could not be read as a MAT-file"):
+        load_descriptor_system(path)
+
+
 def test_missing_c_is_named_with_the_file(tmp_path):
     ref = _model(np.random.default_rng(2))
     path = tmp_path / "no_c.mat"

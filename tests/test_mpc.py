@@ -371,16 +371,19 @@ def test_daqp_certificate_rejects_a_suboptimal_feasible_plan():
     assert active is None and not sol.ok and "no certificate" in sol.status
 
 
-def test_daqp_failure_falls_back_to_osqp_and_the_kkt_step():
-    # 21 active rows from a cold start: one DAQP iteration cannot finish
+def test_an_uncertified_daqp_answer_is_a_failed_qp_not_a_plan():
+    # 21 active rows from a cold start: one DAQP iteration cannot finish; no other solver
+    # stands behind DAQP, so the QP fails and the caller flies the shifted plan
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     x0 = np.array([1.0, 0.0])
     exact = ROMPC(d).solve(x0)
-    sol = ROMPC(d, iter_limit=1).solve(x0)
-    assert "iteration limit" in sol.status and "fallback OSQP" in sol.status
-    assert "KKT-refined" in sol.status
-    assert sol.ok and sol.max_violation <= 1e-12
-    assert sol.cost == pytest.approx(exact.cost, rel=1e-12)
+    assert exact.ok
+    mpc = ROMPC(d, iter_limit=1)
+    sol = mpc.solve(x0)
+    assert not sol.ok and "iteration limit" in sol.status and "infeasible" not in sol.status
+    assert "OSQP" not in sol.status
+    shifted = mpc.shifted_plan(exact)
+    assert shifted.ok and shifted.max_violation <= 1e-9
 
 
 def test_daqp_warm_start_from_the_shifted_working_set_saves_iterations():

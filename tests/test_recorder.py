@@ -202,7 +202,8 @@ def recorded_bag(tmp_path_factory) -> Path:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from uav_rompc.recorder import RecorderNode, message_class
+    from msgs_util.convert import message_class
+    from uav_rompc.recorder import RecorderNode
 
     bag_dir = tmp_path_factory.mktemp("recording") / "run_bag"
     context = Context()
@@ -250,6 +251,82 @@ def recorded_bag(tmp_path_factory) -> Path:
         rclpy.shutdown(context=context)
     assert done, f"recorded {counts_when_stopped}, expected {N_MESSAGES} of each"
     return bag_dir
+
+
+def test_the_drain_loop_runs_only_on_the_rclpy_release_it_was_checked_against():
+    # spin_draining uses rclpy's private wait-set API; it is pinned to the releases in
+    # DRAIN_LOOP_RCLPY. This fails loudly when the installed rclpy is another one: check
+    # the loop against it (and the attributes below), then add the release.
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.subscription import Subscription
+
+    from uav_rompc.recorder import DRAIN_LOOP_RCLPY, rclpy_version
+
+    assert rclpy_version() in DRAIN_LOOP_RCLPY, (rclpy_version(), DRAIN_LOOP_RCLPY)
+    assert hasattr(rclpy_implementation, "WaitSet")
+    assert hasattr(Subscription.CallbackType, "MessageOnly")
+
+
+def test_on_another_rclpy_the_recorder_spins_the_public_executor_and_loses_nothing(
+    tmp_path, monkeypatch
+):
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from msgs_util.convert import message_class
+    from uav_rompc import recorder as recorder_mod
+    from uav_rompc.mcap_bag import read_bag
+
+    monkeypatch.setattr(recorder_mod, "DRAIN_LOOP_RCLPY", ("0.0.0",))
+    used = []
+    monkeypatch.setattr(recorder_mod, "spin_draining", lambda node: used.append("drain"))
+    bag_dir = tmp_path / "public_bag"
+    context = Context()
+    rclpy.init(context=context, domain_id=_domain_id(17))
+    talker = rclpy.create_node("public_talker", context=context)
+    node = recorder_mod.RecorderNode(
+        topic_types=TOPIC_TYPES,
+        context=context,
+        parameter_overrides=[
+            Parameter("output_dir", value=str(bag_dir)),
+            Parameter("topics", value=["measurement", "command"]),
+            Parameter("mode", value="lockstep"),
+        ],
+    )
+    thread = threading.Thread(target=recorder_mod.spin_recorder, args=(node,), daemon=True)
+    thread.start()
+    try:
+        pubs = {
+            name: talker.create_publisher(
+                message_class(EXPECTED_TYPES[name]), name, _publisher_qos(name)
+            )
+            for name in ("measurement", "command")
+        }
+        deadline = time.monotonic() + DEADLINE_S
+        while time.monotonic() < deadline and any(
+            p.get_subscription_count() < 1 for p in pubs.values()
+        ):
+            time.sleep(0.05)
+        for i in range(N_MESSAGES):
+            for name, pub in pubs.items():
+                pub.publish(_make_message(EXPECTED_TYPES[name], i))
+        while time.monotonic() < deadline and any(
+            node.bag.message_counts.get(_absolute(n), 0) < N_MESSAGES for n in pubs
+        ):
+            time.sleep(0.05)
+    finally:
+        rclpy.shutdown(context=context)
+        thread.join(timeout=10)
+    assert not thread.is_alive() and used == []
+    node.finish()
+    node.destroy_node()
+    talker.destroy_node()
+    rec = read_bag(bag_dir)
+    assert {t: len(m) for t, m in rec.items()} == {_absolute(n): N_MESSAGES for n in pubs}
+    _check_decoded(EXPECTED_TYPES["measurement"], rec["/measurement"][5].message, 5)
 
 
 def test_recorder_writes_every_topic_with_its_message_count_and_rosbag2_layout(recorded_bag):
@@ -340,8 +417,7 @@ def test_recorder_writes_every_topic_with_its_message_count_and_rosbag2_layout(r
 def test_an_independent_rosbag2_reader_opens_the_bag_and_decodes_every_message(recorded_bag):
     # rosbags (Ternaris, pure Python) implements rosbag2's metadata versions and the MCAP
     # storage on its own; types come from the definitions stored in the bag, not from ROS.
-    rosbag2 = pytest.importorskip("rosbags.rosbag2")
-    typesys = pytest.importorskip("rosbags.typesys")
+    from rosbags import rosbag2, typesys  # a pinned dev dependency (pyproject.toml)
 
     store = typesys.get_typestore(typesys.Stores.EMPTY)
     with rosbag2.Reader(recorded_bag) as reader:
@@ -385,7 +461,7 @@ def _start_recorder(
 
 def _publishers_matched_to(proc: subprocess.Popen, executor, node, names) -> dict:
     """Publishers of ``names`` on ``node``, once the recorder process has matched them all."""
-    from uav_rompc.recorder import message_class
+    from msgs_util.convert import message_class
 
     pubs = {
         n: node.create_publisher(message_class(EXPECTED_TYPES[n]), n, _publisher_qos(n))

@@ -30,41 +30,15 @@ import numpy as np
 from offline.artifacts import write_json, write_text
 from rompc_core.controller_bundle import load_controller_bundle
 from rompc_core.vehicle import INPUTS, RIGID_STATES
+from uav_rompc.mcap_bag import mcap_file, read_bag
 
 
-def _mcap_file(bag: Path) -> Path:
-    if bag.is_file():
-        return bag
-    files = sorted(bag.glob("*.mcap"))
-    if not files:
-        raise FileNotFoundError(f"no .mcap file in {bag}")
-    return files[0]
-
-
-def read_recording(bag: Path) -> dict:
-    """Per topic: (log_time_ns, message) with the messages deserialised by rclpy."""
-    from mcap.reader import make_reader
-    from rclpy.serialization import deserialize_message
-
-    from msgs_util.convert import message_class
-
-    out: dict[str, list] = {}
-    classes: dict[str, type] = {}
-    with open(_mcap_file(bag), "rb") as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
-            if schema.name not in classes:
-                classes[schema.name] = message_class(schema.name)
-            msg = deserialize_message(message.data, classes[schema.name])
-            out.setdefault(channel.topic, []).append((message.log_time, msg))
-    return out
-
-
-def last_statuses(recording: dict) -> dict[str, dict[str, str]]:
-    """The last /diagnostics values of every node (latency, deadline misses, QP times)."""
+def last_statuses(bag: Path) -> dict[str, dict[str, str]]:
+    """The last /diagnostics values of every node (latency, deadline misses, QP times) in
+    the recording ``bag`` (decoded from the definitions stored in it)."""
     last: dict[str, dict[str, str]] = {}
-    for _, msg in recording.get("/diagnostics", []):
-        for status in msg.status:
+    for rec in read_bag(bag, topics=["/diagnostics"]).get("/diagnostics", []):
+        for status in rec.message.status:
             last[status.name] = {kv.key: kv.value for kv in status.values}
     return last
 
@@ -124,15 +98,15 @@ def recorded_waveoff(recording: dict, b) -> int | None:
 
     m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
     steps = []
-    for _, msg in recording.get("/nominal_input", []):
-        ns, _, _, mode = nominal_input_of(msg, m, n)
+    for rec in recording.get("/nominal_input", []):
+        ns, _, _, mode = nominal_input_of(rec.data, m, n)
         if mode == WAVEOFF:
             steps.append(round(ns / (b.h * 1e9)))
     return min(steps) if steps else None
 
 
 def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarray]:
-    rows = [convert(msg) for _, msg in recording.get(topic, [])]
+    rows = [convert(rec.data) for rec in recording.get(topic, [])]
     if not rows:
         raise ValueError(f"the recording has no messages on {topic}")
     stamps = np.array([r[0] for r in rows], dtype=np.int64)
@@ -160,7 +134,7 @@ def graph_section(
     from offline.reports.scenario_report import fly
 
     b = load_controller_bundle(bundle_path)
-    rec = read_recording(bag)
+    rec = read_bag(bag, decode=False)
     t_gt, xi = _series(rec, "/ground_truth", odometry_state)
     t_cmd, tau = _series(rec, "/command", wrench_command)
     _, applied = _series(rec, "/applied_command", wrench_command)
@@ -173,11 +147,11 @@ def graph_section(
     n = min(xi.shape[0], ref.xi.shape[0])
     diff = float(np.max(np.abs(xi[:n] - ref.xi[:n])))
     counts = {topic: len(msgs) for topic, msgs in rec.items()}
-    health = last_statuses(rec)
+    health = last_statuses(bag)
     section = {
         "mode": mode,
         "scenario": scenario,
-        "mcap_path": str(_mcap_file(bag)),
+        "mcap_path": str(mcap_file(bag)),
         "messages": counts,
         "ground_truth_samples": int(xi.shape[0]),
         ("equivalence_max_abs_diff" if mode == "lockstep" else "difference_from_reference"): diff,
@@ -214,7 +188,7 @@ def graph_section(
     axes[0, 0].legend(fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("sim time (s)")
-    fig.suptitle(f"Scenario {scenario} on the ROS 2 graph, read back from {_mcap_file(bag).name}")
+    fig.suptitle(f"Scenario {scenario} on the ROS 2 graph, read back from {mcap_file(bag).name}")
     fig.tight_layout()
     figure = bag.parent / f"{bag.name}.png" if bag.is_dir() else bag.with_suffix(".png")
     fig.savefig(figure, dpi=110)

@@ -40,8 +40,10 @@ Backends (``solver=``):
   ``J(U) - J* <= gap = 1/2 ||L'U + L^-1 (q + G'lam)||^2 + lam'(w - G U)`` (``H2 = L L'``),
   so ``gap <= 1e-9 J(U)`` proves the objective within 1e-9 (relative) of the optimum, with
   the violation measured separately on the plan.  Without the certificate DAQP is re-run
-  from an empty working set; failing that (other than by infeasibility), the OSQP backend
-  below (ADMM + KKT step) solves the step; its verdict is returned, both in ``status``.
+  from an empty working set; failing that, the QP has failed (``ok`` False, ``status``
+  says why) and the caller flies the shifted plan. There is no second solver behind
+  DAQP: the OSQP one that was tried called feasible states near the boundary
+  infeasible and took seconds.
 * ``"osqp"``: ADMM (OSQP, ``eps`` 1e-6, OSQP's own polishing off) followed by an active-set
   KKT solve on the condensed QP (:meth:`ROMPC._kkt_refine`): the rows OSQP reports
   active are held at equality, the equality-constrained QP is solved exactly, rows are
@@ -657,15 +659,11 @@ class ROMPC:
             sol, active = self._daqp_judge(x0, u, flag, info["lam"], terms)
             sol.status = f"{sol.status} (after a cold DAQP run)"
         self._daqp_held = active  # None: unknown (the next solve rewrites it)
-        if active is None and flag != -1:  # DAQP failed (not infeasible): OSQP + KKT step
-            self._last = self._last_y = None
-            fb = self._solve_osqp(x0, t0)
-            fb.status = f"{sol.status}; fallback OSQP: {fb.status}"
-            fb.iterations += iters
-            if fb.ok:  # the working set of the next DAQP solve
-                tight = self._g @ fb.u_plan.ravel() - w >= -1e-9 * np.maximum(np.abs(w), 1.0)
-                active = np.flatnonzero(tight)
-            return self._daqp_done(fb, active, fb.iterations, t0)
+        # No second solver behind DAQP: an uncertified answer is a failed QP, and the MPC
+        # flies the shifted plan (rompc_core.waveoff), the candidate of the recursive-
+        # feasibility argument. The OSQP fallback that stood here took 2.1-2.6 s (100
+        # times the realtime budget) and, with its default tolerances, called feasible
+        # states near the boundary infeasible: less right than DAQP (docs/benchmarks.md).
         return self._daqp_done(sol, active, iters, t0)
 
     def _daqp_done(self, sol: MPCSolution, active, iters: int, t0: float) -> MPCSolution:

@@ -6,4 +6,3 @@
 /**:
   ros__parameters:
     mode: "realtime"
-    use_sim_time: false

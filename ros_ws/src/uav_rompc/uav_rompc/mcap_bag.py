@@ -667,13 +667,17 @@ class BagMessage:
     sequence : int
         Publisher sequence number (0 if unknown).
     message : object
-        The decoded message (``mcap_ros2`` dynamic type: attribute access by field name).
+        The decoded message (``mcap_ros2`` dynamic type: attribute access by field name),
+        None when read with ``decode=False``.
+    data : bytes
+        The message as recorded (CDR), for the byte decoders of ``msgs_util.convert``.
     """
 
     log_time: int
     publish_time: int
     sequence: int
     message: Any
+    data: bytes = b""
 
 
 def mcap_file(path: str | os.PathLike) -> Path:
@@ -715,8 +719,9 @@ def iter_bag(
     path: str | os.PathLike,
     topics: Iterable[str] | None = None,
     log_time_order: bool = False,
+    decode: bool = True,
 ) -> Iterator[tuple[str, Schema | None, BagMessage]]:
-    """Yield ``(topic, schema, BagMessage)`` for every message of a bag, decoded.
+    """Yield ``(topic, schema, BagMessage)`` for every message of a bag.
 
     Parameters
     ----------
@@ -726,27 +731,44 @@ def iter_bag(
         Only these (fully qualified) topics.
     log_time_order : bool
         False (default): file order, the order the recorder wrote. True: sorted by log time.
+    decode : bool
+        True: ``message`` decoded by mcap_ros2 from the definitions stored in the bag (no
+        ROS needed); False: only the recorded bytes (``data``), much faster.
     """
     file = mcap_file(path)
+    wanted = list(topics) if topics is not None else None
     with open(file, "rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, decoded in reader.iter_decoded_messages(
-            topics=list(topics) if topics is not None else None, log_time_order=log_time_order
-        ):
+        if decode:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            records = reader.iter_decoded_messages(topics=wanted, log_time_order=log_time_order)
+        else:
+            reader = make_reader(stream)
+            records = (
+                (schema, channel, message, None)
+                for schema, channel, message in reader.iter_messages(
+                    topics=wanted, log_time_order=log_time_order
+                )
+            )
+        for schema, channel, message, decoded in records:
             yield (
                 channel.topic,
                 schema,
-                BagMessage(message.log_time, message.publish_time, message.sequence, decoded),
+                BagMessage(
+                    message.log_time, message.publish_time, message.sequence, decoded, message.data
+                ),
             )
 
 
 def read_bag(
-    path: str | os.PathLike, topics: Iterable[str] | None = None
+    path: str | os.PathLike, topics: Iterable[str] | None = None, decode: bool = True
 ) -> dict[str, list[BagMessage]]:
-    """Read a bag into ``{topic: [BagMessage, ...]}`` in file (= recording) order.
+    """Read a finished bag into ``{topic: [BagMessage, ...]}`` in file (= recording) order:
+    the one recording reader of the project (reports, benchmarks, tests; mcap and
+    mcap_ros2, no rclpy). An unfinished bag (no summary) raises :class:`BagError`.
 
     Every channel of the file has an entry, also one without messages. Topic names are
-    the recorded, fully qualified ones (``/measurement``, ``/clock``).
+    the recorded, fully qualified ones (``/measurement``, ``/clock``). ``decode``: as in
+    :func:`iter_bag`.
     """
     file = mcap_file(path)
     unfinished = (
@@ -764,7 +786,7 @@ def read_bag(
     result: dict[str, list[BagMessage]] = {
         ch.topic: [] for ch in summary.channels.values() if wanted is None or ch.topic in wanted
     }
-    for topic, _, msg in iter_bag(file, topics=topics):
+    for topic, _, msg in iter_bag(file, topics=topics, decode=decode):
         result[topic].append(msg)
     return result
 

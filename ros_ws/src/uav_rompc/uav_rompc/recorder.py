@@ -49,10 +49,12 @@ custom_data : string array
 from __future__ import annotations
 
 import contextlib
-import importlib
+import importlib.metadata
+import re
 import signal
 import sys
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -62,6 +64,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from msgs_util import topics as graph_topics
+from msgs_util.convert import message_class
 from msgs_util.graph_node import profiled
 from msgs_util.qos import MODES, recorder_qos
 from uav_rompc.mcap_bag import (
@@ -76,15 +79,6 @@ from uav_rompc.mcap_bag import (
 
 #: rmw's largest duration (RMW_DURATION_INFINITE) in ns; rclpy reports "infinite" as it.
 _INFINITE_NS = INFINITE_DURATION["sec"] * 1_000_000_000 + INFINITE_DURATION["nsec"]
-
-
-def message_class(type_name: str) -> type:
-    """Return the Python class of ``pkg/msg/Type`` (imported from ``pkg.msg``)."""
-    try:
-        package, namespace, name = type_name.split("/")
-        return getattr(importlib.import_module(f"{package}.{namespace}"), name)
-    except (ValueError, ImportError, AttributeError) as exc:
-        raise ValueError(f"message type {type_name!r} cannot be imported: {exc}") from exc
 
 
 def _duration(value: Duration) -> dict[str, int]:
@@ -250,6 +244,65 @@ class RecorderNode(Node):
         return summary
 
 
+#: rclpy releases whose private wait-set API (``implementation_singleton``'s ``WaitSet``,
+#: ``Subscription.handle.take_message``) :func:`spin_draining` was checked against. On
+#: another release the recorder spins rclpy's public ``SingleThreadedExecutor`` instead
+#: (:func:`spin_public`: correct, slower) and says so, and tests/test_recorder.py fails
+#: until the drain loop is checked again and the release added here.
+DRAIN_LOOP_RCLPY = ("7.1.6",)
+
+
+def rclpy_version() -> str:
+    """The installed rclpy's release: the wheel's (``ros-rclpy``), else the ``package.xml``
+    of a ROS installation's rclpy; "" if neither is found."""
+    try:
+        return importlib.metadata.version("ros-rclpy")
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        text = (Path(get_package_share_directory("rclpy")) / "package.xml").read_text()
+    except (ImportError, LookupError, OSError):  # no ament index, no rclpy share directory
+        return ""
+    found = re.search(r"<version>([^<]+)</version>", text)
+    return found.group(1).strip() if found else ""
+
+
+def spin_recorder(node: Node) -> None:
+    """:func:`spin_draining` on a checked rclpy release, else :func:`spin_public`."""
+    version = rclpy_version()
+    if version in DRAIN_LOOP_RCLPY:
+        spin_draining(node)
+        return
+    node.get_logger().warning(
+        f"rclpy {version or '(unknown release)'} is not one the recorder's drain loop was "
+        f"checked against ({', '.join(DRAIN_LOOP_RCLPY)}): spinning rclpy's "
+        "SingleThreadedExecutor instead (slower; a fast lockstep run may outpace it)"
+    )
+    spin_public(node)
+
+
+def spin_public(node: Node, timeout_sec: float = 0.1) -> None:
+    """Spin ``node`` on rclpy's public ``SingleThreadedExecutor`` until shutdown, writing the
+    bag's open chunk when it is due after every wake-up (at most the flush period)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    bag = getattr(node, "bag", None)
+    period = getattr(bag, "flush_period", timeout_sec) or timeout_sec
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=min(timeout_sec, period))
+            if bag is not None:
+                bag.flush_if_due()
+    except ExternalShutdownException:  # the context went down during the wait
+        return
+    finally:
+        executor.remove_node(node)
+
+
 def spin_draining(node: Node, timeout_sec: float = 0.1) -> None:
     """Spin ``node``'s subscriptions until the context shuts down, draining each queue.
 
@@ -308,7 +361,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = RecorderNode()
         with profiled("recorder"):  # UAV_ROMPC_PROFILE
-            spin_draining(node)
+            spin_recorder(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, BagError) as exc:
