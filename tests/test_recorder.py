@@ -552,7 +552,7 @@ def test_recorder_killed_with_sigkill_leaves_a_bag_recover_gets_99_percent_of(tm
     from rclpy.executors import SingleThreadedExecutor
 
     from uav_rompc.mcap_bag import BagError, recover_bag
-    from uav_rompc.mcap_bag import main as bag_main
+    from uav_rompc.mcap_bag.__main__ import main as bag_main
 
     domain = _domain_id(61)
     bag_dir = tmp_path / "killed_bag"
