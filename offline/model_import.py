@@ -574,12 +574,6 @@ def save_descriptor_npz(sys: DescriptorSystem, path: str | os.PathLike) -> None:
         np.savez_compressed(f, **arrays)
 
 
-def transfer_function(sys: DescriptorSystem, s: complex) -> np.ndarray:
-    """``G(s) = C (sE - A)^{-1} B + D`` (p x m, complex) by a sparse LU of the pencil."""
-    pencil = sp.csc_matrix(s * sys.E - sys.A, dtype=complex)
-    return sys.C @ spla.splu(pencil).solve(sys.B.astype(complex)) + sys.D
-
-
 # ----------------------------------------------------------------------------- singular E
 
 

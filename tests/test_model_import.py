@@ -16,8 +16,8 @@ from offline.model_import import (
     load_descriptor_system,
     save_descriptor_npz,
     split_algebraic,
-    transfer_function,
 )
+from offline.reduction import transfer_function
 from rompc_core.systems import DescriptorSystem
 
 S_POINTS = (0.3j, 1.0 + 2.0j, 10.0j, -0.5 + 0.1j, 0.05)
@@ -307,15 +307,15 @@ def test_index_one_elimination_keeps_transfer_function(same_perm):
     w_only = DescriptorSystem(E=full.E, A=full.A, B=full.Bw, C=full.C)
     w_red = DescriptorSystem(E=red.E, A=red.A, B=red.Bw, C=red.C)
     for s in S_POINTS:
-        assert _rel(transfer_function(red, s), transfer_function(full, s)) < 1e-10
-        assert _rel(transfer_function(w_red, s), transfer_function(w_only, s)) < 1e-10
+        assert _rel(transfer_function(red, [s])[0], transfer_function(full, [s])[0]) < 1e-10
+        assert _rel(transfer_function(w_red, [s])[0], transfer_function(w_only, [s])[0]) < 1e-10
 
 
 def test_transfer_function_matches_dense_formula():
     full = DescriptorSystem(**_index_one(np.random.default_rng(12), same_perm=False))
     s = 0.7 + 1.3j
     dense = full.C @ np.linalg.solve(s * full.E.toarray() - full.A.toarray(), full.B) + full.D
-    assert _rel(transfer_function(full, s), dense) < 1e-12
+    assert _rel(transfer_function(full, [s])[0], dense) < 1e-12
 
 
 def test_loader_eliminates_only_when_asked(tmp_path, caplog):
@@ -328,7 +328,7 @@ def test_loader_eliminates_only_when_asked(tmp_path, caplog):
     raw = load_descriptor_system(path, eliminate_algebraic=False)
     assert raw.n == 14
     for s in S_POINTS:
-        assert _rel(transfer_function(red, s), transfer_function(raw, s)) < 1e-10
+        assert _rel(transfer_function(red, [s])[0], transfer_function(raw, [s])[0]) < 1e-10
 
 
 def test_disturbance_feedthrough_through_algebraic_part_is_refused():

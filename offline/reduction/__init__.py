@@ -9,13 +9,16 @@ from offline.reduction.balanced_truncation import (
     UnstableSystemError,
     balanced_truncation,
     compress_columns,
-    frequency_response,
-    hinf_error_on_grid,
     lr_adi,
     lr_adi_gramians,
     lr_adi_result,
     nested_dissection,
     penzl_shifts,
+)
+from offline.reduction.frequency_response import (
+    frequency_response,
+    hinf_error_on_grid,
+    transfer_function,
 )
 from offline.reduction.static_correction import static_correction
 
@@ -35,4 +38,5 @@ __all__ = [
     "nested_dissection",
     "penzl_shifts",
     "static_correction",
+    "transfer_function",
 ]

@@ -1,0 +1,62 @@
+"""Transfer functions of a descriptor system, the one code for them in the pipeline.
+
+``G(s) = C (s E - A)^{-1} B + D`` at complex points ``s`` (:func:`transfer_function`),
+on the imaginary axis (:func:`frequency_response`), and the largest singular value of
+the difference of two models over a frequency grid (:func:`hinf_error_on_grid`, the
+reduction's check against the balanced-truncation bound). One sparse LU per point
+through :class:`~offline.reduction.balanced_truncation.ShiftedSolver` (the nested-
+dissection solver of the ADI iteration), a dense solve for ``n <= 400``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from offline.reduction.balanced_truncation import ShiftedSolver
+from rompc_core.systems import DescriptorSystem, SystemShapeError
+
+_DENSE_MAX_N = 400
+
+
+def transfer_function(sys: DescriptorSystem, points) -> np.ndarray:
+    """``G(s)`` for each complex ``s`` in ``points``: array (len(points), p, m)."""
+    if not isinstance(sys, DescriptorSystem):
+        raise TypeError(f"sys must be a DescriptorSystem, got {type(sys).__name__}")
+    s = np.atleast_1d(np.asarray(points, dtype=complex))
+    if s.ndim != 1 or not np.all(np.isfinite(s)):
+        raise ValueError("points must be a 1-D array of finite complex numbers")
+    out = np.empty((s.size, sys.p, sys.m), dtype=complex)
+    if sys.n <= _DENSE_MAX_N:
+        a, e = sys.A.toarray(), sys.E.toarray()
+        for k, sk in enumerate(s):
+            out[k] = sys.C @ np.linalg.solve(sk * e - a, sys.B) + sys.D
+        return out
+    solver = ShiftedSolver(sys.A, sys.E)
+    for k, sk in enumerate(s):
+        q = -sk  # s E - A = -(A + q E)
+        if sys.p < sys.m:
+            y = solver.solve(q, sys.C.T, trans=True)
+            out[k] = -(y.T @ sys.B) + sys.D
+        else:
+            out[k] = -(sys.C @ solver.solve(q, sys.B)) + sys.D
+        solver.release(q)
+    return out
+
+
+def frequency_response(sys: DescriptorSystem, omegas) -> np.ndarray:
+    """``G(i w)`` for each ``w`` in ``omegas`` (rad/s): array (len(omegas), p, m)."""
+    w = np.atleast_1d(np.asarray(omegas, dtype=float))
+    if w.ndim != 1 or not np.all(np.isfinite(w)):
+        raise ValueError("omegas must be a 1-D array of finite frequencies")
+    return transfer_function(sys, 1j * w)
+
+
+def hinf_error_on_grid(full: DescriptorSystem, reduced: DescriptorSystem, omegas) -> float:
+    """``max_w sigma_max(G_full(i w) - G_reduced(i w))`` over the grid ``omegas``."""
+    if (full.p, full.m) != (reduced.p, reduced.m):
+        raise SystemShapeError(
+            f"full is {full.p} x {full.m} (outputs x inputs) but reduced is "
+            f"{reduced.p} x {reduced.m}"
+        )
+    diff = frequency_response(full, omegas) - frequency_response(reduced, omegas)
+    return float(np.max(np.linalg.svd(diff, compute_uv=False)[:, 0]))
