@@ -1,37 +1,57 @@
-"""Benchmark of the MPC step (issue 5 item 1): one QP of eq. (14) per nominal state that
-scenarios A and B visit, in closed-loop order, our step against peers in the same run.
+"""Benchmark of the MPC step (issue 5 item 1, issue 13 item 7): one QP of eq. (14) per
+nominal state that scenarios A and B visit, in closed-loop order, our step against peers
+configured as their own experts would, in the same run.
 
-    .venv/bin/python -m bench.mpc_step                 # default bundle, every state
-    .venv/bin/python -m bench.mpc_step --dompc-stride 40 --repeats 5
+    .venv/bin/python -m bench.mpc_step                  # default bundle, ~5 min on 2 cores
+    .venv/bin/python -m bench.mpc_step --peers all      # + OSQP sparse: ~15 min
+    .venv/bin/python -m bench.mpc_step --peers osqp-condensed piqp-dense --max-states 100
+    .venv/bin/python -m bench.mpc_step --stride do-mpc=10 --tol osqp-condensed=1e-10
 
 Steps (default controller bundle ``out/controller_bundle.npz``: 26-state ROM, N = 20,
-m = 2, 536 inequality rows of which 228 terminal):
+m = 2, 40 variables, 2,402 inequality rows: 228 state, 80 input, 1,134 terminal set and
+960 between samples):
 
 1. the reference simulator flies scenarios A and B (40 s after t = 0, no disturbance or
    noise) and records the nominal state x_bar at every QP (800 + 800 states);
-2. **our step** (``ROMPC(...).solve``, default backend DAQP) runs once over both sequences
-   untimed (warm-up), then ``--repeats`` times timed, a fresh planner per scenario and
-   pass, so the warm starts are the closed loop's; once at normal priority and, when the
-   process may (root or CAP_SYS_NICE), once at SCHED_FIFO priority (``--rt-priority``),
-   the way a control node is deployed (with a 0.2 ms pause between solves, untimed, so the
-   kernel's real-time throttling does not stop the process).  Wall time per call (``perf_counter``) and the
-   thread's CPU time (``thread_time``): the difference is time the process was not
-   running (preemption by other processes on the 2-core machine);
-3. exactness on every state: violation (:meth:`ROMPC.evaluate`, independent of the
-   solver's matrices) and the objective relative to a high-accuracy reference: Clarabel's
-   interior-point method, tolerances 1e-10, on the sparse formulation (states as
-   variables) built here from the data, not from ``ROMPC``'s matrices.  ``ROMPC.reference_solve`` (OSQP at
-   eps 1e-10, ~0.2-0.4 s a state) checks every ``--ref-stride``-th state as well;
-4. peers, each on the same QP from the same states in the same order: plain sparse OSQP
-   (states as variables, OSQP 1.1 default settings, ``verbose`` off, its own warm start;
-   ~1 s a state, so every ``--osqp-stride``-th state),
-   our previous backend (``ROMPC(solver="osqp")``, ADMM + KKT step), and the do-mpc MPC
-   toolbox (linear discrete model, same weights, horizon and boxes; the terminal set as a
-   nonlinear constraint on ``A x + B u`` switched on at stage N-1 by a time-varying
-   parameter; IPOPT, do-mpc defaults, printing off) on every ``--dompc-stride``-th state.
+2. the **reference** on every state: Clarabel's interior-point method, tolerances 1e-10,
+   on the sparse formulation (states as variables) built here from the data, not from
+   ``ROMPC``'s matrices; ``ROMPC.reference_solve`` (OSQP at eps 1e-10, ~0.2-0.4 s a
+   state) cross-checks it on every ``--ref-stride``-th state;
+3. **our step** (``ROMPC(...).solve``, DAQP) runs once over both sequences untimed
+   (warm-up), then ``--repeats`` times timed, a fresh planner per scenario and pass, so the
+   warm starts are the closed loop's; once at normal priority and, when the process may
+   (root or CAP_SYS_NICE), once at SCHED_FIFO priority (``--rt-priority``), the way a
+   control node is deployed (with a 0.2 ms pause between solves, untimed, so the kernel's
+   real-time throttling does not stop the process).  Wall time per call
+   (``perf_counter``) and the thread's CPU time (``thread_time``);
+4. the **peers**, each on the same QP from the same states in the same order (the table
+   in :data:`PEERS`).  Each is set up the way its own documentation advises for a
+   parametric QP solved over and over: the problem built once and only the x0-dependent
+   vectors updated, a warm start where the solver has one (from the previous state's
+   solution, shifted by one stage where the solver takes a primal-dual guess), tolerances
+   tight enough to reach our accuracy and iteration limits that do not bind.  Their
+   figures are **time to accuracy**: every peer with a tolerance is first run over the
+   calibration states (the first ``--cal-states`` QPs of each scenario, where the MPC
+   takes over and the rows bind) at each tolerance of its ladder, loosest first; the
+   loosest at which every calibration plan reaches :data:`ACC_VIOLATION` and
+   :data:`ACC_REL_OBJECTIVE` (against the reference) is the one timed.  The timed pass
+   then reports, state by state, the plans that did not reach it.  A peer with a warm
+   start solves the state before each timed one first (untimed), so it is timed warm as
+   in the closed loop; the first state of each scenario it solves cold, as our step does.
+
+Accuracy (:data:`ACC_VIOLATION`, :data:`ACC_REL_OBJECTIVE`): our plans carry a
+duality-gap certificate of 1e-9 J and hold the rows to DAQP's 1e-10; measured against the
+reference they reach a violation of 1e-16 and an objective within 5e-11 (the reference's
+own resolution: on the states with active rows every solver that converged lands 1e-11
+to 6e-11 from it).  A peer "reached our accuracy" on a state when its plan violates no row
+by more than 1e-9 and its objective is within 1e-9 (relative) of the reference's.  The
+project's looser targets (:data:`TARGET_VIOLATION`, :data:`TARGET_REL_OBJECTIVE`) are
+reported as well.  Plans are judged by :meth:`ROMPC.evaluate` (re-simulated from the
+inputs, independent of every solver's matrices).
 
 Prints a table, writes ``out/bench_mpc.json`` and the ``mpc_step_ms`` / ``mpc_peers`` keys of
-``out/bench.json`` (DESIGN section 8).
+``out/bench.json`` (DESIGN section 8).  A peer whose package cannot be imported is left out
+and named in the JSON (``peers_skipped``).
 """
 
 from __future__ import annotations
@@ -43,17 +63,21 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import contextlib
+import ctypes
 import gc
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
 from bench.common import machine as common_machine
 from bench.common import merge_bench_json
+from bench.qp_forms import ClarabelReference, CondensedQP, SparseQP
+from bench.qp_peers import DEFAULT_PEERS, PEERS, DoMpc, Peer
 from rompc_core.assembly import mpc_data
 from rompc_core.controller_bundle import load_controller_bundle
 from rompc_core.mpc import ROMPC, MPCData
@@ -62,12 +86,13 @@ TARGET_MEDIAN_MS = 0.2
 TARGET_MAX_MS = 1.0
 TARGET_VIOLATION = 1e-7
 TARGET_REL_OBJECTIVE = 1e-6
+# "our accuracy" (module docstring): what a peer's plan must reach on a state
+ACC_VIOLATION = 1e-9
+ACC_REL_OBJECTIVE = 1e-9
 SCENARIOS = ("A", "B")
-# 1e-10: with the QP's rows between samples (2,402 rows) Clarabel at 1e-12 stalled
-# ("InsufficientProgress", primal residual 3.5e-10) on 98 of the 1600 states; at 1e-10
-# it solves all, far inside the 1e-6 objective target it judges
-REF_TOL = 1e-10
 FIFO_PAUSE = 2e-4  # s between solves in the SCHED_FIFO run (the node runs at 20 Hz)
+CAL_STATES = 12  # calibration: the first QPs of each scenario (B's first 7 have active rows)
+MISSES_KEPT = 20  # states that missed the accuracy, listed per peer in the JSON
 
 
 # ------------------------------------------------------------------ the states
@@ -80,211 +105,6 @@ def visited_states(bundle, duration: float) -> dict[str, np.ndarray]:
         res = fly(bundle, name, "off", duration, 0)
         out[name] = np.array([plan[0] for plan in res.x_plan])
     return out
-
-
-# --------------------------------------------------------- sparse formulation
-class SparseQP:
-    """Eq. (14) with the states as variables, built from the data alone:
-    ``z = [x_1 .. x_N, u_0 .. u_{N-1}]``, ``min 1/2 z'Hz + const`` s.t. the dynamics
-    (equality rows, right-hand side ``A x0`` in the first block) and the rows."""
-
-    def __init__(self, d: MPCData) -> None:
-        n, m, N = d.n, d.m, d.N
-        self.d, self.nx = d, N * n
-        self.hess = sp.block_diag(
-            [sp.kron(sp.eye(N - 1), 2.0 * d.Q), 2.0 * d.P, sp.kron(sp.eye(N), 2.0 * d.R)],
-            format="csc",
-        )
-        dyn = sp.hstack([sp.eye(N * n) - sp.kron(sp.eye(N, k=-1), d.A), -sp.kron(sp.eye(N), d.B)])
-        p_x, p_u, p_f = d.hx.shape[0], d.hu.shape[0], d.Gf.shape[0]
-        state = sp.hstack([sp.kron(sp.eye(N - 1, N), d.hx), sp.csc_matrix(((N - 1) * p_x, N * m))])
-        inputs = sp.hstack([sp.csc_matrix((N * p_u, N * n)), sp.kron(sp.eye(N), d.hu)])
-        term = sp.hstack([sp.csc_matrix((p_f, (N - 1) * n)), d.Gf, sp.csc_matrix((p_f, N * m))])
-        blocks = [dyn, state, inputs, term]
-        rhs = [np.tile(d.hx_rhs, N - 1), np.tile(d.hu_rhs, N), d.gf]
-        # between samples, stage i: hx (A_s x_i + B_s u_i) <= hx_rhs (x_0 = x0 in the bound)
-        hxa = [d.hx @ a_s for a_s in d.sub_A] if d.n_sub else []
-        hxb = [d.hx @ b_s for b_s in d.sub_B] if d.n_sub else []
-        self.sub_x0 = np.vstack(hxa) if hxa else np.zeros((0, n))
-        if hxa:
-            x_part = sp.block_diag(
-                [sp.csc_matrix((len(hxa) * p_x, 0))] + [np.vstack(hxa)] * (N - 1)
-            )
-            x_part = sp.hstack([x_part, sp.csc_matrix((x_part.shape[0], N * n - x_part.shape[1]))])
-            blocks.append(sp.hstack([x_part, sp.kron(sp.eye(N), np.vstack(hxb))]))
-            rhs.append(np.tile(d.hx_rhs, len(hxa) * N))
-        self.rows = sp.vstack(blocks, format="csc")
-        self.rhs = np.concatenate(rhs)
-        self.n_eq = N * n
-
-    def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        eq = np.zeros(self.n_eq)
-        eq[: self.d.n] = self.d.A @ x0
-        up = self.rhs.copy()
-        k = self.sub_x0.shape[0]  # stage 0 between samples: the last block's first rows
-        if k:
-            start = up.size - self.d.N * k
-            up[start : start + k] -= self.sub_x0 @ x0
-        return (
-            np.concatenate([eq, np.full(self.rhs.size, -np.inf)]),
-            np.concatenate([eq, up]),
-        )
-
-    def inputs(self, z: np.ndarray) -> np.ndarray:
-        return np.asarray(z[self.nx :], dtype=float).reshape(self.d.N, self.d.m)
-
-
-class ClarabelReference:
-    """The reference: Clarabel's interior-point method on :class:`SparseQP` (built from
-    the data, not from ``ROMPC``'s matrices), gap and feasibility tolerances 1e-10; every
-    state solved from Clarabel's default start (only ``b`` is updated, no warm start)."""
-
-    name = "Clarabel IPM, sparse QP, tol 1e-10 (reference)"
-
-    def __init__(self, qp: SparseQP) -> None:
-        import clarabel
-
-        self.qp = qp
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.presolve_enable = False  # keeps every row, so b can be updated
-        for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"):
-            setattr(st, key, REF_TOL)
-        st.max_iter = 500
-        _, up = qp.bounds(np.zeros(qp.d.n))
-        cones = [clarabel.ZeroConeT(qp.n_eq), clarabel.NonnegativeConeT(qp.rhs.size)]
-        hess = sp.triu(qp.hess, format="csc")
-        self.solver = clarabel.DefaultSolver(
-            hess, np.zeros(hess.shape[0]), qp.rows.tocsc(), up, cones, st
-        )
-
-    def solve(self, x0: np.ndarray) -> np.ndarray:
-        _, up = self.qp.bounds(x0)  # A z + s = b, s in {0} x R+
-        self.solver.update(b=up)
-        sol = self.solver.solve()
-        if str(sol.status) != "Solved":
-            raise RuntimeError(f"Clarabel reference: status {sol.status}")
-        return self.qp.inputs(np.array(sol.x))
-
-
-# ------------------------------------------------------------------- the peers
-class OsqpPlain:
-    """Plain sparse OSQP: :class:`SparseQP`, OSQP default settings (``verbose`` off)."""
-
-    name = "OSQP sparse, default settings"
-
-    def __init__(self, qp: SparseQP) -> None:
-        import osqp
-
-        self.qp, self.statuses = qp, {}
-        self.prob = osqp.OSQP()
-        lo, up = qp.bounds(np.zeros(qp.d.n))
-        self.prob.setup(
-            P=sp.triu(qp.hess, format="csc"),
-            q=np.zeros(qp.hess.shape[0]),
-            A=qp.rows,
-            l=lo,
-            u=up,
-            verbose=False,
-        )
-
-    def solve(self, x0: np.ndarray) -> np.ndarray:
-        lo, up = self.qp.bounds(x0)
-        self.prob.update(l=lo, u=up)
-        res = self.prob.solve(raise_error=False)
-        self.statuses[str(res.info.status)] = self.statuses.get(str(res.info.status), 0) + 1
-        if res.x is None or not np.all(np.isfinite(res.x)):
-            return np.full((self.qp.d.N, self.qp.d.m), np.nan)
-        return self.qp.inputs(res.x)
-
-
-class RompcOsqp:
-    """Our previous default backend, ``ROMPC(solver="osqp")`` (condensed ADMM + KKT step)."""
-
-    name = "ROMPC osqp backend (ADMM + KKT step)"
-
-    def __init__(self, d: MPCData) -> None:
-        self.mpc = ROMPC(d, solver="osqp")
-
-    def solve(self, x0: np.ndarray) -> np.ndarray:
-        return self.mpc.solve(x0).u_plan
-
-
-class DoMpc:
-    """do-mpc 5.1 MPC on a linear discrete model with the same weights, horizon and rows
-    (module docstring); IPOPT through CasADi, do-mpc's defaults, printing off."""
-
-    name = "do-mpc (IPOPT)"
-
-    def __init__(self, d: MPCData, dt: float) -> None:
-        import warnings
-
-        # do-mpc's optional features (ONNX, OPC UA, PyTorch) announce themselves on import
-        warnings.filterwarnings("ignore", category=UserWarning, module="do_mpc")
-        warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
-        import casadi as ca
-        import do_mpc
-
-        n, m, N = d.n, d.m, d.N
-        p_x, p_u = d.hx.shape[0] // 2, d.hu.shape[0] // 2
-        box_x = np.vstack([np.eye(p_x, n), -np.eye(p_x, n)])
-        box_u = np.vstack([np.eye(p_u, m), -np.eye(p_u, m)])
-        if not (np.array_equal(d.hx, box_x) and np.array_equal(d.hu, box_u)):
-            raise ValueError("do-mpc peer: hx and hu must be +-identity boxes (as in the bundle)")
-        if not (
-            np.array_equal(d.hx_rhs[:p_x], d.hx_rhs[p_x:])
-            and np.array_equal(d.hu_rhs[:p_u], d.hu_rhs[p_u:])
-        ):
-            raise ValueError("do-mpc peer: the boxes must be symmetric")
-        model = do_mpc.model.Model("discrete", "SX")
-        x = model.set_variable("_x", "x", shape=(n, 1))
-        u = model.set_variable("_u", "u", shape=(m, 1))
-        last = model.set_variable("_tvp", "last")
-        x_next = ca.DM(d.A) @ x + ca.DM(d.B) @ u
-        model.set_rhs("x", x_next)
-        model.set_expression("stage", x.T @ ca.DM(d.Q) @ x + u.T @ ca.DM(d.R) @ u)
-        model.set_expression("terminal", x.T @ ca.DM(d.P) @ x)
-        model.set_expression("xf_rows", ca.DM(d.Gf) @ x_next - ca.DM(d.gf))
-        between = [ca.DM(d.hx @ a_s) @ x + ca.DM(d.hx @ b_s) @ u - ca.DM(d.hx_rhs)
-                   for a_s, b_s in zip(d.sub_A, d.sub_B, strict=True)] if d.n_sub else []  # fmt: skip
-        if between:
-            model.set_expression("between_rows", ca.vertcat(*between))
-        model.setup()
-        ctl = do_mpc.controller.MPC(model)
-        ctl.settings.n_horizon = N
-        ctl.settings.t_step = dt
-        ctl.settings.store_full_solution = True
-        ctl.settings.nlpsol_opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"}
-        ctl.set_objective(mterm=model.aux["terminal"], lterm=model.aux["stage"])
-        ctl.set_rterm(u=np.zeros((m, 1)))
-        x_ub = np.full(n, np.inf)
-        x_ub[:p_x] = d.hx_rhs[:p_x]
-        ctl.bounds["upper", "_x", "x"], ctl.bounds["lower", "_x", "x"] = x_ub, -x_ub
-        ctl.bounds["upper", "_u", "u"] = d.hu_rhs[:p_u]
-        ctl.bounds["lower", "_u", "u"] = -d.hu_rhs[:p_u]
-        # X_f on x_N = A x_{N-1} + B u_{N-1}: on at stage N-1, 0 <= 0 elsewhere
-        ctl.set_nl_cons("terminal_set", last * model.aux["xf_rows"], ub=0.0)
-        if between:  # every stage k = 0 .. N-1, on (x_k, u_k)
-            ctl.set_nl_cons("between_samples", model.aux["between_rows"], ub=0.0)
-        tvp = ctl.get_tvp_template()
-        tvp["_tvp", :, "last"] = 0.0
-        tvp["_tvp", N - 1, "last"] = 1.0
-        ctl.set_tvp_fun(lambda t_now: tvp)
-        ctl.setup()
-        self.ctl, self.N, self.started, self.statuses = ctl, N, False, {}
-
-    def solve(self, x0: np.ndarray) -> np.ndarray:
-        if not self.started:
-            self.ctl.x0 = x0
-            self.ctl.set_initial_guess()
-            self.started = True
-        self.ctl.make_step(x0.reshape(-1, 1))
-        status = str(self.ctl.solver_stats["return_status"])
-        self.statuses[status] = self.statuses.get(status, 0) + 1
-        if not self.ctl.solver_stats["success"]:
-            return np.full((self.N, self.ctl.model.n_u), np.nan)
-        opt = self.ctl.opt_x_num
-        return np.array([np.asarray(opt["_u", k, 0]).ravel() for k in range(self.N)])
 
 
 # -------------------------------------------------------------------- timing
@@ -328,40 +148,131 @@ def time_ours(d: MPCData, states: dict, repeats: int, pause: float = 0.0) -> dic
     }
 
 
-def time_peer(make, states: dict, stride: int) -> tuple[np.ndarray, list, list, dict]:
-    """One pass of a peer over every ``stride``-th state (closed-loop order, one instance
-    per scenario, its first solve untimed as the warm-up); also its solver statuses."""
-    ms, plans, x0s, statuses = [], [], [], {}
-    for seq in states.values():
-        peer = make()
-        if hasattr(peer, "statuses"):
-            peer.statuses.clear()
-        sub = seq[::stride]
-        peer.solve(sub[0])
-        for x in sub:
-            t0 = time.perf_counter()
-            u = peer.solve(x)
-            ms.append(time.perf_counter() - t0)
-            plans.append(u)
-            x0s.append(x)
-        for k, v in getattr(peer, "statuses", {}).items():
-            statuses[k] = statuses.get(k, 0) + v
-    return np.array(ms) * 1e3, plans, x0s, statuses
+def _solve(peer: Peer, x0: np.ndarray) -> tuple[np.ndarray, float, str]:
+    """``(plan, ms, status)`` of one timed solve (an exception is a failed solve)."""
+    before = dict(peer.statuses)
+    t0 = time.perf_counter()
+    try:
+        u = peer.solve(x0)
+    except Exception as exc:  # noqa: BLE001 - a peer's failure is a result, not a crash
+        ms = (time.perf_counter() - t0) * 1e3
+        peer._count(f"error: {type(exc).__name__}")
+        return np.full((peer.d.N, peer.d.m), np.nan), ms, f"error: {exc}"
+    ms = (time.perf_counter() - t0) * 1e3
+    new = [k for k, v in peer.statuses.items() if v != before.get(k, 0)]
+    return u, ms, new[0] if new else ""
 
 
-def exactness(judge: ROMPC, x0s, plans, ref_cost: dict) -> dict:
-    """Max violation and max |J - J_ref| / J_ref of ``plans`` (evaluated by
-    :meth:`ROMPC.evaluate`, the solver-independent re-simulation)."""
-    viol, rel, bad = 0.0, 0.0, 0
-    for x0, u in zip(x0s, plans, strict=True):
-        ev = judge.evaluate(x0, u)
+def run_peer(peer: Peer, states: dict, indices: dict[str, list[int]]) -> list[dict]:
+    """Timed solves of ``peer`` at ``indices`` (per scenario, ascending), in closed-loop
+    order: the first state of a scenario cold (``reset``), a warm-starting peer first
+    solving the state before each timed one (untimed) unless it was the last solved.  One
+    untimed solve before all (first-call costs)."""
+    first = next(iter(states.values()))
+    _solve(peer, first[min(1, len(first) - 1)])
+    records = []
+    for name, seq in states.items():
+        peer.reset()
+        last = None
+        for k in indices[name]:
+            if peer.warm and k > 0 and last != k - 1:
+                _solve(peer, seq[k - 1])
+            u, ms, status = _solve(peer, seq[k])
+            last = k
+            records.append({"scenario": name, "index": k, "x0": seq[k], "u": u, "ms": ms})
+            records[-1]["status"] = status
+    return records
+
+
+def judge_records(judge: ROMPC, records: list[dict], ref_cost: dict) -> None:
+    """Add each plan's ``violation`` and ``rel_objective`` (against the reference)."""
+    for r in records:
+        ev = judge.evaluate(r["x0"], r["u"])
         if not np.isfinite(ev.cost):
-            bad += 1
+            r["violation"] = r["rel_objective"] = float("inf")
             continue
-        jr = ref_cost[x0.tobytes()]
-        viol = max(viol, ev.max_violation)
-        rel = max(rel, abs(ev.cost - jr) / max(jr, 1e-300))
-    return {"max_violation": viol, "max_rel_objective": rel, "failed": bad, "n": len(plans)}
+        jr = ref_cost[r["x0"].tobytes()]
+        r["violation"] = float(ev.max_violation)
+        r["rel_objective"] = float(abs(ev.cost - jr) / max(jr, 1e-300))
+
+
+def _reached(r: dict, viol: float = ACC_VIOLATION, rel: float = ACC_REL_OBJECTIVE) -> bool:
+    return r["violation"] <= viol and r["rel_objective"] <= rel
+
+
+def exactness(records: list[dict]) -> dict:
+    """Max violation and relative objective error of the plans with a finite cost, how
+    many plans reached our accuracy and the project's targets, and the first misses."""
+    finite = [r for r in records if np.isfinite(r["violation"])]
+    misses = [r for r in records if not _reached(r)]
+    return {
+        "max_violation": max((r["violation"] for r in finite), default=float("nan")),
+        "max_rel_objective": max((r["rel_objective"] for r in finite), default=float("nan")),
+        "failed": len(records) - len(finite),
+        "n": len(records),
+        "reached": len(records) - len(misses),
+        "reached_targets": sum(
+            _reached(r, TARGET_VIOLATION, TARGET_REL_OBJECTIVE) for r in records
+        ),
+        "misses": [
+            {
+                "scenario": r["scenario"],
+                "index": r["index"],
+                "violation": r["violation"],
+                "rel_objective": r["rel_objective"],
+                "ms": r["ms"],
+                "status": r.get("status", ""),
+            }
+            for r in misses[:MISSES_KEPT]
+        ],
+    }
+
+
+def calibrate(make: Callable, ladder, states: dict, n_cal: int, judge, ref_cost) -> tuple:
+    """``(tolerance, peer, record)``: ``make(tol)`` over the first ``n_cal`` states of each
+    scenario at each tolerance of ``ladder``, loosest first, until every plan reaches our
+    accuracy; the tightest when none does.  ``(None,)``: nothing to calibrate."""
+    if tuple(ladder) == (None,):
+        return None, make(None), []
+    cal = {k: list(range(min(n_cal, len(v)))) for k, v in states.items()}
+    record = []
+    for tol in ladder:
+        t0 = time.perf_counter()
+        peer = make(tol)
+        recs = run_peer(peer, states, cal)
+        judge_records(judge, recs, ref_cost)
+        ms = np.array([r["ms"] for r in recs])
+        ok = sum(_reached(r) for r in recs)
+        record.append(
+            {
+                "tol": tol,
+                "reached": ok,
+                "n": len(recs),
+                "median_ms": float(np.median(ms)),
+                "max_ms": float(ms.max()),
+                "seconds": time.perf_counter() - t0,
+            }
+        )
+        if ok == len(recs):
+            break
+    return tol, peer, record
+
+
+@contextlib.contextmanager
+def quiet_stdout():
+    """File descriptor 1 to /dev/null: OSQP 1.1 prints an unconditional line whenever
+    polishing finds no active row (osqp/osqp#785), CasADi's plugins print on creation."""
+    sys.stdout.flush()
+    libc = ctypes.CDLL(None)
+    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 def set_fifo(priority: int) -> bool:
@@ -378,7 +289,19 @@ def set_normal() -> None:
 
 def machine() -> dict:
     """:func:`bench.common.machine` with the versions of the solvers compared here."""
-    return common_machine(("numpy", "daqp", "osqp", "clarabel", "do-mpc", "casadi"))
+    return common_machine(
+        ("numpy", "scipy", "daqp", "osqp", "clarabel", "piqp", "do-mpc", "casadi")
+    )
+
+
+def _key_values(pairs: list[str], kind: Callable, option: str) -> dict:
+    out = {}
+    for item in pairs or []:
+        key, sep, value = item.partition("=")
+        if not sep or key not in PEERS:
+            raise SystemExit(f"{option} {item!r}: expected PEER=VALUE with PEER in {list(PEERS)}")
+        out[key] = kind(value)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -386,15 +309,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bundle", default="out/controller_bundle.npz")
     parser.add_argument("--duration", type=float, default=40.0, help="s after t = 0")
     parser.add_argument("--repeats", type=int, default=3, help="timed passes of our step")
-    parser.add_argument("--osqp-stride", type=int, default=20, help="plain OSQP: ~1 s a state")
-    parser.add_argument("--dompc-stride", type=int, default=40, help="0: skip do-mpc")
+    parser.add_argument(
+        "--peers", nargs="*", default=DEFAULT_PEERS, choices=[*PEERS, "all"], help="or all"
+    )
+    parser.add_argument(
+        "--stride", action="append", metavar="PEER=K", help="time every K-th state (repeatable)"
+    )
+    parser.add_argument(
+        "--tol", action="append", metavar="PEER=T", help="fix the tolerance (no calibration)"
+    )
+    parser.add_argument("--cal-states", type=int, default=CAL_STATES, help="per scenario")
     parser.add_argument("--ref-stride", type=int, default=40, help="0: skip reference_solve")
     parser.add_argument("--rt-priority", type=int, default=10, help="0: skip the FIFO run")
     parser.add_argument("--max-states", type=int, default=0, help="per scenario (0: all)")
     parser.add_argument("--out", default="out/bench_mpc.json")
     parser.add_argument("--bench-json", default="out/bench.json")
     args = parser.parse_args(argv)
+    if "all" in args.peers:
+        args.peers = list(PEERS)
+    strides = _key_values(args.stride, int, "--stride")
+    fixed_tol = _key_values(args.tol, float, "--tol")
     load_start = os.getloadavg()
+    t_start = time.perf_counter()
     bundle = load_controller_bundle(args.bundle)
     d = mpc_data(bundle)
     t0 = time.perf_counter()
@@ -410,6 +346,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # reference on every state
     qp = SparseQP(d)
+    cqp = CondensedQP(qp)
     ref = ClarabelReference(qp)
     judge = ROMPC(d)
     t0 = time.perf_counter()
@@ -420,14 +357,24 @@ def main(argv: list[str] | None = None) -> int:
     # our step, normal priority, then FIFO
     gc.collect()
     ours = time_ours(d, states, args.repeats)
-    x0_seq = [x for seq in states.values() for x in seq]
-    ours_exact = exactness(judge, x0_seq, [s.u_plan for s in ours["solutions"]], ref_cost)
+    ours_records = [
+        {"scenario": name, "index": k, "x0": x, "u": sol.u_plan, "ms": float("nan")}
+        for (name, k, x), sol in zip(
+            [(name, k, x) for name, seq in states.items() for k, x in enumerate(seq)],
+            ours["solutions"],
+            strict=True,
+        )
+    ]
+    judge_records(judge, ours_records, ref_cost)
+    ours_exact = exactness(ours_records)
     ours_exact["all_ok"] = all(s.ok for s in ours["solutions"])
     ours_exact["certified"] = sum("certified" in s.status for s in ours["solutions"])
-    ours_exact["active_rows_max"] = max(
+    active = [
         int(s.status.split(", ")[-1].split()[0]) if "active rows" in s.status else 0
         for s in ours["solutions"]
-    )
+    ]
+    ours_exact["active_rows_max"] = max(active)
+    ours_exact["states_with_active_rows"] = sum(a > 0 for a in active)
     rt = None
     if args.rt_priority > 0 and set_fifo(args.rt_priority):
         try:
@@ -448,33 +395,61 @@ def main(argv: list[str] | None = None) -> int:
         cross = {"n": len(sub), "max_rel_objective_vs_reference": float(max(diffs))}
 
     # peers
+    import importlib
+    import warnings
+    from types import SimpleNamespace
+
+    ctx = SimpleNamespace(qp=qp, cqp=cqp, d=d, dt=bundle.dt)
     peers: dict[str, dict] = {}
-    makers = [
-        (OsqpPlain.name, lambda: OsqpPlain(qp), args.osqp_stride),
-        (RompcOsqp.name, lambda: RompcOsqp(d), 1),
-    ]
-    if args.dompc_stride > 0:  # one instance for both scenarios (its setup takes ~1 min)
-        dompc: list = []
-        makers.append(
-            (
-                DoMpc.name,
-                lambda: dompc[0] if dompc else dompc.append(DoMpc(d, bundle.dt)) or dompc[0],
-                args.dompc_stride,
-            )
-        )
+    skipped: dict[str, str] = {}
     our_median = float(np.median(ours["wall"]))
-    for name, make, stride in makers:
+    for key in args.peers:
+        factory, cls, stride, module = PEERS[key]
+        try:
+            with warnings.catch_warnings():  # do-mpc announces its optional features
+                warnings.simplefilter("ignore")
+                importlib.import_module(module)
+        except ImportError as exc:
+            skipped[key] = f"{module}: {exc}"
+            print(f"peer {key}: skipped ({skipped[key]})", flush=True)
+            continue
+        stride = strides.get(key, stride)
         t0 = time.perf_counter()
-        ms, plans, x0s, statuses = time_peer(make, states, stride)
-        entry = _stats(ms)
-        entry["statuses"] = statuses
-        entry["ratio"] = entry["median"] / our_median
-        entry["states_stride"] = stride
-        entry["exactness"] = exactness(judge, x0s, plans, ref_cost)
-        entry["seconds"] = time.perf_counter() - t0
-        peers[name] = entry
+        with quiet_stdout():
+            if key in fixed_tol:
+                tol, ladder = fixed_tol[key], []
+                peer = factory(ctx, tol)
+            else:
+                tol, peer, ladder = calibrate(
+                    lambda t, f=factory: f(ctx, t), cls.ladder, states, args.cal_states,
+                    judge, ref_cost,
+                )  # fmt: skip
+            peer.statuses.clear()
+            records = run_peer(peer, states, {k: list(range(0, len(v), stride)) for k, v in states.items()})  # fmt: skip
+        judge_records(judge, records, ref_cost)
+        ms = np.array([r["ms"] for r in records])
+        entry = {
+            "key": key,
+            "name": peer.name,
+            "formulation": peer.formulation,
+            "warm_start": peer.warm_start,
+            "tolerance": {"setting": cls.tol_name, "value": tol},
+            "ladder": ladder,
+            **_stats(ms),
+            "ratio": float(np.median(ms)) / our_median,
+            "states_stride": stride,
+            "statuses": _counts(r["status"] for r in records),  # the timed solves
+            "exactness": exactness(records),
+            "seconds": time.perf_counter() - t0,
+        }
+        if isinstance(peer, DoMpc):
+            entry["nlp_rows"] = peer.rows
+        peers[key] = entry
+        ex = entry["exactness"]
         print(
-            f"peer {name}: {entry['median']:.3f} ms median ({entry['seconds']:.0f} s)", flush=True
+            f"peer {key}: {entry['median']:.3f} ms median, tol {tol}, reached "
+            f"{ex['reached']}/{ex['n']} ({entry['seconds']:.0f} s)",
+            flush=True,
         )
 
     load_end = os.getloadavg()
@@ -493,6 +468,11 @@ def main(argv: list[str] | None = None) -> int:
             "violation": TARGET_VIOLATION,
             "rel_objective": TARGET_REL_OBJECTIVE,
         },
+        "accuracy": {
+            "violation": ACC_VIOLATION,
+            "rel_objective": ACC_REL_OBJECTIVE,
+            "calibration_states_per_scenario": args.cal_states,
+        },
         "exactness": {
             **ours_exact,
             "reference": ClarabelReference.name,
@@ -500,6 +480,7 @@ def main(argv: list[str] | None = None) -> int:
             "reference_cross_check": cross,
         },
         "peers": peers,
+        "peers_skipped": skipped,
         "qp": {
             "n": d.n,
             "m": d.m,
@@ -510,6 +491,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "states": {k: int(v.shape[0]) for k, v in states.items()},
         "repeats": args.repeats,
+        "seconds": time.perf_counter() - t_start,
         "machine": machine(),
         "load": {"start": list(load_start), "end": list(load_end)},
         "command": "python -m bench.mpc_step " + " ".join(sys.argv[1:] if argv is None else argv),
@@ -522,7 +504,11 @@ def main(argv: list[str] | None = None) -> int:
         {
             "mpc_step_ms": result["mpc_step_ms"],
             "mpc_peers": {
-                k: {s: v[s] for s in ("median", "p99", "max", "ratio")} for k, v in peers.items()
+                p["name"]: {
+                    **{s: p[s] for s in ("median", "p99", "max", "ratio", "n")},
+                    "reached": p["exactness"]["reached"],
+                }
+                for p in peers.values()
             },
         },
     )
@@ -530,33 +516,70 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def print_table(r: dict) -> None:
-    def row(name, s, ratio, ex, note=""):
-        ratio_s = "1" if ratio is None else f"{ratio:.0f}x" if ratio >= 10 else f"{ratio:.1f}x"
-        print(
-            f"| {name} | {s['median']:.3f} | {s['p99']:.3f} | {s['max']:.3f} | {ratio_s} | "
-            f"{ex['max_violation']:.1e} | {ex['max_rel_objective']:.1e} | {s['n']} {note}|"
-        )
+def _counts(items) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for item in items:
+        out[item] = out.get(item, 0) + 1
+    return out
 
+
+def _ratio(ratio: float | None) -> str:
+    if ratio is None:
+        return "1"
+    return f"{ratio:,.0f}x" if ratio >= 10 else f"{ratio:.1f}x"
+
+
+def print_table(r: dict) -> None:
+    ex = r["exactness"]
     print()
     print(
         "| step | median ms | p99 ms | max ms | vs ours | max violation | max rel. objective | solves |"
     )
     print("|---|---|---|---|---|---|---|---|")
-    ex = r["exactness"]
-    row("ours (DAQP), normal priority", r["mpc_step_ms"], None, ex)
-    row("ours, thread CPU time", r["mpc_step_cpu_ms"], None, ex)
-    if r["mpc_step_ms_fifo"]:
-        row("ours, SCHED_FIFO", r["mpc_step_ms_fifo"], None, ex)
-        row("ours, SCHED_FIFO, thread CPU", r["mpc_step_cpu_ms_fifo"], None, ex)
-    for name, p in r["peers"].items():
-        row(name, p, p["ratio"], p["exactness"])
+    for name, key in (
+        ("ours (DAQP), normal priority", "mpc_step_ms"),
+        ("ours, thread CPU time", "mpc_step_cpu_ms"),
+        ("ours, SCHED_FIFO", "mpc_step_ms_fifo"),
+        ("ours, SCHED_FIFO, thread CPU", "mpc_step_cpu_ms_fifo"),
+    ):
+        s = r[key]
+        if s:
+            print(
+                f"| {name} | {s['median']:.3f} | {s['p99']:.3f} | {s['max']:.3f} | 1 | "
+                f"{ex['max_violation']:.1e} | {ex['max_rel_objective']:.1e} | {s['n']} |"
+            )
+    acc = r["accuracy"]
+    print(
+        f"\npeers (time to accuracy: violation <= {acc['violation']:g}, relative objective <= "
+        f"{acc['rel_objective']:g}):\n"
+    )
+    print(
+        "| peer | formulation | warm start | tolerance | median ms | p99 ms | max ms | vs ours "
+        "| reached | max violation | max rel. objective | states |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for p in r["peers"].values():
+        e, tol = p["exactness"], p["tolerance"]
+        tol_s = "fixed" if tol["value"] is None else f"{tol['setting']} {tol['value']:g}"
+        print(
+            f"| {p['name']} | {p['formulation']} | {p['warm_start']} | {tol_s} | "
+            f"{p['median']:.3f} | {p['p99']:.3f} | {p['max']:.3f} | {_ratio(p['ratio'])} | "
+            f"{e['reached']}/{e['n']} | {e['max_violation']:.1e} | {e['max_rel_objective']:.1e} "
+            f"| every {p['states_stride']} |"
+        )
+    print("\ncalibration (tolerance: plans that reached our accuracy / calibration states):")
+    for key, p in r["peers"].items():
+        steps = ", ".join(f"{c['tol']:g}: {c['reached']}/{c['n']}" for c in p["ladder"])
+        print(f"  {key}: {steps or 'none (fixed)'}")
+    for key, why in r["peers_skipped"].items():
+        print(f"skipped {key}: {why}")
     t = r["targets"]
     print(
         f"\ntargets: median <= {t['median_ms']} ms, max <= {t['max_ms']} ms, violation <= "
         f"{t['violation']:g}, relative objective <= {t['rel_objective']:g}"
     )
     print(f"load average start {r['load']['start']}, end {r['load']['end']}; {r['machine']['cpu']}")
+    print(f"run: {r['seconds']:.0f} s")
 
 
 if __name__ == "__main__":
