@@ -1,4 +1,16 @@
-"""Shared fixtures: trimmed and linearised CFD models built once per test session."""
+"""Shared fixtures: trimmed and linearised CFD models built once per test session.
+
+One BLAS thread, set before numpy loads and inherited by every node process a test
+starts, as ./run.sh and scripts/montecarlo.sh do: the graph tests assert that a lockstep
+graph equals the reference simulator exactly (0.0), which needs the reference in this
+process and the nodes to sum their products in the same order. (With a 2-thread BLAS
+here and 1 thread in the nodes, which a bench module's import used to cause, they
+differed by 4e-15.)
+"""
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import pytest
 
