@@ -40,21 +40,30 @@ def _parameters(path: Path) -> dict:
     return params
 
 
+def violations(path: Path) -> list[str]:
+    """What is wrong with a parameter file: keys no node declares, repeated defaults."""
+    defaults = declared_defaults()
+    out = []
+    for key, value in _parameters(path).items():
+        if key not in defaults:
+            out.append(f"{path.name}: {key!r} is declared by no node")
+        elif value == defaults[key]:
+            out.append(f"{path.name}: {key} repeats its default {value!r}")
+    return out
+
+
 @pytest.mark.parametrize("name", FILES)
 def test_a_parameter_file_sets_only_declared_parameters_away_from_their_defaults(name):
-    defaults = declared_defaults()
-    for key, value in _parameters(ROOT / name).items():
-        assert key in defaults, f"{name}: {key!r} is declared by no node"
-        assert value != defaults[key], f"{name}: {key} repeats its default {value!r}"
+    assert violations(ROOT / name) == []
 
 
 def test_the_checker_catches_a_repeated_default_and_an_unknown_key(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    duration: 60.0\n    durration: 5.0\n")
-    defaults = declared_defaults()
-    params = _parameters(bad)
-    assert params["duration"] == defaults["duration"]
-    assert "durration" not in defaults
+    assert violations(bad) == [
+        "bad.yaml: duration repeats its default 60.0",
+        "bad.yaml: 'durration' is declared by no node",
+    ]
 
 
 def test_realtime_yaml_switches_the_mode():

@@ -581,8 +581,8 @@ class ROMPC:
         """Solve eq. (14) from ``x0``; see :class:`MPCSolution` for the fields.
 
         DAQP: warm-started dual active set, accepted with the duality-gap certificate
-        (module docstring); without it, a cold DAQP run, then the KKT step from its
-        iterate.  OSQP: ADMM, then the active-set KKT step.  Should that step fail,
+        (module docstring); without it, a cold DAQP run; without it again, the QP has
+        failed (``ok`` False) and the caller flies the shifted plan.  OSQP: ADMM, then the active-set KKT step.  Should that step fail,
         ADMM continues once from where it stopped with ``eps`` tightened 1000-fold and
         the step is retried; failing that, the (tight) ADMM plan is returned, judged by
         its violation, with the failure in ``status``.

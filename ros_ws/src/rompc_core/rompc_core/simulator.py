@@ -207,8 +207,7 @@ def simulate(
     :func:`numpy.random.default_rng`; required when a mode draws.
     ``on_failure``: what to do when a solve is not ``ok`` (its plan must not be used):
     ``"shift"`` continues with the previous ok plan shifted by one MPC step
-    (``planner.shifted_plan(previous)`` if the planner has it, else the plain shift
-    with the last input repeated; the candidate of the recursive-feasibility
+    (``planner.shifted_plan(previous)``: the candidate of the recursive-feasibility
     argument, consistent with ``x_bar``, which followed that plan), ``"raise"`` stops
     with RuntimeError.  The first solve has no fallback.  ``plan_ok`` records the
     solver's verdict and ``plan_status`` what was used.
