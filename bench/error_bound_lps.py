@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import machine, merge_bench_json
+from offline.aero_model import model_from_cfd
 from offline.cfd.build import build_cfd_model
 from offline.config import cfd_config_from_dict, load_config, synthesis_config_from_dict
 from offline.synthesis.rom_stage import build_rom_stage
@@ -47,10 +48,10 @@ def build_lps(cache: Path) -> tuple[dict, np.ndarray]:
     data = load_config(None)
     build = build_cfd_model(cfd_config_from_dict(data), cache_dir=cache)
     syn = synthesis_config_from_dict(data)
-    stage = build_rom_stage(build, syn, cache)
+    model = model_from_cfd(build)
+    stage = build_rom_stage(model, syn, cache)
     cs, cons = syn.control, syn.constraints
-    grid = (build.mesh.ni, build.mesh.nj)
-    kernel = fluid_kernel(stage.fom, cs.substep, grid, max_lags=cs.substeps * cs.tau)
+    kernel = fluid_kernel(stage.fom, cs.substep, model.fluid_order, max_lags=cs.substeps * cs.tau)
     rom, g = stage.rom, stage.gains
     resp = closed_loop_responses(
         kernel, rom.Ar, rom.Br, rom.Cr, g.K, g.L, cs.substep, cs.substeps, cs.tau

@@ -104,10 +104,10 @@ class NestedDissectionFull:
 
 
 class Bordered:
-    """:class:`BorderedLU` (what :class:`BackwardEulerPlant` uses with a grid)."""
+    """:class:`BorderedLU` (what :class:`BackwardEulerPlant` uses with a fluid order)."""
 
     def __init__(self, s: sp.spmatrix, ni: int, nj: int) -> None:
-        self._lu = BorderedLU(s, ni, nj, n_head=N_RIGID)
+        self._lu = BorderedLU(s, grid_permutation(ni, nj), n_head=N_RIGID)
         self.fill = self._lu.lu22.fill
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
@@ -304,7 +304,7 @@ def bench_level(level: int, args) -> dict:
 
     # the convolution plant: kernel (setup), then the same inputs
     t = time.perf_counter()
-    kernel = fluid_kernel(fom, DT, (ni, nj), max_lags=20000)
+    kernel = fluid_kernel(fom, DT, grid_permutation(ni, nj), max_lags=20000)
     setup = time.perf_counter() - t
     conv = ConvolutionPlant(fom, DT, kernel=kernel)
     conv.reset(x0)

@@ -17,8 +17,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
+from offline.aero_model import AeroModelError
 from offline.artifacts import write_json, write_text
 from offline.cfd.build import build_cfd_model, peak_rss_mb
 from offline.cfd.steady import SteadySolveError
@@ -64,26 +66,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = cfd_config_from_dict(data)
     synthesis = synthesis_config_from_dict(data)  # every section checked before long stages
     cache = None if args.no_cache else Path(args.cache)
-    from offline.reports.cfd_report import cfd_report
-
-    build = build_cfd_model(config, cache_dir=cache)
-    # mesh-convergence table: levels 1-3 (the finest affordable in the main job) and the
-    # configured one
-    levels = tuple(sorted({1, 2, 3, config.mesh.level}))
-    if args.quick:
-        levels = (config.mesh.level,)
-    cfd_section, cfd_md = cfd_report(build, out, seed=args.seed, convergence_levels=levels)
+    if args.model is not None:
+        model, cfd_section, cfd_md = _imported_model(args.model, data)
+    else:
+        model, cfd_section, cfd_md = _cfd_model(config, cache, out, args)
     from offline.reports.rom_report import rom_report
     from offline.synthesis.rom_stage import build_rom_stage
 
-    rom_stage = build_rom_stage(build, synthesis, cache)
+    rom_stage = build_rom_stage(model, synthesis, cache)
     rom_section, rom_md = rom_report(rom_stage, out)
     from offline.reports.scenario_report import handover_report, scenario_report
     from offline.reports.tightening_report import tightening_report
     from offline.synthesis.controller_stage import BUNDLE_NAME, build_controller_stage
 
     t_ctrl = time.perf_counter()
-    ctrl = build_controller_stage(build, rom_stage, synthesis, cache, out_bundle=out / BUNDLE_NAME)
+    ctrl = build_controller_stage(model, rom_stage, synthesis, cache, out_bundle=out / BUNDLE_NAME)
     tight_section, tight_md = tightening_report(ctrl.tightening)
     tight_section["seconds_stage"] = time.perf_counter() - t_ctrl
     tight_section["cached"] = ctrl.cached
@@ -97,7 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "scenarios": time.perf_counter() - t_sc,
     }
     report = {
-        "cfd": cfd_section,
+        "cfd" if args.model is None else "model": cfd_section,
         "rom": rom_section,
         "tightening": tight_section,
         "scenarios": sc_section,
@@ -133,6 +130,53 @@ def cmd_run(args: argparse.Namespace) -> int:
         "wrote %s and %s (%.1f s)", out / "report.md", out / "report.json", time.perf_counter() - t0
     )
     return 0
+
+
+def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
+    """Our CFD model (built or cached) and the ``cfd`` report section."""
+    from offline.aero_model import model_from_cfd
+    from offline.reports.cfd_report import cfd_report
+
+    build = build_cfd_model(config, cache_dir=cache)
+    # mesh-convergence table: levels 1-3 (the finest affordable in the main job) and the
+    # configured one
+    levels = tuple(sorted({1, 2, 3, config.mesh.level}))
+    if args.quick:
+        levels = (config.mesh.level,)
+    section, md = cfd_report(build, out, seed=args.seed, convergence_levels=levels)
+    return model_from_cfd(build), section, md
+
+
+def _imported_model(path: str, data: dict):
+    """An aerodynamic model from ``--model FILE`` and the ``model`` report section; the
+    CFD sections of the configuration do not apply to it and are refused."""
+    from offline.aero_model import load_aero_model
+    from offline.config import CFD_SECTIONS
+
+    given = sorted(set(data) & set(CFD_SECTIONS))
+    if given:
+        raise ConfigError(
+            f"config: section(s) {', '.join(given)} configure the built-in CFD model and do "
+            f"not apply to --model {path}; remove them"
+        )
+    t0 = time.perf_counter()
+    model = load_aero_model(path)
+    meta = model.aero.meta
+    section = {
+        **model.provenance,
+        "trim": {k: meta[k] for k in ("thrust0_N", "moment0_Nm", "theta0_rad")},
+        "flight": meta["flight"],
+        "seconds": time.perf_counter() - t0,
+    }
+    md = (
+        "## Aerodynamic model\n\n"
+        f"Imported from `{model.provenance['file']}` (SHA-256 "
+        f"`{model.provenance['sha256'][:16]}`): n_fluid = {model.n_fluid}, coupled to the "
+        f"rigid body of its own M; trim T0 {meta['thrust0_N']:.2f} N, M0 "
+        f"{meta['moment0_Nm']:.3f} N m, theta0 {np.degrees(meta['theta0_rad']):.3f} deg at "
+        f"{meta['flight']['v0']:.2f} m/s, gamma0 {meta['flight']['gamma0_deg']:.2f} deg.\n"
+    )
+    return model, section, md
 
 
 def cmd_cfd(args: argparse.Namespace) -> int:
@@ -277,6 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="out", help="output folder (default: out)")
     run.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     run.add_argument(
+        "--model",
+        help="aerodynamic model file (docs/model_import.md) instead of the built-in CFD",
+    )
+    run.add_argument(
         "--quick",
         action="store_true",
         help="skip the mesh-convergence levels other than the configured one",
@@ -344,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         return args.func(args)
-    except (ConfigError, ModelFileError) as exc:
+    except (ConfigError, ModelFileError, AeroModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:

@@ -32,6 +32,7 @@ _SECTIONS = {
     "uav": UAVParams,
     "flight": FlightCondition,
 }
+CFD_SECTIONS = tuple(_SECTIONS)  # the built-in CFD model's; not for an imported model
 
 
 _SYNTHESIS_SECTIONS = {

@@ -103,8 +103,7 @@ def fluid_subsystem(model: LinearAeroModel) -> DescriptorSystem:
 
 def rightmost_eigenvalues(
     a: sp.spmatrix,
-    ni: int,
-    nj: int,
+    order: np.ndarray,
     shifts: tuple[float, ...] = (0.5, 0.01, -3.0),
     k: int = 8,
     n_head: int = N_RIGID,
@@ -112,7 +111,7 @@ def rightmost_eigenvalues(
     """Eigenvalues of sparse ``a`` nearest each shift (shift-invert), by decreasing real part.
 
     ``a`` is FOM-shaped: ``n_head`` dense-coupled leading unknowns, then the grid
-    block (:class:`BorderedLU` does the shifted solves).  The FOM's two position
+    block in the fluid ``order`` (:class:`BorderedLU` does the shifted solves).  The FOM's two position
     states are pure integrators (the loads do not depend on where the wing is), so
     two eigenvalues are exactly zero; the real shift 0.5 finds any slightly unstable
     rigid-body mode first (a shift of exactly 0 would be singular).  Real shifts
@@ -123,7 +122,7 @@ def rightmost_eigenvalues(
     found = []
     n = a.shape[0]
     for sigma in shifts:
-        lu = BorderedLU(a - sigma * sp.eye(n), ni, nj, n_head=n_head)
+        lu = BorderedLU(a - sigma * sp.eye(n), order, n_head=n_head)
         opinv = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
         found.append(
             spla.eigs(

@@ -31,16 +31,24 @@ def cfd_default():
 
 
 @pytest.fixture(scope="session")
-def rom_level1(cfd_level1):
+def aero_level1(cfd_level1):
+    """The level-1 CFD model as the stages take it (model interface (a), grid order)."""
+    from offline.aero_model import model_from_cfd
+
+    return model_from_cfd(cfd_level1)
+
+
+@pytest.fixture(scope="session")
+def rom_level1(aero_level1):
     """ROM stage (scaled BT of order 8 with static correction, gains) on the level-1 model."""
     from offline.synthesis.rom_stage import build_rom_stage
     from offline.synthesis.settings import ROMSettings, SynthesisConfig
 
-    return build_rom_stage(cfd_level1, SynthesisConfig(rom=ROMSettings(order=8)), None)
+    return build_rom_stage(aero_level1, SynthesisConfig(rom=ROMSettings(order=8)), None)
 
 
 @pytest.fixture(scope="session")
-def bundle_level1(cfd_level1, rom_level1, tmp_path_factory):
+def bundle_level1(aero_level1, rom_level1, tmp_path_factory):
     """Controller bundle of the level-1 model (ROM order 8, the paper's tau = 1000)."""
     from offline.synthesis.controller_stage import build_controller_stage
     from offline.synthesis.settings import ROMSettings, SynthesisConfig
@@ -48,7 +56,7 @@ def bundle_level1(cfd_level1, rom_level1, tmp_path_factory):
 
     path = tmp_path_factory.mktemp("bundle") / "controller_bundle.npz"
     build_controller_stage(
-        cfd_level1, rom_level1, SynthesisConfig(rom=ROMSettings(order=8)), None, path
+        aero_level1, rom_level1, SynthesisConfig(rom=ROMSettings(order=8)), None, path
     )
     return load_controller_bundle(path)
 

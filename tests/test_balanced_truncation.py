@@ -17,10 +17,10 @@ from offline.reduction import (
     lr_adi,
     lr_adi_gramians,
     lr_adi_result,
-    nested_dissection,
     penzl_shifts,
 )
 from offline.reduction.balanced_truncation import _choose_order
+from rompc_core.sparse_lu import nested_dissection
 from rompc_core.systems import DescriptorSystem, SystemShapeError
 
 # ------------------------------------------------------------------------ systems

@@ -16,6 +16,7 @@ from offline.cfd.verify import (
     linear_vs_nonlinear,
 )
 from offline.uav import parasite_drag
+from rompc_core.sparse_lu import grid_permutation
 
 
 def _derivs(build):
@@ -108,7 +109,7 @@ def test_fluid_subsystem_is_stable(cfd_level1):
     assert eigs[0].real < 0.0, eigs[:4]
     # the nested-dissection shift-invert (the report's path) finds the same modes
     mesh = cfd_level1.mesh
-    ordered = fluid_eigenvalues(cfd_level1.model, grid=(mesh.ni, mesh.nj))
+    ordered = fluid_eigenvalues(cfd_level1.model, order=grid_permutation(mesh.ni, mesh.nj))
     assert ordered.shape == eigs.shape
     np.testing.assert_allclose(ordered, eigs, rtol=1e-6, atol=1e-8)
 

@@ -21,7 +21,7 @@ def _arrays():
 
 
 def _meta():
-    return {k: 1 for k in META} | {"grid": [2, 2], "trim": {}}
+    return {k: 1 for k in META} | {"model": {"source": "cfd", "grid": [2, 2]}, "trim": {}}
 
 
 def test_round_trip_keeps_every_field(tmp_path):
@@ -31,7 +31,7 @@ def test_round_trip_keeps_every_field(tmp_path):
     for name in FIELDS:
         assert name in b.arrays
     assert b.fom_A.nnz == 8
-    assert b.grid == (2, 2)
+    assert b.meta["model"] == {"source": "cfd", "grid": [2, 2]}
 
 
 def test_missing_field_is_refused_on_save_and_on_load(tmp_path):

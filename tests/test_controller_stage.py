@@ -16,9 +16,9 @@ CONFIG = SynthesisConfig(rom=ROMSettings(order=8), control=ControlSettings(tau=1
 
 
 @pytest.fixture(scope="module")
-def stage(cfd_level1, rom_level1, tmp_path_factory):
+def stage(aero_level1, rom_level1, tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
-    return cache, build_controller_stage(cfd_level1, rom_level1, CONFIG, cache)
+    return cache, build_controller_stage(aero_level1, rom_level1, CONFIG, cache)
 
 
 def test_tightened_sets_are_inside_the_original_ones_and_x_f_is_certified(stage):
@@ -59,10 +59,10 @@ def test_scenario_a_converges_inside_the_constraints_and_the_bounds(stage):
 
 
 def test_second_run_loads_the_cached_bundle_and_copies_it_out(
-    cfd_level1, rom_level1, stage, tmp_path
+    aero_level1, rom_level1, stage, tmp_path
 ):
     cache, first = stage
-    again = build_controller_stage(cfd_level1, rom_level1, CONFIG, cache, tmp_path / "b.npz")
+    again = build_controller_stage(aero_level1, rom_level1, CONFIG, cache, tmp_path / "b.npz")
     assert again.cached and not first.cached
     np.testing.assert_array_equal(again.bundle.z_tight, first.bundle.z_tight)
     assert (tmp_path / "b.npz").is_file()
@@ -74,14 +74,14 @@ def test_scenario_names_are_checked(stage):
     assert loop_parts(stage[1].bundle).planner is not None
 
 
-def test_the_cache_key_changes_with_the_code_that_made_the_bundle(cfd_level1, monkeypatch):
+def test_the_cache_key_changes_with_the_code_that_made_the_bundle(aero_level1, monkeypatch):
     """Editing the synthesis, control or reduction code is a new bundle (no hand-bumped
     version string): the key holds the digest of those sources."""
     from pathlib import Path
 
     from offline.synthesis import controller_stage
 
-    before = controller_stage.synthesis_key(cfd_level1, CONFIG)
+    before = controller_stage.synthesis_key(aero_level1, CONFIG)
     read = Path.read_bytes
 
     def edited(path):
@@ -89,6 +89,6 @@ def test_the_cache_key_changes_with_the_code_that_made_the_bundle(cfd_level1, mo
         return data + b"# edited" if path.name == "tightening.py" else data
 
     monkeypatch.setattr(Path, "read_bytes", edited)
-    assert controller_stage.synthesis_key(cfd_level1, CONFIG) != before
+    assert controller_stage.synthesis_key(aero_level1, CONFIG) != before
     monkeypatch.undo()
-    assert controller_stage.synthesis_key(cfd_level1, CONFIG) == before
+    assert controller_stage.synthesis_key(aero_level1, CONFIG) == before

@@ -4,7 +4,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
-from rompc_core.sparse_lu import BorderedLU
+from rompc_core.sparse_lu import BorderedLU, grid_permutation
 from rompc_core.vehicle import N_RIGID
 
 
@@ -40,7 +40,7 @@ def test_bordered_lu_solves_fom_shaped_systems_exactly(cfd_level1):
     mesh = cfd_level1.mesh
     a, _, _ = standard_form(assemble_fom(cfd_level1.model))
     matrix = (sp.eye(a.shape[0]) - 0.01 * a).tocsr()  # one backward-Euler step
-    lu = BorderedLU(matrix, mesh.ni, mesh.nj)
+    lu = BorderedLU(matrix, grid_permutation(mesh.ni, mesh.nj))
     rhs = np.random.default_rng(3).standard_normal(a.shape[0])
     for trans, mat in (("N", matrix), ("T", matrix.T)):
         x = lu.solve(rhs, trans=trans)
@@ -50,7 +50,7 @@ def test_bordered_lu_solves_fom_shaped_systems_exactly(cfd_level1):
 def test_positions_are_integrators_and_the_rest_is_reported(cfd_level1):
     mesh = cfd_level1.mesh
     a, _, _ = standard_form(assemble_fom(cfd_level1.model))
-    lam = rightmost_eigenvalues(a, mesh.ni, mesh.nj)
+    lam = rightmost_eigenvalues(a, grid_permutation(mesh.ni, mesh.nj))
     # the loads do not depend on where the wing is: p_x and p_z are pure integrators
     assert np.sum(np.abs(lam) < 1e-8) >= 1
     assert lam[0].real >= -1e-8

@@ -1,18 +1,34 @@
-"""The main job on the default model (slow: ~6 min from an empty cache; run with -m slow).
+"""The main job on the default model (about 4 min from an empty cache, in CI too).
 
 What issue 3 asks to be shown on the default model: A_eps stable on the full-size
 error system, the Table 1 analogue, and scenario A converging with no constraint
 violated, the nominal plans inside the tightened sets and the observed errors below
-their bounds."""
+their bounds. And what issue 13 asks: the default job does not change. Its figures
+are compared with ``tests/data/default_job_golden.json`` (trim, reduction, Table 1,
+the closed-loop margins), written from the report of the commit it names; a change
+that moves them beyond round-off fails here until the file is rewritten on purpose::
+
+    UAV_ROMPC_WRITE_GOLDEN=1 .venv/bin/python -m pytest tests/test_pipeline_default.py
+"""
 
 import json
+import os
+import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from offline.cli import main
 
-pytestmark = pytest.mark.slow
+GOLDEN = Path(__file__).parent / "data" / "default_job_golden.json"
+# the offline figures are deterministic sums: round-off; the closed-loop margins pass
+# through 8,000 QP solves and an active-set decision each: round-off amplified
+OFFLINE_RTOL, CLOSED_LOOP_RTOL = 1e-9, 1e-6
+ROM_FIGURES = (
+    "n_rom", "hsv_tail_ratio", "bt_error_bound", "bt_grid_error", "corrected_grid_error",
+    "a_eps_spectral_abscissa",
+)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -47,3 +63,42 @@ def test_scenarios_converge_inside_the_constraints_and_the_bounds(report, run):
     assert s["nominal_plan_max_violation_of_tightened"] <= 1e-7
     assert max(s["max_abs_error_over_bound"].values()) <= 1.0, s["max_abs_error_over_bound"]
     assert (report[1] / s["figure"]).stat().st_size > 0
+
+
+def golden_figures(r: dict) -> dict:
+    """The figures of a report that define the default job's behaviour."""
+    cfd, rom = r["cfd"], r["rom"]
+    return {
+        "offline": {
+            **{k: cfd[k] for k in ("alpha0_deg", "theta0_deg", "thrust0_N", "moment0_Nm")},
+            "lift_slope_per_rad": cfd["lift_slope_per_rad"],
+            **{k: rom[k] for k in ROM_FIGURES},
+            **{
+                f"{row['name']}.{part}": row[part]
+                for row in r["tightening"]["rows"]
+                for part in ("difference", "omega_part", "r_part", "first_term")
+            },
+            "terminal_rows": r["tightening"]["terminal_rows"],
+        },
+        "closed_loop": {
+            f"{run}.{kind}.{name}": value
+            for run, s in r["scenarios"].items()
+            for kind in ("min_margin", "max_abs_error_over_bound")
+            for name, value in s[kind].items()
+        },
+    }
+
+
+def test_the_default_job_gives_the_committed_figures(report):
+    figures = golden_figures(report[0])
+    if os.environ.get("UAV_ROMPC_WRITE_GOLDEN") == "1":
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+        GOLDEN.write_text(json.dumps({"commit": commit, **figures}, indent=1) + "\n")
+    golden = json.loads(GOLDEN.read_text())
+    for part, rtol in (("offline", OFFLINE_RTOL), ("closed_loop", CLOSED_LOOP_RTOL)):
+        assert sorted(figures[part]) == sorted(golden[part]), part
+        got = np.array([figures[part][k] for k in sorted(golden[part])], dtype=float)
+        want = np.array([golden[part][k] for k in sorted(golden[part])], dtype=float)
+        np.testing.assert_allclose(got, want, rtol=rtol, atol=1e-12, err_msg=part)

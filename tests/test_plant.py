@@ -6,6 +6,7 @@ import scipy.sparse as sp
 
 from offline.fom import assemble_fom
 from rompc_core.plant import BackwardEulerPlant, ConvolutionPlant
+from rompc_core.sparse_lu import grid_permutation
 from rompc_core.systems import DescriptorSystem
 
 
@@ -20,7 +21,7 @@ def test_scalar_backward_euler_recursion():
 def test_fom_plant_with_bordered_solver_matches_the_plain_sparse_solve(cfd_level1):
     fom = assemble_fom(cfd_level1.model)
     mesh = cfd_level1.mesh
-    fast = BackwardEulerPlant(fom, 0.01, grid=(mesh.ni, mesh.nj))
+    fast = BackwardEulerPlant(fom, 0.01, order=grid_permutation(mesh.ni, mesh.nj))
     plain = BackwardEulerPlant(fom, 0.01)
     rng = np.random.default_rng(2)
     x = np.zeros(fom.n)
@@ -50,9 +51,9 @@ def test_convolution_plant_equals_backward_euler_to_round_off(cfd_level1):
     """The kernel form of the backward-Euler step (rompc_core.fluid_kernel) flies
     the same trajectory as the sparse-LU plant, including an initial fluid state."""
     fom = assemble_fom(cfd_level1.model)
-    grid = (cfd_level1.mesh.ni, cfd_level1.mesh.nj)
-    ref = BackwardEulerPlant(fom, dt=0.01, grid=grid)
-    conv = ConvolutionPlant(fom, dt=0.01, grid=grid)
+    order = grid_permutation(cfd_level1.mesh.ni, cfd_level1.mesh.nj)
+    ref = BackwardEulerPlant(fom, dt=0.01, order=order)
+    conv = ConvolutionPlant(fom, dt=0.01, order=order)
     rng = np.random.default_rng(11)
     x0 = np.zeros(fom.n)
     x0[:6] = [3.0, -2.0, 0.02, 0.5, -0.3, 0.01]

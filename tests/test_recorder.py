@@ -846,7 +846,7 @@ def test_run_graph_refuses_a_bundle_of_another_configuration_before_starting_any
         "substeps": 5,
         "horizon": 20,
         "tau": 1000,
-        "grid": [2, 2],
+        "model": {"source": "cfd", "grid": [2, 2]},
         "trim": {"theta0": 0.0},
         "state_names": ["x"],
         "input_names": ["u"],

@@ -8,12 +8,12 @@ from offline.synthesis.rom_stage import build_rom_stage
 from offline.synthesis.settings import ROMSettings, SynthesisConfig
 
 
-def test_rom_stage_reports_a_stable_error_system_and_caches_the_reduction(cfd_level1, tmp_path):
+def test_rom_stage_reports_a_stable_error_system_and_caches_the_reduction(aero_level1, tmp_path):
     cache = tmp_path / "cache"
     config = SynthesisConfig(rom=ROMSettings(order=12))
-    stage = build_rom_stage(cfd_level1, config, cache)
+    stage = build_rom_stage(aero_level1, config, cache)
     section, md = rom_report(stage, tmp_path)
-    assert section["n_fom"] == cfd_level1.model.n_cfd + 6
+    assert section["n_fom"] == aero_level1.n_fluid + 6
     assert section["n_rom"] == 6 + 12
     # the BT error on the frequency grid is below its bound (up to the low-rank Gramians)
     assert section["bt_grid_error"] <= section["bt_error_bound"]
@@ -21,16 +21,16 @@ def test_rom_stage_reports_a_stable_error_system_and_caches_the_reduction(cfd_le
     assert not section["fom_unstable"]
     assert (tmp_path / "rom_hsv.png").stat().st_size > 0
     assert len(list(cache.glob("bt-*.npz"))) == 1
-    again = build_rom_stage(cfd_level1, config, cache)  # from the cache
+    again = build_rom_stage(aero_level1, config, cache)  # from the cache
     assert again.rom.n == stage.rom.n
     np.testing.assert_allclose(again.rom.Ar, stage.rom.Ar)
     assert "Reduced order model" in md
 
 
-def test_static_correction_makes_the_rom_steady_state_exact(cfd_level1):
+def test_static_correction_makes_the_rom_steady_state_exact(aero_level1):
     """With the correction, the lifted ROM steady state for any rigid-body state equals
     the FOM's, and the coupled ROM keeps the FOM's slow rigid-body eigenvalues."""
-    stage = build_rom_stage(cfd_level1, SynthesisConfig(rom=ROMSettings(order=8)), None)
+    stage = build_rom_stage(aero_level1, SynthesisConfig(rom=ROMSettings(order=8)), None)
     rom, a = stage.rom, stage.a
     rng = np.random.default_rng(3)
     xi = np.concatenate([[0.0, 0.0], rng.standard_normal(4) * [0.05, 1.0, 0.5, 0.02]])

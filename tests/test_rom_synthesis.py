@@ -11,7 +11,7 @@ from offline.fom import assemble_fom, standard_form
 from offline.rom import couple_rom
 from offline.synthesis.error_system import assemble_error_system, error_system_eigenvalues
 from offline.synthesis.gains import design_gains
-from rompc_core.sparse_lu import grid_lu
+from rompc_core.sparse_lu import OrderedLU, grid_permutation
 from rompc_core.systems import zoh
 from rompc_core.vehicle import N_RIGID
 
@@ -26,7 +26,8 @@ def setup(cfd_level1):
     a, b, bw = standard_form(fom)
     inputs = -np.hstack([m.G0, m.C0])
     cols = [
-        grid_lu(m.H0 + s * sp.diags(m.A0), mesh.ni, mesh.nj).solve(inputs) for s in (0.0, 5.0, 30.0)
+        OrderedLU(m.H0 + s * sp.diags(m.A0), grid_permutation(mesh.ni, mesh.nj)).solve(inputs)
+        for s in (0.0, 5.0, 30.0)
     ]
     v = np.linalg.qr(np.hstack(cols))[0]
     w = v @ np.linalg.inv(v.T @ (m.A0[:, None] * v)).T  # W^T A0 V = I
@@ -53,7 +54,7 @@ def test_rom_matches_the_fom_steady_gain(setup):
     xf = np.zeros(a.shape[0])
     xf[2] = 1e-3
     # quasi-static fluid response: A_ff w = -A_f,rb xi
-    lu = grid_lu(a[N_RIGID:, N_RIGID:], mesh.ni, mesh.nj)
+    lu = OrderedLU(a[N_RIGID:, N_RIGID:], grid_permutation(mesh.ni, mesh.nj))
     xf[N_RIGID:] = -lu.solve(a[N_RIGID:, :N_RIGID] @ xf[:N_RIGID])
     acc_full = (a @ xf)[5]
     xr = np.zeros(rom.n)
@@ -88,7 +89,7 @@ def test_error_system_is_stable_on_the_full_size_model(setup):
     g = design_gains(rom, D_MAX, V_MAX)
     err = assemble_error_system(a, b, bw, fom.C, rom, g.K, g.L)
     assert err.A.shape == (a.shape[0] + rom.n,) * 2
-    lam = error_system_eigenvalues(err, mesh.ni, mesh.nj)
+    lam = error_system_eigenvalues(err, grid_permutation(mesh.ni, mesh.nj))
     assert lam[0].real < 0.0, lam[:4]
 
 

@@ -30,7 +30,7 @@ from rompc_core.scenarios import (
     scenario_b,
 )
 from rompc_core.simulator import PAPER_CONSTRAINTS, metrics, simulate
-from rompc_core.sparse_lu import grid_lu
+from rompc_core.sparse_lu import OrderedLU, grid_permutation
 from rompc_core.systems import DescriptorSystem, zoh
 
 
@@ -134,13 +134,14 @@ def level1(cfd_level1):
     a, b, bw = standard_form(fom)
     inputs = -np.hstack([m.G0, m.C0])
     cols = [
-        grid_lu(m.H0 + s * sp.diags(m.A0), mesh.ni, mesh.nj).solve(inputs) for s in (0.0, 5.0, 30.0)
+        OrderedLU(m.H0 + s * sp.diags(m.A0), grid_permutation(mesh.ni, mesh.nj)).solve(inputs)
+        for s in (0.0, 5.0, 30.0)
     ]
     v = np.linalg.qr(np.hstack(cols))[0]
     w = v @ np.linalg.inv(v.T @ (m.A0[:, None] * v)).T  # W^T A0 V = I
     rom = couple_rom(a, b, bw, fom.C, v, w, m.A0)
     gains = design_gains(rom, DISTURBANCE_BOX, NOISE_BOX)
-    return {"model": m, "grid": (mesh.ni, mesh.nj), "fom": fom, "a": a, "b": b, "rom": rom,
+    return {"model": m, "order": grid_permutation(mesh.ni, mesh.nj), "fom": fom, "a": a, "b": b, "rom": rom,
             "gains": gains}  # fmt: skip
 
 
@@ -223,7 +224,7 @@ def test_control_law_is_nominal_input_plus_feedback_on_the_estimate_error():
 def test_scenario_b_is_a_steady_state_of_the_fom_and_of_the_rom_moving_forward_and_up(level1):
     m, fom, a, b, rom = level1["model"], level1["fom"], level1["a"], level1["b"], level1["rom"]
     flight = flight_from_meta(m.meta)
-    sc = scenario_b(fom, rom.Ar, rom.Br, grid=level1["grid"], **flight)
+    sc = scenario_b(fom, rom.Ar, rom.Br, order=level1["order"], **flight)
     vx, vz = sc.info["dp_x_dot"], sc.info["dp_z_dot"]
     # 5 m/s faster: moving forward, i.e. towards -x (x is aft); shallower: upwards
     assert vx < -4.0 and vz > 0.0
@@ -254,7 +255,7 @@ def test_scenario_b_is_a_steady_state_of_the_fom_and_of_the_rom_moving_forward_a
     np.testing.assert_allclose(sc.ubar_pre, u_b, rtol=1e-8)
     assert sc.xbar0[2] == pytest.approx(sc.xf0[2], rel=1e-8)
     # and the backward-Euler plant keeps flying it: positions advance by dt * dp_dot
-    plant = BackwardEulerPlant(fom, 0.01, grid=level1["grid"])
+    plant = BackwardEulerPlant(fom, 0.01, order=level1["order"])
     x1 = sc.xf0
     for _ in range(5):
         x1 = plant.step(x1, u_b)
@@ -265,7 +266,7 @@ def test_scenario_b_is_a_steady_state_of_the_fom_and_of_the_rom_moving_forward_a
 
 def test_scenario_a_with_the_test_planner_converges_on_the_level1_cfd_model(level1):
     rom, g, fom = level1["rom"], level1["gains"], level1["fom"]
-    plant = BackwardEulerPlant(fom, 0.01, grid=level1["grid"])
+    plant = BackwardEulerPlant(fom, 0.01, order=level1["order"])
     est = ReducedOrderEstimator(rom.Ar, rom.Br, rom.Cr, g.L)
     nominal = NominalROM(rom.Ar, rom.Br)
     planner = LQRTestPlanner(g.Ad, g.Bd, g.Q, g.R)

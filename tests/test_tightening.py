@@ -19,6 +19,7 @@ from offline.synthesis.tightening import (
 )
 from rompc_core.bounds import ConstraintBounds
 from rompc_core.plant import BackwardEulerPlant
+from rompc_core.sparse_lu import grid_permutation
 from rompc_core.systems import zoh
 
 H, SUB = 0.01, 5
@@ -30,14 +31,14 @@ def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_leve
     st, mesh = rom_level1, cfd_level1.mesh
     rom, g = st.rom, st.gains
     tau = 12
-    kern = fluid_kernel(st.fom, H, (mesh.ni, mesh.nj), max_lags=SUB * tau)
+    kern = fluid_kernel(st.fom, H, grid_permutation(mesh.ni, mesh.nj), max_lags=SUB * tau)
     resp = closed_loop_responses(kern, rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
     n, m = rom.Br.shape
     rng = np.random.default_rng(7)
     r = rng.standard_normal((tau, n + m)) * 0.1
     w = rng.standard_normal((SUB * tau, 9)) * 0.1
     # brute force
-    plant = BackwardEulerPlant(st.fom, dt=H, grid=(mesh.ni, mesh.nj))
+    plant = BackwardEulerPlant(st.fom, dt=H, order=grid_permutation(mesh.ni, mesh.nj))
     phi_e, gam_u, gam_y = estimator_zoh(rom.Ar, rom.Br, rom.Cr, g.L, H)
     phi_h, gam_h = zoh(rom.Ar, rom.Br, H)
     xf = np.zeros(st.fom.n)
@@ -85,7 +86,7 @@ def test_between_samples_a_worst_nominal_beats_the_sample_bound_and_the_default_
     st, mesh = rom_level1, cfd_level1.mesh
     rom, g = st.rom, st.gains
     tau, row = 1000, 5  # dtheta_dot
-    kern = fluid_kernel(st.fom, H, (mesh.ni, mesh.nj), max_lags=SUB * tau)
+    kern = fluid_kernel(st.fom, H, grid_permutation(mesh.ni, mesh.nj), max_lags=SUB * tau)
     resp = closed_loop_responses(kern, rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
     cons = ConstraintBounds()
     _, r_box = r_part_box(g.Ad, g.Bd, cons.state_burn_in, cons.input)
@@ -100,7 +101,7 @@ def test_between_samples_a_worst_nominal_beats_the_sample_bound_and_the_default_
     coeff, seq = resp.c_r[worst, ::-1, row, :], lps[worst][1]
     dyn = np.abs(seq[1:, :n] - seq[:-1, :n] @ g.Ad.T - seq[:-1, n:] @ g.Bd.T).max()
     assert dyn < 1e-7 * r_box.max() and np.all(np.abs(seq) <= r_box * (1 + 1e-6))
-    plant = BackwardEulerPlant(st.fom, dt=H, grid=(mesh.ni, mesh.nj))
+    plant = BackwardEulerPlant(st.fom, dt=H, order=grid_permutation(mesh.ni, mesh.nj))
     phi_e, gam_u, gam_y = estimator_zoh(rom.Ar, rom.Br, rom.Cr, g.L, H)
     phi_h, gam_h = zoh(rom.Ar, rom.Br, H)
     xf, xhat = np.zeros(st.fom.n), np.zeros(n)

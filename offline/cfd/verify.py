@@ -18,7 +18,7 @@ import scipy.sparse.linalg as spla
 from offline.cfd.linearise import LinearAeroModel, NondimensionalDerivatives
 from offline.cfd.residual import EulerResidual
 from offline.cfd.steady import SteadyOptions, SteadySolver
-from rompc_core.sparse_lu import OrderedLU, grid_lu
+from rompc_core.sparse_lu import OrderedLU
 
 
 def freestream_residual(problem: EulerResidual, xi: np.ndarray, xi_dot: np.ndarray) -> float:
@@ -172,7 +172,7 @@ def fluid_eigenvalues(
     model: LinearAeroModel,
     shifts_per_s: tuple[float, ...] = (0.0, 30.0, 100.0, 300.0),
     k: int = 6,
-    grid: tuple[int, int] | None = None,
+    order: np.ndarray | None = None,
 ) -> np.ndarray:
     """Eigenvalues of ``-A0^{-1} H0`` (1/s) nearest to shifts ``i w`` on the imaginary axis.
 
@@ -183,8 +183,8 @@ def fluid_eigenvalues(
     mode far from every shift is not seen.  Returns the union sorted by decreasing
     real part.
 
-    ``grid = (ni, nj)``: factorise ``J - i w I`` in the mesh's nested-dissection order
-    (:func:`rompc_core.sparse_lu.grid_lu`; on the default mesh 109 s against 157 s
+    ``order``: factorise ``J - i w I`` in this fluid order (the mesh's nested
+    dissection, :func:`rompc_core.sparse_lu.grid_permutation`; on the default mesh 109 s against 157 s
     for letting ARPACK call SuperLU with COLAMD, same eigenvalues to 6e-8, one run at
     load ~11) instead of letting ARPACK call SuperLU itself.
     """
@@ -194,8 +194,9 @@ def fluid_eigenvalues(
         op = jac if w == 0.0 else jac.astype(complex)
         sigma = 1j * w if w else 0.0
         opinv = None
-        if grid is not None:
-            lu = grid_lu(op - sigma * sp.identity(op.shape[0], dtype=op.dtype, format="csc"), *grid)
+        if order is not None:
+            shifted = op - sigma * sp.identity(op.shape[0], dtype=op.dtype, format="csc")
+            lu = OrderedLU(shifted, order)
             opinv = spla.LinearOperator(op.shape, matvec=lu.solve, dtype=op.dtype)
         vals = spla.eigs(
             op, k=k, sigma=sigma, which="LM", return_eigenvectors=False, tol=1e-8, OPinv=opinv

@@ -12,7 +12,6 @@ from offline.reduction.balanced_truncation import (
     lr_adi,
     lr_adi_gramians,
     lr_adi_result,
-    nested_dissection,
     penzl_shifts,
 )
 from offline.reduction.frequency_response import (
@@ -35,7 +34,6 @@ __all__ = [
     "lr_adi",
     "lr_adi_gramians",
     "lr_adi_result",
-    "nested_dissection",
     "penzl_shifts",
     "static_correction",
     "transfer_function",

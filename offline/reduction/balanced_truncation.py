@@ -56,7 +56,7 @@ it to the measured cost, ``round(t_factor / t_step)`` uses (at most 8).
 
 **Factorisations.**  One sparse LU of ``A + p E`` per distinct shift (complex for
 complex shifts), after a fill-reducing nested-dissection ordering of the pattern of
-``A + E`` computed once (:func:`nested_dissection`) and with threshold pivoting;
+``A + E`` computed once (:func:`rompc_core.sparse_lu.nested_dissection`) and with threshold pivoting;
 the first solve with every factorisation is checked by its backward error and a
 factorisation that fails it is redone with partial pivoting.  Fixed (cyclic)
 shifts keep their factors; projection shifts are dropped after their last use.
@@ -103,8 +103,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse import csgraph
 
+from rompc_core.sparse_lu import nested_dissection
 from rompc_core.systems import DescriptorSystem, SystemShapeError
 
 _SUPERLU_ORDERINGS = ("NATURAL", "MMD_ATA", "MMD_AT_PLUS_A", "COLAMD")
@@ -184,57 +184,6 @@ def compress_columns(Z: np.ndarray, compress_tol: float) -> np.ndarray:
     keep = s2 > max(compress_tol, 10 * _EPS) * s2[-1] if s2[-1] > 0 else np.zeros(s2.size, bool)
     zc = Z @ y[:, keep][:, ::-1]
     return zc
-
-
-def nested_dissection(pattern, leaf_size: int = 64) -> np.ndarray:
-    """Fill-reducing symmetric ordering of a sparsity pattern (automatic nested dissection).
-
-    George's level-structure bisection: from a pseudo-peripheral vertex, the BFS level
-    that halves the vertices is a separator (edges join equal or adjacent levels); the
-    two sides are ordered recursively, the separator last.  Works on any graph; on the
-    2-D CFD mesh it halves SuperLU's fill against COLAMD.
-    """
-    G = abs(sp.csr_matrix(pattern))
-    if G.shape[0] != G.shape[1]:
-        raise SystemShapeError(f"pattern must be square, got {G.shape}")
-    G = (G + G.T).tocsr()
-    G.setdiag(0)
-    G.eliminate_zeros()
-    G.data[:] = 1.0
-    out: list[np.ndarray] = []
-
-    def split(idx: np.ndarray) -> None:
-        if idx.size <= leaf_size:
-            out.append(idx)
-            return
-        sub = G[idx][:, idx]
-        ncomp, labels = csgraph.connected_components(sub, directed=False)
-        if ncomp > 1:
-            sizes = np.bincount(labels)
-            small = sizes[labels] <= leaf_size
-            if small.any():
-                out.append(idx[small])
-            for c in np.flatnonzero(sizes > leaf_size):
-                split(idx[labels == c])
-            return
-        start = 0
-        for _ in range(2):
-            start = csgraph.breadth_first_order(sub, start, directed=False)[0][-1]
-        level = csgraph.shortest_path(sub, unweighted=True, directed=False, indices=start)
-        level = level.astype(int)
-        mid = int(np.searchsorted(np.cumsum(np.bincount(level)), idx.size / 2))
-        low, high = level < mid, level > mid
-        if not low.any() or not high.any():
-            out.append(idx)
-            return
-        split(idx[low])
-        split(idx[high])
-        out.append(idx[level == mid])
-
-    split(np.arange(G.shape[0]))
-    perm = np.concatenate(out) if out else np.zeros(0, int)
-    assert perm.size == G.shape[0]
-    return perm
 
 
 # ----------------------------------------------------------------- shifted solves

@@ -29,7 +29,7 @@ from offline.cfd.verify import (
     lift_slope_theory,
     linear_vs_nonlinear,
 )
-from rompc_core.sparse_lu import grid_lu
+from rompc_core.sparse_lu import OrderedLU, grid_permutation
 
 log = logging.getLogger(__name__)
 
@@ -167,11 +167,12 @@ def cfd_report(
 
     d = nondimensional_derivatives(problem, w0, colour_cells(problem.mesh.ni, problem.mesh.nj))
     jac = jacobian_errors(problem, w0, d, rng)
-    lu = grid_lu(d.dF_dw, problem.mesh.ni, problem.mesh.nj)
+    order = grid_permutation(problem.mesh.ni, problem.mesh.nj)
+    lu = OrderedLU(d.dF_dw, order)
     lvn = linear_vs_nonlinear(problem, w0, d, lu=lu, options=cfg.steady)
     slope = lift_slope(problem, d, lu)
     theory = lift_slope_theory(cfg.flight.mach, cfg.mesh.thickness)
-    eigs = fluid_eigenvalues(model, grid=(problem.mesh.ni, problem.mesh.nj))
+    eigs = fluid_eigenvalues(model, order=order)
     conv = mesh_convergence(build, convergence_levels)
     figures = plot_pressure(problem, w0, out_dir)
 

@@ -1,7 +1,7 @@
 """The controller stage: fluid kernel, tightened constraints (Table 1), terminal
 ingredients, the QP data, scenario data and the controller bundle the nodes load.
 
-Cached as one bundle keyed by the CFD model's key and the whole synthesis
+Cached as one bundle keyed by the fluid model's key and the whole synthesis
 configuration: a second run with the same configuration loads it in a second.
 """
 
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from offline.aero_model import AeroVehicleModel
 from offline.artifacts import config_hash, source_digest
-from offline.cfd.build import CFDBuild
 from offline.synthesis.handover import steady_flight_first_term
 from offline.synthesis.rom_stage import ROMStage
 from offline.synthesis.settings import SynthesisConfig
@@ -58,11 +58,8 @@ SOURCES = (
 )
 
 
-def synthesis_key(build: CFDBuild, config: SynthesisConfig) -> str:
-    return config_hash(
-        "controller", source_digest(*SOURCES), build.model.meta.get("cache_key", ""),
-        config.as_dict(),
-    )  # fmt: skip
+def synthesis_key(model: AeroVehicleModel, config: SynthesisConfig) -> str:
+    return config_hash("controller", source_digest(*SOURCES), model.key, config.as_dict())
 
 
 @dataclass
@@ -73,30 +70,30 @@ class ControllerStage:
     cached: bool
 
 
-def _scenario_b(build: CFDBuild, stage: ROMStage, kernel: FluidKernel):
+def _scenario_b(model: AeroVehicleModel, stage: ROMStage, kernel: FluidKernel):
     """Scenario B (paper V.C.2): the FOM's and the ROM's steady states of the
     V = 35 m/s, gamma = -2 deg flight, and the loads of the FOM's fluid state."""
     sc = scenario_b(
         stage.fom,
         stage.rom.Ar,
         stage.rom.Br,
-        **flight_from_meta(build.model.meta),
+        **flight_from_meta(model.aero.meta),
         lead=SCENARIO_B_LEAD,
-        grid=(build.mesh.ni, build.mesh.nj),
+        order=model.fluid_order,
     )
     free = kernel.free_response(sc.xf0[N_RIGID:], kernel.lags)
     return sc, free
 
 
 def build_controller_stage(
-    build: CFDBuild,
+    model: AeroVehicleModel,
     stage: ROMStage,
     config: SynthesisConfig,
     cache: Path | None,
     out_bundle: Path | None = None,
 ) -> ControllerStage:
     """Everything after the ROM; writes the bundle to ``out_bundle`` (and the cache)."""
-    key = synthesis_key(build, config)
+    key = synthesis_key(model, config)
     path = cache / f"controller-{key}.npz" if cache else None
     if path is not None and path.is_file():
         try:
@@ -110,17 +107,16 @@ def build_controller_stage(
     seconds: dict[str, float] = {}
     cs, cons = config.control, config.constraints
     h = cs.substep
-    grid = (build.mesh.ni, build.mesh.nj)
     rom, g = stage.rom, stage.gains
     n, m = rom.Br.shape
 
     t0 = time.perf_counter()
     log.info("controller: fluid kernel of the backward-Euler FOM at h = %g s", h)
-    kernel = fluid_kernel(stage.fom, h, grid, max_lags=cs.substeps * cs.tau)
+    kernel = fluid_kernel(stage.fom, h, model.fluid_order, max_lags=cs.substeps * cs.tau)
     seconds["fluid_kernel"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    sc_b, free_b = _scenario_b(build, stage, kernel)
+    sc_b, free_b = _scenario_b(model, stage, kernel)
     # the first term of the error bounds for windows that start on B's pre-intercept flight
     plant_b = ConvolutionPlant(stage.fom, dt=h, kernel=kernel)
     plant_b.register_free_response(sc_b.xf0[N_RIGID:], free_b)  # computed once
@@ -141,7 +137,7 @@ def build_controller_stage(
     log.info("controller: error bounds (tau = %d, %d LPs)", cs.tau, n_lps)
     tight = tighten_constraints(
         stage.fom,
-        grid,
+        model.fluid_order,
         rom.Ar,
         rom.Br,
         rom.Cr,
@@ -258,15 +254,15 @@ def build_controller_stage(
         "substeps": cs.substeps,
         "horizon": cs.horizon,
         "tau": cs.tau,
-        "grid": list(grid),
-        "trim": {k: v for k, v in build.model.meta.items() if isinstance(v, (int, float, str))},
+        "model": model.provenance,
+        "trim": {k: v for k, v in model.aero.meta.items() if isinstance(v, (int, float, str))},
         "state_names": list(RIGID_STATES) + [f"fluid_{i}" for i in range(rom.n_fluid)],
         "input_names": list(INPUTS),
         "tightening": tightening,
         "seconds": seconds,
         "kernel_truncation": kernel.truncation,
     }
-    cfg = {"cfd": build.config.as_dict(), "synthesis": config.as_dict()}
+    cfg = {**model.config, "synthesis": config.as_dict()}
     target = path or out_bundle
     if target is None:
         raise ValueError("build_controller_stage needs a cache folder or an output path")

@@ -73,13 +73,13 @@ def assemble_error_system(
 
 
 def head_first_permutation(err: ErrorSystem) -> np.ndarray:
-    """Order ``[e_rigid, delta, e_fluid]``: the grid block last for :class:`BorderedLU`."""
+    """Order ``[e_rigid, delta, e_fluid]``: the fluid block last for :class:`BorderedLU`."""
     nf, n = err.n_full, err.n_rom
     return np.concatenate([np.arange(N_RIGID), nf + np.arange(n), np.arange(N_RIGID, nf)])
 
 
 def error_system_eigenvalues(
-    err: ErrorSystem, ni: int, nj: int, shifts: tuple[float, ...] = (0.5, 0.0, -3.0), k: int = 8
+    err: ErrorSystem, order: np.ndarray, shifts: tuple[float, ...] = (0.5, 0.0, -3.0), k: int = 8
 ) -> np.ndarray:
     """Rightmost eigenvalues of the full-size A_eps near real shifts (shift-invert).
 
@@ -89,4 +89,4 @@ def error_system_eigenvalues(
     """
     perm = head_first_permutation(err)
     a = err.A[perm][:, perm].tocsr()
-    return rightmost_eigenvalues(a, ni, nj, shifts, k, n_head=N_RIGID + err.n_rom)
+    return rightmost_eigenvalues(a, order, shifts, k, n_head=N_RIGID + err.n_rom)

@@ -16,7 +16,7 @@ the quasi-static response of the truncated fluid modes, so the ROM's aerodynamic
 derivatives at zero frequency are the FOM's exactly.
 
 The balanced truncation (~40 s on the default mesh) and the correction are cached as
-a bundle keyed by the CFD model's key, the scaling and the reduction settings.
+a bundle keyed by the fluid model's key, the scaling and the reduction settings.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from offline.aero_model import AeroVehicleModel
 from offline.artifacts import config_hash, source_digest
-from offline.cfd.build import CFDBuild
 from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
 from offline.reduction import balanced_truncation, hinf_error_on_grid, static_correction
 from offline.rom import ReducedOrderModel, couple_rom
@@ -42,7 +42,7 @@ from offline.synthesis.error_system import (
 from offline.synthesis.gains import Gains, design_gains
 from offline.synthesis.settings import SynthesisConfig
 from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
-from rompc_core.sparse_lu import grid_lu
+from rompc_core.sparse_lu import OrderedLU
 from rompc_core.systems import DescriptorSystem
 
 log = logging.getLogger(__name__)
@@ -50,17 +50,17 @@ log = logging.getLogger(__name__)
 GRID_OMEGAS = np.logspace(-2, 4, 25)  # rad/s, frequency grid of the BT error check
 
 
-def fluid_scales(build: CFDBuild, config: SynthesisConfig) -> tuple[np.ndarray, np.ndarray]:
+def fluid_scales(model: AeroVehicleModel, config: SynthesisConfig) -> tuple[np.ndarray, np.ndarray]:
     """``(S_u, S_y)`` of the module docstring."""
     z = config.constraints.state
-    uav = build.config.uav
-    s_y = np.array([1.0 / (uav.mass * z[3]), 1.0 / (uav.mass * z[4]), 1.0 / (uav.inertia_y * z[5])])
+    m, j = model.mass, model.inertia_y
+    s_y = np.array([1.0 / (m * z[3]), 1.0 / (m * z[4]), 1.0 / (j * z[5])])
     return z, s_y
 
 
-def scaled_fluid_subsystem(build: CFDBuild, config: SynthesisConfig) -> DescriptorSystem:
-    fs = fluid_subsystem(build.model)
-    s_u, s_y = fluid_scales(build, config)
+def scaled_fluid_subsystem(model: AeroVehicleModel, config: SynthesisConfig) -> DescriptorSystem:
+    fs = fluid_subsystem(model.aero)
+    s_u, s_y = fluid_scales(model, config)
     c = fs.C.toarray() if sp.issparse(fs.C) else np.asarray(fs.C)
     return DescriptorSystem(
         E=fs.E,
@@ -86,13 +86,13 @@ SOURCES = (
 )
 
 
-def _reduce_fluid(build: CFDBuild, config: SynthesisConfig, cache: Path | None) -> dict:
+def _reduce_fluid(model: AeroVehicleModel, config: SynthesisConfig, cache: Path | None) -> dict:
     rs = config.rom
-    s_u, s_y = fluid_scales(build, config)
+    s_u, s_y = fluid_scales(model, config)
     key = config_hash(
         "bt-scaled",
         source_digest(*SOURCES),
-        build.model.meta.get("cache_key", ""),
+        model.key,
         rs.order,
         rs.tail_tol,
         rs.static_correction,
@@ -107,12 +107,11 @@ def _reduce_fluid(build: CFDBuild, config: SynthesisConfig, cache: Path | None) 
             return {"V": b["V"], "W": b["W"], "T": b["T"], "hsv": b["hsv"], **b.meta}
         except BundleError as exc:
             log.warning("rom: ignoring unusable cache file (%s)", exc)
-    mesh = build.mesh
-    scaled = scaled_fluid_subsystem(build, config)
+    scaled = scaled_fluid_subsystem(model, config)
     log.info("rom: balanced truncation of the scaled fluid subsystem (n = %d)", scaled.n)
     bt = balanced_truncation(scaled, order=rs.order or None, tail_tol=rs.tail_tol)
     t0 = time.perf_counter()
-    lu = grid_lu(scaled.A, mesh.ni, mesh.nj)
+    lu = OrderedLU(scaled.A, model.fluid_order)
     t = static_correction(scaled, bt.V, bt.W, solve=lu.solve) if rs.static_correction else None
     # T of the scaled system maps scaled inputs; in rigid-body units T S_u^-1
     t_cfd = np.zeros((scaled.n, 6)) if t is None else t / s_u
@@ -155,14 +154,15 @@ class ROMStage:
     seconds: float
 
 
-def build_rom_stage(build: CFDBuild, config: SynthesisConfig, cache: Path | None) -> ROMStage:
+def build_rom_stage(
+    model: AeroVehicleModel, config: SynthesisConfig, cache: Path | None
+) -> ROMStage:
     t0 = time.perf_counter()
-    mesh, model = build.mesh, build.model
-    fom = assemble_fom(model)
+    fom = assemble_fom(model.aero)
     a, b, bw = standard_form(fom)
-    fom_eigs = rightmost_eigenvalues(a, mesh.ni, mesh.nj)
-    red = _reduce_fluid(build, config, cache)
-    rom = couple_rom(a, b, bw, fom.C, red["V"], red["W"], model.A0, t_cfd=red["T"])
+    fom_eigs = rightmost_eigenvalues(a, model.fluid_order)
+    red = _reduce_fluid(model, config, cache)
+    rom = couple_rom(a, b, bw, fom.C, red["V"], red["W"], model.aero.A0, t_cfd=red["T"])
     cs = config.control
     gains = design_gains(
         rom,
@@ -174,7 +174,7 @@ def build_rom_stage(build: CFDBuild, config: SynthesisConfig, cache: Path | None
         q_fluid=cs.q_fluid,
     )
     err = assemble_error_system(a, b, bw, fom.C, rom, gains.K, gains.L)
-    eps_eigs = error_system_eigenvalues(err, mesh.ni, mesh.nj)
+    eps_eigs = error_system_eigenvalues(err, model.fluid_order)
     return ROMStage(
         fom=fom,
         a=a,

@@ -444,7 +444,7 @@ class TighteningResult:
 
 def tighten_constraints(
     fom: DescriptorSystem,
-    grid: tuple[int, int],
+    order: np.ndarray,
     ar: np.ndarray,
     br: np.ndarray,
     cr: np.ndarray,
@@ -470,7 +470,8 @@ def tighten_constraints(
 ) -> TighteningResult:
     """The Table 1 analogue (module docstring); raises TighteningError if a bound is too big.
 
-    ``kernel``: the fluid kernel of the FOM at the substep (computed if not given).
+    ``order``: the FOM's fluid order (:mod:`rompc_core.sparse_lu`); ``kernel``: the
+    fluid kernel of the FOM at the substep (computed in that order if not given).
     ``intersample``: bound the outputs at every substep (one LP per offset, 5x the
     cost; the default) or at the MPC sample times only (False).  ``tau_omega``: lags of
     the omega part in MPC steps (default ``2 tau``: histories of up to 2 tau since an
@@ -480,7 +481,7 @@ def tighten_constraints(
     t0 = time.perf_counter()
     h = dt / substeps
     if kernel is None:
-        kernel = fluid_kernel(fom, h, grid, max_lags=substeps * tau)
+        kernel = fluid_kernel(fom, h, order, max_lags=substeps * tau)
     t1 = time.perf_counter()
     n_out = N_RIGID + br.shape[1]
     if first_term is not None:

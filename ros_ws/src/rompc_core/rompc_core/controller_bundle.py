@@ -4,7 +4,7 @@ Schema on top of :mod:`rompc_core.bundle` (versioned npz, SHA-256 per field, con
 hash, atomic write).  Everything a node needs is precomputed here, so that the
 nodes, the reference simulator and the tests use the very same numbers:
 
-* plant: the descriptor FOM ``fom_E, fom_A, fom_B, fom_Bw, fom_C`` and its grid;
+* plant: the descriptor FOM ``fom_E, fom_A, fom_B, fom_Bw, fom_C``;
 * ROM and gains: ``rom_Ar, rom_Br, rom_Bdr, rom_Cr, K, L``;
 * the MPC model ``mpc_A, mpc_B`` (ZOH at ``dt``, eq. 13) and the nominal between samples
   ``mpc_sub_A, mpc_sub_B`` (``s`` substeps of the nominal ROM, s = 1 .. substeps - 1,
@@ -24,7 +24,8 @@ nodes, the reference simulator and the tests use the very same numbers:
   nominal flies until the hand-over (:mod:`rompc_core.scenarios`);
 * ``V_cfd, T_cfd``: the lift of reduced fluid states (for initialising and plots).
 
-``meta`` holds ``dt, substeps, horizon, tau, grid, trim`` and the names.
+``meta`` holds ``dt, substeps, horizon, tau, trim``, the names and ``model`` (where the
+fluid model came from: our CFD with its grid, or a file with its SHA-256).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ import scipy.sparse as sp
 from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
 from rompc_core.systems import DescriptorSystem
 
-SCHEMA = "controller/2"  # 2: scenario B's hand-over, the QP's rows between samples
+SCHEMA = "controller/3"  # 3: meta "model" for "grid"; 2: B's hand-over, rows between samples
 FIELDS = (
     "fom_E",
     "fom_A",
@@ -87,7 +88,7 @@ FIELDS = (
     "kernel_hb1",
     "kernel_hbw1",
 )
-META = ("dt", "substeps", "horizon", "tau", "grid", "trim", "state_names", "input_names")
+META = ("dt", "substeps", "horizon", "tau", "model", "trim", "state_names", "input_names")
 
 
 @dataclass
@@ -134,11 +135,6 @@ class ControllerBundle:
         ``trim + u``."""
         trim = self.meta["trim"]
         return np.array([float(trim["thrust0_N"]), float(trim["moment0_Nm"])])
-
-    @property
-    def grid(self) -> tuple[int, int]:
-        ni, nj = self.meta["grid"]
-        return int(ni), int(nj)
 
     def fom(self) -> DescriptorSystem:
         return DescriptorSystem(

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rompc_core.sparse_lu import grid_lu
+from rompc_core.sparse_lu import OrderedLU, check_order
 from rompc_core.systems import DescriptorSystem
 from rompc_core.vehicle import N_RIGID
 
@@ -68,11 +68,14 @@ class FluidKernel:
 def fluid_kernel(
     fom: DescriptorSystem,
     h: float,
-    grid: tuple[int, int],
+    order: np.ndarray,
     max_lags: int,
     rel_tol: float = 1e-14,
 ) -> FluidKernel:
-    """Kernel ``F_l = R Phi_w^l Y`` of the module docstring, until it decays to ``rel_tol``."""
+    """Kernel ``F_l = R Phi_w^l Y`` of the module docstring, until it decays to ``rel_tol``.
+
+    ``order``: the fluid order of the model's sparse LU (:mod:`rompc_core.sparse_lu`).
+    """
     t0 = time.perf_counter()
     s = (fom.E - h * fom.A).tocsr()
     e = fom.E.tocsr()
@@ -84,7 +87,7 @@ def fluid_kernel(
     if e[:N_RIGID, N_RIGID:].nnz or e[N_RIGID:, :N_RIGID].nnz:
         raise ValueError("fluid_kernel: E must be block diagonal (rigid, fluid)")
     rows = np.flatnonzero(np.abs(s12).sum(axis=1).A1 > 0.0)
-    lu = grid_lu(s22, *grid)
+    lu = OrderedLU(s22, check_order(order, s22.shape[0]))
     y = lu.solve(s21)
     sigma = s11 - (s12 @ y)
     # psi_0^T = E22^T S22^-T S12[rows]^T; psi_{l+1}^T = E22^T S22^-T psi_l^T

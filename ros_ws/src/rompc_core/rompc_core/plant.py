@@ -9,8 +9,8 @@ Two implementations of the same step, with one stateful interface
 simulator and the plant node:
 
 * :class:`BackwardEulerPlant`: any descriptor system; the step matrix is factorised
-  once (with the grid given by :class:`BorderedLU`, nested-dissection order for the
-  fluid block, otherwise by SuperLU's default) and each step is one sparse solve;
+  once (with the fluid order given by :class:`BorderedLU`, the fluid block in that
+  order, otherwise by SuperLU's default) and each step is one sparse solve;
 * :class:`ConvolutionPlant`: the FOM of eqs. (5)-(6), whose inputs enter the
   rigid-body rows only, as the exact block elimination of
   :mod:`rompc_core.fluid_kernel`: a 6-state recursion plus the convolution of
@@ -54,10 +54,10 @@ class BackwardEulerPlant:
         self,
         sys: DescriptorSystem,
         dt: float = 0.01,
-        grid: tuple[int, int] | None = None,
+        order: np.ndarray | None = None,
         lu: StepSolver | None = None,
     ) -> None:
-        """``grid``: the fluid grid (ni, nj) of a FOM, for :class:`BorderedLU`; ``lu``: a
+        """``order``: the fluid order of a FOM, for :class:`BorderedLU`; ``lu``: a
         factorisation of ``E - dt A`` made elsewhere (e.g. another sparse solver, as
         ``bench/plant_step.py`` compares), used as given."""
         self.sys = sys
@@ -68,8 +68,8 @@ class BackwardEulerPlant:
             self._lu = lu
         else:
             step = (sys.E - self.dt * sys.A).tocsr()
-            if grid is not None:
-                self._lu = BorderedLU(step, grid[0], grid[1], n_head=N_RIGID)
+            if order is not None:
+                self._lu = BorderedLU(step, order, n_head=N_RIGID)
             else:
                 self._lu = spla.splu(sp.csc_matrix(step))
         self._e = sys.E.tocsr()
@@ -125,19 +125,19 @@ class ConvolutionPlant:
         self,
         sys: DescriptorSystem,
         dt: float = 0.01,
-        grid: tuple[int, int] | None = None,
+        order: np.ndarray | None = None,
         kernel: FluidKernel | None = None,
         rel_tol: float = 1e-14,
         max_lags: int = 20000,
     ) -> None:
         self.sys = sys
         self.dt = _check_dt(dt)
-        if grid is None and kernel is None:
-            raise ValueError("ConvolutionPlant needs the grid (ni, nj) or a precomputed kernel")
+        if order is None and kernel is None:
+            raise ValueError("ConvolutionPlant needs the fluid order or a precomputed kernel")
         c = np.asarray(sys.C)
         if c.shape[0] != N_RIGID or np.any(c[:, N_RIGID:]) or np.any(c[:, :N_RIGID] != np.eye(6)):
             raise ValueError("ConvolutionPlant: C must be [I_6 0] (the rigid-body states)")
-        self.kernel = kernel or fluid_kernel(sys, self.dt, grid, max_lags, rel_tol)
+        self.kernel = kernel or fluid_kernel(sys, self.dt, order, max_lags, rel_tol)
         k = self.kernel
         self._lags = k.lags
         rows = k.load_rows

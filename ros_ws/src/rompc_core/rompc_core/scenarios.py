@@ -27,8 +27,8 @@ equilibrium is a *linear FOM steady state with constant velocity*:
   fluid rows ``0 = -H0 dw - G0 xi - C0 xi_dot`` (eq. 3 with ``dw' = 0``); the standard
   form gives the same solution.  The matrix is bordered: three dense leading
   columns ``[A[3:, 2], B[3:]]`` and rows, then the fluid block ``A[6:, 6:]``, so it is
-  solved with :class:`rompc_core.sparse_lu.BorderedLU` (nested dissection on the fluid grid)
-  when the grid is given, otherwise with SuperLU.  The kinematic rows 0..2
+  solved with :class:`rompc_core.sparse_lu.BorderedLU` (in the model's fluid order)
+  when the order is given, otherwise with SuperLU.  The kinematic rows 0..2
   (``dxi' = dxi_dot``) hold by construction and are checked in the residual.
   Positions do not enter (checked: the columns of ``A`` for ``dp_x, dp_z`` vanish),
   so the trajectory ``x(t) = x_ss + t [dp_x_dot, dp_z_dot, 0, ...]`` solves the FOM
@@ -165,7 +165,7 @@ class SteadyState:
 
 
 def linear_steady_state(
-    sys: DescriptorSystem, dp_dot: tuple[float, float], grid: tuple[int, int] | None = None
+    sys: DescriptorSystem, dp_dot: tuple[float, float], order: np.ndarray | None = None
 ) -> SteadyState:
     """Steady state of ``E x' = A x + B u`` moving with ``[dp_x_dot, dp_z_dot]`` (module doc)."""
     n = sys.A.shape[0]
@@ -193,8 +193,8 @@ def linear_steady_state(
     rows = slice(3, n)
     mat = sp.hstack([a[rows, 2:3], sp.csr_matrix(sys.B[3:]), a[rows, N_RIGID:]], format="csr")
     rhs = e[rows] @ xdot - a[rows] @ x_known
-    if grid is not None:
-        z = BorderedLU(mat, grid[0], grid[1], n_head=3).solve(rhs)
+    if order is not None:
+        z = BorderedLU(mat, order, n_head=3).solve(rhs)
     else:
         z = spla.splu(sp.csc_matrix(mat)).solve(rhs)
     x = x_known.copy()
@@ -225,7 +225,7 @@ def scenario_b(
     v: float = SCENARIO_B_FLIGHT[0],
     gamma: float = SCENARIO_B_FLIGHT[1],
     lead: float = SCENARIO_B_LEAD,
-    grid: tuple[int, int] | None = None,
+    order: np.ndarray | None = None,
 ) -> Scenario:
     """Paper V.C.2 with the hand-over of the module docstring: the plant at the FOM's
     ``(v, gamma)`` steady state, the estimator and the nominal ROM at the ROM's, from
@@ -237,7 +237,7 @@ def scenario_b(
     if not np.isfinite(lead) or lead <= 0.0:
         raise ValueError(f"scenario_b: lead must be a positive number of seconds, got {lead}")
     dp_dot = relative_velocity(v, gamma, v0, gamma0, theta0)
-    ss = linear_steady_state(fom, dp_dot, grid=grid)
+    ss = linear_steady_state(fom, dp_dot, order=order)
     rs = rom_steady_state(rom_ar, rom_br, dp_dot)
     start = -lead * np.asarray(dp_dot)
     xf0 = ss.x.copy()

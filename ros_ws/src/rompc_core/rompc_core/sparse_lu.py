@@ -1,17 +1,33 @@
-"""Sparse LU with a nested-dissection ordering of the O-grid's unknowns.
+"""Sparse LU in a fixed fill-reducing order: nested dissection of the fluid unknowns.
 
-The flux stencil couples cells up to two apart in each index direction, so a
-separator that splits the grid must be two cells thick.  Recursive bisection with
-such separators (George's nested dissection, on the structured grid directly, so
-no graph partitioner is needed) roughly halves the fill of SuperLU's default
-COLAMD ordering and makes the factorisation about four times faster on the default
-mesh.  The matrices are structurally symmetric and their factorisation needs no
+Every fluid-sized factorisation of the pipeline and the plant is done in a *fluid
+order*, a permutation of the fluid unknowns that the model carries
+(``offline.aero_model.AeroVehicleModel.fluid_order``):
+
+* :func:`grid_permutation` for our O-grid: the flux stencil couples cells up to two
+  apart in each index direction, so a separator that splits the grid must be two
+  cells thick; recursive bisection with such separators (George's nested
+  dissection on the structured grid) roughly halves the fill of SuperLU's default
+  COLAMD ordering and makes the factorisation about four times faster on the
+  default mesh.
+* :func:`nested_dissection` for any sparsity pattern (an imported model's mesh,
+  which has no grid): the same bisection on the matrix graph with BFS-level
+  separators.  On the default fluid matrix it fills 4.50 M nonzeros against the
+  grid order's 4.98 M and COLAMD's 9.04 M, but takes 0.39 s to compute against
+  0.02 s; the grid order is kept for our CFD so that the default bundle is the one
+  it has always been.
+
+The matrices are structurally symmetric and their factorisation needs no
+pivoting for stability (diagonally dominant PTC matrices, implicit-Euler matrices,
+and the steady Jacobian, checked by the residual of every solve in the tests), so
+SuperLU runs with the given order and diagonal pivots; a factorisation that fails
+falls back to COLAMD with partial pivoting.  The matrices are structurally symmetric and their factorisation needs no
 pivoting for stability (diagonally dominant PTC matrices, implicit-Euler matrices,
 and the steady Jacobian, checked by the residual of every solve in the tests), so
 SuperLU runs with the given order and diagonal pivots; a factorisation that fails
 falls back to COLAMD with partial pivoting.
 
-Unknowns that do not live on the grid (the rigid-body states of the FOM) go last.
+In :func:`grid_permutation`, unknowns that do not live on the grid go last.
 """
 
 from __future__ import annotations
@@ -21,6 +37,7 @@ import logging
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse import csgraph
 
 from rompc_core.vehicle import N_RIGID
 
@@ -79,6 +96,70 @@ def grid_permutation(
     return np.concatenate([grid, ni * nj * nvar + np.arange(n_extra)])
 
 
+def nested_dissection(pattern: sp.spmatrix, leaf_size: int = 64) -> np.ndarray:
+    """Fill-reducing symmetric ordering of any sparsity pattern (automatic nested dissection).
+
+    George's level-structure bisection: from a pseudo-peripheral vertex, the BFS level
+    that halves the vertices is a separator (edges join equal or adjacent levels); the
+    two sides are ordered recursively, the separator last.  Works on any graph.
+    """
+    g = abs(sp.csr_matrix(pattern))
+    if g.shape[0] != g.shape[1]:
+        raise ValueError(f"nested_dissection: the pattern must be square, got {g.shape}")
+    g = (g + g.T).tocsr()
+    g.setdiag(0)
+    g.eliminate_zeros()
+    g.data[:] = 1.0
+    out: list[np.ndarray] = []
+
+    def split(idx: np.ndarray) -> None:
+        if idx.size <= leaf_size:
+            out.append(idx)
+            return
+        sub = g[idx][:, idx]
+        ncomp, labels = csgraph.connected_components(sub, directed=False)
+        if ncomp > 1:
+            sizes = np.bincount(labels)
+            small = sizes[labels] <= leaf_size
+            if small.any():
+                out.append(idx[small])
+            for c in np.flatnonzero(sizes > leaf_size):
+                split(idx[labels == c])
+            return
+        start = 0
+        for _ in range(2):
+            start = csgraph.breadth_first_order(sub, start, directed=False)[0][-1]
+        level = csgraph.shortest_path(sub, unweighted=True, directed=False, indices=start)
+        level = level.astype(int)
+        mid = int(np.searchsorted(np.cumsum(np.bincount(level)), idx.size / 2))
+        low, high = level < mid, level > mid
+        if not low.any() or not high.any():
+            out.append(idx)
+            return
+        split(idx[low])
+        split(idx[high])
+        out.append(idx[level == mid])
+
+    split(np.arange(g.shape[0]))
+    perm = np.concatenate(out) if out else np.zeros(0, int)
+    if perm.size != g.shape[0]:
+        raise AssertionError("nested dissection lost unknowns")  # pragma: no cover
+    return perm
+
+
+def check_order(order: np.ndarray, n: int, what: str = "fluid order") -> np.ndarray:
+    """``order`` as an int array if it is a permutation of ``0..n-1``; ValueError otherwise."""
+    order = np.asarray(order)
+    if (
+        order.ndim != 1
+        or order.size != n
+        or not np.issubdtype(order.dtype, np.integer)
+        or not np.array_equal(np.sort(order), np.arange(n))
+    ):
+        raise ValueError(f"{what} must be a permutation of 0..{n - 1}, got shape {order.shape}")
+    return order.astype(np.int64, copy=False)
+
+
 class OrderedLU:
     """LU of ``P M P^T`` for a fixed permutation ``perm``; solves in the original order."""
 
@@ -117,29 +198,24 @@ class OrderedLU:
         return out
 
 
-def grid_lu(matrix: sp.spmatrix, ni: int, nj: int) -> OrderedLU:
-    """:class:`OrderedLU` of a fluid-sized matrix of the ``ni x nj`` grid."""
-    return OrderedLU(matrix, grid_permutation(ni, nj))
-
-
 class BorderedLU:
-    """Solver for FOM-shaped matrices ``[[M11, M12], [M21, M22]]`` with a grid block ``M22``.
+    """Solver for FOM-shaped matrices ``[[M11, M12], [M21, M22]]`` with a fluid block ``M22``.
 
     The 6 rigid-body rows and columns couple to almost every fluid cell (``G0``,
     ``C0`` are dense columns), which would ruin the sparsity of a plain LU.  Instead
-    ``M22`` (fluid, n_CFD x n_CFD) is factorised in nested-dissection order and the
+    ``M22`` (fluid, n_CFD x n_CFD) is factorised in the fluid order ``order`` and the
     rigid-body unknowns are eliminated through the 6 x 6 Schur complement
     ``S = M11 - M12 M22^-1 M21`` (block elimination; exact up to round-off).
     """
 
-    def __init__(self, matrix: sp.spmatrix, ni: int, nj: int, n_head: int = N_RIGID) -> None:
+    def __init__(self, matrix: sp.spmatrix, order: np.ndarray, n_head: int = N_RIGID) -> None:
         m = sp.csr_matrix(matrix)
         self.n_head = n_head
         self.shape = m.shape
         self.m11 = m[:n_head, :n_head].toarray()
         self.m12 = m[:n_head, n_head:].tocsr()
         self.m21 = m[n_head:, :n_head].tocsc()
-        self.lu22 = OrderedLU(m[n_head:, n_head:], grid_permutation(ni, nj))
+        self.lu22 = OrderedLU(m[n_head:, n_head:], check_order(order, m.shape[0] - n_head))
         self.y21 = self.lu22.solve(self.m21.toarray())  # M22^-1 M21
         self.schur = self.m11 - self.m12 @ self.y21
         self.z12 = self.lu22.solve(self.m12.toarray().T, trans="T")  # M22^-T M12^T
