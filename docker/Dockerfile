@@ -1,66 +1,41 @@
-# uav-rompc on a stock ROS 2 Jazzy image (Ubuntu 24.04, Python 3.12).
+# uav-rompc in the very environment ./run.sh and ./test.sh build and CI tests: Debian 12,
+# Python 3.11, and .venv with exactly the pinned versions (pyproject.toml,
+# requirements-ros.txt: numpy 2.4.6, scipy, DAQP, HiGHS, mcap, and ROS 2 Jazzy's rclpy
+# 7.1.6 and common interfaces 5.3.6 as wheels). No apt ROS: its message packages are
+# compiled against Ubuntu's numpy 1.26, which would mean other versions than the tested
+# ones (docker/README.md, "On a ROS installation", for colcon in a ROS workspace).
 #
 # Build from the repository root:   docker build -f docker/Dockerfile -t uav-rompc .
 # See docker/README.md for running it.
-FROM ros:jazzy
+FROM python:3.11.7-slim-bookworm
 
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 ENV DEBIAN_FRONTEND=noninteractive \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PIP_NO_CACHE_DIR=1
 
-# Python dependencies from Ubuntu, not from PyPI: ROS's message packages are compiled
-# against Ubuntu's numpy (1.26), and a pip numpy 2 would break them. rclpy and the
-# common_interfaces messages (std_msgs, geometry_msgs, nav_msgs, diagnostic_msgs,
-# rosgraph_msgs) are part of the image already.
+# libstdc++ and libgomp for the ROS 2 and solver wheels; git for the Monte Carlo
+# records' commit field (everything else comes from the package registry, pinned)
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends \
-        python3-pip \
-        python3-numpy \
-        python3-scipy \
-        python3-matplotlib \
-        python3-yaml \
-        python3-tqdm \
-        python3-lz4 \
-        python3-zstandard \
-        python3-pytest \
-        python3-pytest-timeout \
+    && apt-get install -y --no-install-recommends libstdc++6 libgomp1 git \
     && rm -rf /var/lib/apt/lists/*
 
-# The MCAP libraries, the QP solver and the HiGHS LP solver have no Ubuntu package (or
-# not at our versions): pinned from PyPI, next to the system Python (their numpy/scipy
-# requirements are met by Ubuntu's, so pip leaves those alone).
-RUN pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0 \
-        osqp==1.1.3 daqp==0.11.0 highspy==1.16.0
-
-# The offline pipeline (CFD, reduction, synthesis, reports); it imports the runtime core
-# rompc_core, which colcon builds below with the ROS packages. --no-deps keeps the apt
-# numpy/scipy/matplotlib instead of the versions pinned in pyproject.toml.
 WORKDIR /opt/uav-rompc
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md requirements-ros.txt run.sh test.sh ./
+COPY scripts ./scripts
 COPY offline ./offline
+COPY ros_ws ./ros_ws
+COPY bench ./bench
 COPY tests ./tests
-RUN pip3 install --break-system-packages --no-deps .
-# The run script of the node graph; on this image it starts each node with `ros2 run`.
-COPY scripts/run_graph.sh ./scripts/run_graph.sh
+COPY docs ./docs
+# the same installation as on a fresh machine: .venv with the pins, the four ROS packages
+# editable, the nodes' console scripts; fails if one is missing
+RUN bash scripts/setup_env.sh \
+    && for exe in plant estimator mpc controller recorder container hostile_traffic; do \
+        test -x ".venv/bin/$exe" || { echo "missing .venv/bin/$exe" >&2; exit 1; }; \
+    done \
+    && .venv/bin/python -c "import numpy, rclpy; print('numpy', numpy.__version__)"
 
-# The four ament_python packages (the runtime core and the nodes), built with colcon.
-WORKDIR /ws
-COPY ros_ws/src ./src
-RUN source /opt/ros/jazzy/setup.bash \
-    && apt-get update \
-    && rosdep update --rosdistro jazzy \
-    && rosdep install --from-paths src --ignore-src --rosdistro jazzy -y \
-    && rm -rf /var/lib/apt/lists/* \
-    && colcon build --symlink-install --packages-select rompc_core msgs_util fom_sim uav_rompc \
-    && for exe in fom_sim/lib/fom_sim/plant uav_rompc/lib/uav_rompc/estimator \
-        uav_rompc/lib/uav_rompc/mpc uav_rompc/lib/uav_rompc/controller \
-        uav_rompc/lib/uav_rompc/recorder uav_rompc/lib/uav_rompc/container \
-        msgs_util/lib/msgs_util/hostile_traffic; do \
-        test -x "install/$exe" || { echo "missing install/$exe (setup.cfg script_dir?)" >&2; exit 1; }; \
-    done
-
-ENV RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 COPY docker/entrypoint.sh /uav_rompc_entrypoint.sh
 RUN chmod +x /uav_rompc_entrypoint.sh
 ENTRYPOINT ["/uav_rompc_entrypoint.sh"]

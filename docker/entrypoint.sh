@@ -1,8 +1,8 @@
 #!/bin/bash
-# Enter the ROS 2 Jazzy installation and the colcon workspace, then run the command.
+# Enter the project's environment (.venv and what the ROS 2 wheels need, exported by
+# scripts/setup_env.sh; nothing is installed at this point), then run the command.
 set -e
+cd /opt/uav-rompc
 # shellcheck disable=SC1091
-source /opt/ros/jazzy/setup.bash
-# shellcheck disable=SC1091
-source /ws/install/setup.bash
+source scripts/setup_env.sh
 exec "$@"
