@@ -17,6 +17,7 @@ from offline.model_import import (
     save_descriptor_npz,
     split_algebraic,
 )
+from offline.model_import.examples import heat_plate, tubular_reactor
 from offline.reduction import transfer_function
 from rompc_core.systems import DescriptorSystem
 
@@ -256,10 +257,13 @@ def test_input_and_disturbance_columns(tmp_path):
     np.testing.assert_array_equal(sys.B, ref["B"][:, [0, 2]])
     np.testing.assert_array_equal(sys.Bw, ref["B"][:, [1]])
     np.testing.assert_array_equal(sys.D, D[:, [0, 2]])
+    np.testing.assert_array_equal(sys.Dw, D[:, [1]])  # zero here
     sys = load_descriptor_system(path, input_cols=[2])
-    assert sys.m == 1 and sys.Bw is None
-    with pytest.raises(ModelImportError, match="feed-through"):
-        load_descriptor_system(path, disturbance_cols=[0])
+    assert sys.m == 1 and sys.Bw is None and sys.Dw is None
+    # a disturbance column with a nonzero D keeps it as the disturbance's own Dw
+    sys = load_descriptor_system(path, disturbance_cols=[0])
+    np.testing.assert_array_equal(sys.Dw, D[:, [0]])
+    np.testing.assert_array_equal(sys.D, D[:, [1, 2]])
     with pytest.raises(ModelImportError, match="out of range"):
         load_descriptor_system(path, input_cols=[3])
     with pytest.raises(ModelImportError, match="sign"):
@@ -331,11 +335,15 @@ def test_loader_eliminates_only_when_asked(tmp_path, caplog):
         assert _rel(transfer_function(red, [s])[0], transfer_function(raw, [s])[0]) < 1e-10
 
 
-def test_disturbance_feedthrough_through_algebraic_part_is_refused():
+def test_disturbance_feedthrough_through_the_algebraic_part_becomes_dw():
     ref = _index_one(np.random.default_rng(14), same_perm=True)
     ref["C"] = np.random.default_rng(15).standard_normal(ref["C"].shape)
-    with pytest.raises(ModelImportError, match="disturbance feed-through"):
-        split_algebraic(DescriptorSystem(**ref))
+    full = DescriptorSystem(**ref)
+    red = split_algebraic(full)
+    assert np.abs(red.Dw).max() > 1e-3  # C2 A22^-1 Bw2 != 0
+    both, both_red = full.with_disturbances_as_inputs(), red.with_disturbances_as_inputs()
+    for s in S_POINTS:
+        assert _rel(transfer_function(both_red, [s])[0], transfer_function(both, [s])[0]) < 1e-10
 
 
 def test_singular_e_without_zero_rows_is_refused(tmp_path):
@@ -351,12 +359,23 @@ def test_singular_e_without_zero_rows_is_refused(tmp_path):
         load_descriptor_system(path)
 
 
-def test_zero_rows_without_zero_columns_are_refused():
+def test_zero_rows_without_zero_columns_are_eliminated_with_a_feed_through():
+    """E's zero row has no zero column: the input reaches x_2 = u algebraically and the
+    others through E[0, 2] x_2' = u' (removed by the state change); G(s) = 3/(s + 1),
+    plus 1 for the output that reads x_2 itself."""
     E = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
-    sys = DescriptorSystem(E=E, A=-np.eye(3), B=np.ones((3, 1)), C=np.ones((1, 3)))
-    assert not is_index_one(sys)
-    with pytest.raises(ModelImportError, match="not matched by zero columns"):
-        split_algebraic(sys)
+    C = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 1.0]])
+    sys = DescriptorSystem(E=E, A=-np.eye(3), B=np.ones((3, 1)), C=C)
+    st = algebraic_structure(sys)
+    assert st.rows.tolist() == [2] and st.cols.size == 0
+    assert is_index_one(sys)
+    red = split_algebraic(sys)
+    assert red.n == 2
+    np.testing.assert_allclose(red.D, [[0.0], [1.0]], atol=1e-15)
+    for s in S_POINTS:
+        want = np.array([[3.0 / (s + 1.0)], [1.0]])
+        assert _rel(transfer_function(red, [s])[0], want) < 1e-13
+        assert _rel(transfer_function(sys, [s])[0], want) < 1e-13
 
 
 def test_index_two_is_refused():
@@ -365,7 +384,7 @@ def test_index_two_is_refused():
     A = np.array([[-1.0, 0.0, 1.0], [1.0, -2.0, 0.0], [1.0, -1.0, 0.0]])
     sys = DescriptorSystem(E=E, A=A, B=np.array([[1.0], [0.0], [0.0]]), C=np.eye(3))
     assert not is_index_one(sys)
-    with pytest.raises(ModelImportError, match=r"index > 1 or singular algebraic block"):
+    with pytest.raises(ModelImportError, match=r"index > 1: .* the remaining E"):
         split_algebraic(sys)
 
 
@@ -378,3 +397,34 @@ def test_too_many_algebraic_rows_are_refused():
 def test_nonsingular_e_is_returned_unchanged():
     sys = DescriptorSystem(**_model(np.random.default_rng(17)))
     assert is_index_one(sys) and split_algebraic(sys) is sys
+
+
+# ----------------------------------------------------------------- test models (FEM)
+
+
+@pytest.mark.parametrize(
+    ("make", "n_alg"),
+    [(lambda: tubular_reactor(400), 1), (lambda: heat_plate(40, 30), 31)],
+    ids=["tubular-reactor", "heat-plate"],
+)
+def test_fem_models_with_dirichlet_rows_import_through_a_mat_file(tmp_path, make, n_alg):
+    """Zero rows of E whose columns are not zero (consistent mass), inputs only in those
+    rows: imported from a .mat as a user would write it, eliminated, same G(s) for u and w."""
+    full = make()
+    st = algebraic_structure(full)
+    assert st.rows.size == n_alg and st.cols.size == 0
+    path = tmp_path / "model.mat"
+    sio.savemat(path, {"E": full.E, "A": full.A, "B": np.hstack([full.B, full.Bw]), "C": full.C})
+    red = load_descriptor_system(path, disturbance_cols=list(range(1, 1 + full.n_disturbances)))
+    assert red.n == full.n - n_alg and red.m == 1 and red.n_disturbances == full.n_disturbances
+    both, both_red = full.with_disturbances_as_inputs(), red.with_disturbances_as_inputs()
+    for s in S_POINTS:
+        assert _rel(transfer_function(both_red, [s])[0], transfer_function(both, [s])[0]) < 1e-10
+
+
+def test_reactor_inlet_output_gets_its_feed_throughs():
+    red = split_algebraic(tubular_reactor(200))
+    # y_3 = c(0) = u + w_1 exactly
+    np.testing.assert_allclose(red.D[2], [1.0], atol=1e-14)
+    np.testing.assert_allclose(red.Dw[2], [1.0, 0.0], atol=1e-14)
+    assert np.abs(red.C[2]).max() < 1e-14

@@ -1,5 +1,5 @@
-"""Model reduction of the fluid subsystem (paper III.E, V.A): balanced truncation
-with a static correction (exact steady-state gain)."""
+"""Model reduction (paper III.E, V.A): balanced truncation with a static correction
+(exact steady-state gain), and with the unstable part of a model kept exactly."""
 
 from offline.reduction.balanced_truncation import (
     ADIConvergenceError,
@@ -19,22 +19,33 @@ from offline.reduction.frequency_response import (
     hinf_error_on_grid,
     transfer_function,
 )
+from offline.reduction.scaling import scaled_system, unscale_reduced
 from offline.reduction.static_correction import static_correction
+from offline.reduction.unstable_part import (
+    UnstablePart,
+    balanced_truncation_keeping_unstable,
+    find_unstable_part,
+)
 
 __all__ = [
     "ADIConvergenceError",
     "BTResult",
     "LowRankGramian",
     "ShiftedSolver",
+    "UnstablePart",
     "UnstableSystemError",
     "balanced_truncation",
+    "balanced_truncation_keeping_unstable",
     "compress_columns",
+    "find_unstable_part",
     "frequency_response",
     "hinf_error_on_grid",
     "lr_adi",
     "lr_adi_gramians",
     "lr_adi_result",
     "penzl_shifts",
+    "scaled_system",
     "static_correction",
     "transfer_function",
+    "unscale_reduced",
 ]

@@ -112,7 +112,12 @@ _EPS = np.finfo(float).eps
 
 
 class UnstableSystemError(ValueError):
-    """The pencil ``(A, E)`` is not stable (ADI diverged or found an eigenvalue in Re > 0)."""
+    """The pencil ``(A, E)`` is not stable (ADI diverged or found an eigenvalue in Re > 0);
+    ``eigenvalue`` is the one found, when one was."""
+
+    def __init__(self, message: str, eigenvalue: complex | None = None) -> None:
+        super().__init__(message)
+        self.eigenvalue = eigenvalue
 
 
 class ADIConvergenceError(RuntimeError):
@@ -258,7 +263,8 @@ class ShiftedSolver:
         except RuntimeError as exc:  # "Factor is exactly singular"
             raise UnstableSystemError(
                 f"A + p E is singular for the shift p = {key:.6g}: the pencil (A, E) has the "
-                f"eigenvalue {-key:.6g} (ADI needs a stable pencil)"
+                f"eigenvalue {-key:.6g} (ADI needs a stable pencil)",
+                eigenvalue=-key,
             ) from exc
         self.factor_seconds += time.perf_counter() - t0
         self.n_factorizations += 1
@@ -448,7 +454,9 @@ def _projection_shifts(
         if res <= unstable_tol * (np.linalg.norm(y_a) + abs(theta[k]) * np.linalg.norm(y_e)):
             raise UnstableSystemError(
                 f"the pencil (A, E) has the eigenvalue {theta[k]:.6g} in the right half-plane "
-                f"(Ritz residual {res:.1e}); balanced truncation needs a stable system"
+                f"(Ritz residual {res:.1e}); balanced truncation needs a stable system "
+                "(offline.reduction.balanced_truncation_keeping_unstable keeps it exactly)",
+                eigenvalue=complex(theta[k]),
             )
     cands = _representatives(theta)
     if cands.size == 0:
@@ -541,6 +549,24 @@ def _reuse_limit(shift_reuse: int | None, t_factor: float, t_step: float) -> int
     return int(min(_MAX_REUSE, max(1, round(t_factor / t_step))))
 
 
+def _growing_mode(solver: ShiftedSolver, eq: _Equation, p: complex) -> complex | None:
+    """The rightmost Ritz value of ``(A, E)`` on ``span{R, (A + p E)^{-1} E R}`` for a
+    diverged ADI residual ``R`` (which the growing mode dominates: two blocks hold a
+    complex pair), or None if it is not in Re > 0."""
+    w = eq.W
+    if w.size == 0 or not np.all(np.isfinite(w)):
+        return None
+    nxt = solver.solve(p, solver.apply_e(w, eq.trans), trans=eq.trans)
+    q, _ = np.linalg.qr(np.hstack([w, nxt]))
+    a = solver.A.T if eq.trans else solver.A
+    e = solver.E.T if eq.trans else solver.E
+    theta = sla.eigvals(q.conj().T @ (a @ q), q.conj().T @ (e @ q))
+    theta = theta[np.isfinite(theta)]
+    if theta.size == 0 or theta.real.max() <= 0:
+        return None
+    return complex(theta[np.argmax(theta.real)])
+
+
 def _adi_use(
     solver: ShiftedSolver,
     active: list[_Equation],
@@ -561,9 +587,12 @@ def _adi_use(
         eq.history.append(res)
         worst = max(worst, res / before)
         if not np.isfinite(res) or res > divergence:
+            lam = _growing_mode(solver, eq, p)
             raise UnstableSystemError(
                 f"low-rank ADI diverged (relative residual {res:.3g} after "
                 f"{eq.iterations} steps): the pencil (A, E) is probably not stable"
+                + ("" if lam is None else f"; the residual grows along the eigenvalue {lam:.6g}"),
+                eigenvalue=lam,
             )
         if res <= tol:
             eq.converged = True
@@ -877,6 +906,7 @@ def balanced_truncation(
         input_names=list(sys.input_names),
         output_names=list(sys.output_names),
         disturbance_names=list(sys.disturbance_names),
+        Dw=None if sys.Dw is None else sys.Dw.copy(),
     )
     alpha = float(np.max(np.linalg.eigvals(ar).real))
     if alpha >= 0:

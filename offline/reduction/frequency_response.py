@@ -1,6 +1,7 @@
 """Transfer functions of a descriptor system, the one code for them in the pipeline.
 
-``G(s) = C (s E - A)^{-1} B + D`` at complex points ``s`` (:func:`transfer_function`),
+``G(s) = C (s E - A)^{-1} B + D`` at complex points ``s`` (:func:`transfer_function`; the
+disturbances' too with ``sys.with_disturbances_as_inputs()``),
 on the imaginary axis (:func:`frequency_response`), and the largest singular value of
 the difference of two models over a frequency grid (:func:`hinf_error_on_grid`, the
 reduction's check against the balanced-truncation bound). One sparse LU per point

@@ -99,10 +99,16 @@ class BackwardEulerPlant:
             rhs = rhs + self._hbw @ d
         return self._lu.solve(rhs)
 
-    def output(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
-        """Noise-free measurement ``y = C x + D u``."""
+    def output(
+        self, x: np.ndarray, u: np.ndarray | None = None, d: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Noise-free measurement ``y = C x + D u + Dw d`` (terms left out when not given)."""
         y = self.sys.C @ x
-        return y if u is None else y + self.sys.D @ u
+        if u is not None:
+            y = y + self.sys.D @ u
+        if d is not None and self.sys.Dw is not None:
+            y = y + self.sys.Dw @ d
+        return y
 
     # stateful interface
     def reset(self, x0: np.ndarray) -> None:

@@ -1,10 +1,12 @@
 """Linear time-invariant models in descriptor form, the one model type of the pipeline.
 
-``E x' = A x + B u + Bw w``, ``y = C x + D u``: our CFD-based FOM (eqs. 5-6, written
+``E x' = A x + B u + Bw w``, ``y = C x + D u + Dw w``: our CFD-based FOM (eqs. 5-6, written
 with ``E = diag(I, M, A0)`` so that nothing is inverted) and a user's imported model
 are both a :class:`DescriptorSystem`, and the reductor, the synthesis steps and the
 plant take it.  ``E`` and ``A`` are sparse; ``B``, ``Bw``, ``C``, ``D`` dense (few
-inputs and outputs).  ``E`` may be singular (algebraic rows); see
+inputs and outputs); ``Dw`` is the disturbances' own feed-through (zero unless a model
+has one, e.g. after eliminating algebraic equations that disturbances enter).  ``E`` may
+be singular (algebraic rows); see
 :mod:`offline.model_import` for what is supported then.
 """
 
@@ -41,7 +43,7 @@ def _as_dense(name: str, mat, rows: int | None = None) -> np.ndarray:
 
 @dataclass
 class DescriptorSystem:
-    """``E x' = A x + B u + Bw w``, ``y = C x + D u`` (continuous time)."""
+    """``E x' = A x + B u + Bw w``, ``y = C x + D u + Dw w`` (continuous time)."""
 
     E: sp.csr_matrix
     A: sp.csr_matrix
@@ -52,6 +54,7 @@ class DescriptorSystem:
     input_names: list[str] = field(default_factory=list)
     output_names: list[str] = field(default_factory=list)
     disturbance_names: list[str] = field(default_factory=list)
+    Dw: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.A = _as_sparse("A", self.A)
@@ -79,6 +82,19 @@ class DescriptorSystem:
                 f"D must be {self.C.shape[0]} x {self.B.shape[1]} (outputs x inputs), "
                 f"got {self.D.shape}"
             )
+        if self.Bw is None:
+            if self.Dw is not None and np.any(self.Dw):
+                raise SystemShapeError("Dw is given but Bw is not (no disturbance inputs)")
+            self.Dw = None
+        else:
+            q = self.Bw.shape[1]
+            self.Dw = np.zeros((self.C.shape[0], q)) if self.Dw is None else self.Dw
+            self.Dw = _as_dense("Dw", self.Dw)
+            if self.Dw.shape != (self.C.shape[0], q):
+                raise SystemShapeError(
+                    f"Dw must be {self.C.shape[0]} x {q} (outputs x disturbances), "
+                    f"got {self.Dw.shape}"
+                )
         for names, size, what in (
             (self.input_names, self.m, "input_names"),
             (self.output_names, self.p, "output_names"),
@@ -101,6 +117,22 @@ class DescriptorSystem:
     @property
     def n_disturbances(self) -> int:
         return 0 if self.Bw is None else int(self.Bw.shape[1])
+
+    def with_disturbances_as_inputs(self) -> DescriptorSystem:
+        """The same model with inputs ``[u; w]``: ``B = [B, Bw]``, ``D = [D, Dw]``."""
+        if self.Bw is None:
+            return self
+        return DescriptorSystem(
+            E=self.E,
+            A=self.A,
+            B=np.hstack([self.B, self.Bw]),
+            C=self.C,
+            D=np.hstack([self.D, self.Dw]),
+            input_names=list(self.input_names) + list(self.disturbance_names)
+            if self.input_names and self.disturbance_names
+            else [],
+            output_names=list(self.output_names),
+        )
 
 
 def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
