@@ -486,7 +486,7 @@ def main(argv: list[str] | None = None) -> int:
             "m": d.m,
             "N": d.N,
             "variables": d.N * d.m,
-            "rows": int(judge._g.shape[0]),
+            "rows": int(judge.qp.g.shape[0]),
             "terminal_rows": int(d.Gf.shape[0]),
         },
         "states": {k: int(v.shape[0]) for k, v in states.items()},

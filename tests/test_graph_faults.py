@@ -40,7 +40,7 @@ class _Graph:
         from std_msgs.msg import Float64MultiArray
 
         from fom_sim.plant_node import PlantNode
-        from msgs_util import convert, qos, topics
+        from msgs_util import convert, diagnostics, qos, topics
         from uav_rompc.controller_node import ControllerNode
         from uav_rompc.estimator_node import EstimatorNode
         from uav_rompc.mpc_node import MPCNode
@@ -76,7 +76,7 @@ class _Graph:
             self.modes[ns] = mode
 
         def on_status(msg):
-            for st in convert.diagnostics_of(msg)[1]:
+            for st in diagnostics.diagnostics_of(msg)[1]:
                 self.statuses.setdefault(st.name, []).append(st)
 
         listen = qos.recorder_qos(mode)

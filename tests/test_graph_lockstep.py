@@ -119,10 +119,10 @@ def _diagnostics_listener(context, statuses):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from msgs_util import convert, qos, topics
+    from msgs_util import diagnostics, qos, topics
 
     def on_diagnostics(msg):
-        for st in convert.diagnostics_of(msg)[1]:
+        for st in diagnostics.diagnostics_of(msg)[1]:
             statuses.setdefault(st.name, []).append(st)
 
     node = rclpy.create_node("diagnostics_listener", context=context)
@@ -140,7 +140,7 @@ def test_realtime_plant_alone_holds_the_trim_command_and_counts_every_missed_dea
     from rclpy.parameter import Parameter
 
     from fom_sim.plant_node import PlantNode
-    from msgs_util import convert, qos, topics
+    from msgs_util import convert, diagnostics, qos, topics
 
     context = Context()
     rclpy.init(context=context, domain_id=_domain_id(60))
@@ -181,7 +181,7 @@ def test_realtime_plant_alone_holds_the_trim_command_and_counts_every_missed_dea
     np.testing.assert_array_equal(np.array(applied), np.tile(plant.cfg.trim, (steps, 1)))
     final = statuses["/plant"][-1]
     assert final.values["done"] == "true" and final.number("deadline_misses") == steps
-    assert final.level == convert.WARN
+    assert final.level == diagnostics.WARN
 
 
 def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_safe_command(
@@ -197,7 +197,7 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
     from rclpy.parameter import Parameter
 
     from fom_sim.plant_node import PlantNode
-    from msgs_util import convert, qos, topics
+    from msgs_util import convert, diagnostics, qos, topics
 
     k_stop, delta, safe = 30, np.array([5.0, 0.5]), [-2.0, 0.1]
     context = Context()
@@ -259,7 +259,7 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
     assert plant.safe_command_steps == flown_safe >= steps - k_stop - 20
     final = statuses["/plant"][-1]
     assert final.number("safe_command_steps") == flown_safe
-    assert final.level == convert.WARN
+    assert final.level == diagnostics.WARN
 
 
 def test_realtime_graph_publishes_latency_and_deadline_misses_on_diagnostics(bundle_path):

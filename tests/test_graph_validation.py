@@ -360,11 +360,11 @@ class _PlantStream:
 def _statuses(node, into: dict):
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from msgs_util import convert, qos, topics
+    from msgs_util import convert, diagnostics, qos, topics
 
     def on_diagnostics(msg):
         try:
-            statuses = convert.diagnostics_of(msg)[1]
+            statuses = diagnostics.diagnostics_of(msg)[1]
         except convert.ConversionError:
             return  # the attacker's
         for st in statuses:
@@ -394,7 +394,7 @@ def test_garbage_on_every_input_topic_is_counted_and_leaves_a_lockstep_flight_un
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
-    from msgs_util import convert, qos, topics
+    from msgs_util import diagnostics, qos, topics
     from msgs_util.hostile import FAULTS, forger_for_bundle
     from offline.reports.scenario_report import fly
 
@@ -498,7 +498,7 @@ def test_garbage_on_every_input_topic_is_counted_and_leaves_a_lockstep_flight_un
     # the published statuses say so: WARN while the garbage came, with the counts
     for name in _INPUTS:
         sts = statuses[name]
-        assert any(st.level == convert.WARN and "rejecting" in st.message for st in sts), name
+        assert any(st.level == diagnostics.WARN and "rejecting" in st.message for st in sts), name
         assert int(sts[-1].values["rejected_messages"]) > 0
     assert final["controller"]["clamped_commands"] == 0  # a nominal run needs no clamping
 
@@ -511,7 +511,7 @@ def test_controller_clamps_a_command_outside_the_original_bounds_and_says_so(
     from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import Float64MultiArray
 
-    from msgs_util import convert, qos, topics
+    from msgs_util import convert, diagnostics, qos, topics
 
     b = bundle_level1
     graph = _Graph(bundle_file, _domain_id(12), nodes=("controller",))
@@ -546,7 +546,7 @@ def test_controller_clamps_a_command_outside_the_original_bounds_and_says_so(
     u = tau - controller.cfg.trim
     np.testing.assert_allclose(u, [b.u_box[0], -b.u_box[1]], rtol=0, atol=1e-9)
     last = statuses["controller"][-1]
-    assert last.number("clamped_commands") == 1 and last.level == convert.WARN
+    assert last.number("clamped_commands") == 1 and last.level == diagnostics.WARN
 
 
 @pytest.mark.ros

@@ -9,6 +9,7 @@ from scipy.optimize import minimize
 
 from offline.synthesis.gains import dlqr
 from offline.synthesis.terminal_set import terminal_ingredients
+from rompc_core.condensed_qp import CondensedQP
 from rompc_core.mpc import ROMPC, MPCData, MPCSolution
 from rompc_core.nominal import NominalROM
 from rompc_core.systems import zoh
@@ -267,7 +268,7 @@ def test_failed_kkt_step_falls_back_to_a_tight_admm_pass_within_tolerance(monkey
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     x0 = np.array([1.0, 0.0])
     exact = ROMPC(d, solver="osqp").solve(x0)
-    monkeypatch.setattr(ROMPC, "_kkt_refine", _failing_kkt_step)
+    monkeypatch.setattr(CondensedQP, "kkt_refine", _failing_kkt_step)
     sol = ROMPC(d, solver="osqp").solve(x0)
     assert "KKT step failed" in sol.status and "tighter ADMM pass" in sol.status
     # ADMM at eps 1e-9 (measured: 9e-10 outside a row) meets violation_tol = 1e-7
@@ -277,7 +278,7 @@ def test_failed_kkt_step_falls_back_to_a_tight_admm_pass_within_tolerance(monkey
 
 def test_unconverged_solver_without_kkt_certificate_is_not_ok(monkeypatch):
     d = _double_integrator([5.0, 0.3], [1.0], 20)
-    monkeypatch.setattr(ROMPC, "_kkt_refine", _failing_kkt_step)
+    monkeypatch.setattr(CondensedQP, "kkt_refine", _failing_kkt_step)
     sol = ROMPC(d, solver="osqp", max_iter=1).solve(np.array([1.0, 0.0]))
     assert not sol.ok
     assert "maximum iterations" in sol.status
@@ -354,9 +355,9 @@ def test_daqp_certificate_rejects_a_suboptimal_feasible_plan():
     d = _double_integrator([5.0, 0.3], [1.0], 20)
     mpc = ROMPC(d)
     x0 = np.array([1.0, 0.0])
-    terms = mpc._x0_terms(x0)  # (the x0 part of every vector, w)
+    terms = mpc.qp.x0_terms(x0)  # (the x0 part of every vector, w)
     model = mpc._daqp
-    model.update(f=terms[0][mpc._sl_q], bupper=terms[1])
+    model.update(f=terms[0][mpc.qp.sl_q], bupper=terms[1])
     u, _, flag, info = model.solve()
     exact, active = mpc._daqp_judge(x0, u, flag, info["lam"], terms)
     assert active is not None and exact.ok
@@ -502,7 +503,7 @@ def test_solve_judges_its_plan_as_the_independent_evaluation_does(rom26_tight_in
     mpc = ROMPC(d)
     u = np.full(d.N * d.m, 1.2)
     ev = mpc.evaluate(x0, u)
-    assessed, _ = mpc._assess(x0, u, mpc._x0_terms(x0))
+    assessed, _ = mpc._assess(x0, u, mpc.qp.x0_terms(x0))
     assert not ev.ok and not assessed.ok
     assert assessed.max_violation == pytest.approx(ev.max_violation, rel=1e-12)
     assert assessed.cost == pytest.approx(ev.cost, rel=1e-12)

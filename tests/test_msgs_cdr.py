@@ -14,15 +14,13 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-cdr = pytest.importorskip("msgs_util.cdr")
-
 from geometry_msgs.msg import WrenchStamped
 from mcap_ros2._cdr import CdrWriter, EncapsulationKind
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from msgs_util import convert
+from msgs_util import cdr, convert
 
 
 def _random_odometry(rng, frame="glideslope", child="base_link") -> Odometry:

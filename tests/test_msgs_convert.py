@@ -14,11 +14,9 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-convert = pytest.importorskip("msgs_util.convert")
-
 from rclpy.serialization import deserialize_message, serialize_message
 
-from msgs_util import topics
+from msgs_util import convert, diagnostics, topics
 
 
 def _wire(msg):
@@ -123,9 +121,13 @@ def test_stamps_and_clock_round_trip_exactly():
 
 def test_diagnostics_round_trip_numbers_exactly_and_keep_level_and_name():
     values = {"latency_ms_p99": 0.1 + 0.2, "deadline_misses": 3, "done": True, "mode": "realtime"}
-    msg = _wire(convert.diagnostics_msg(7, [convert.Status("/plant", convert.WARN, "hi", values)]))
-    ns, (status,) = convert.diagnostics_of(msg)
-    assert ns == 7 and status.name == "/plant" and status.level == convert.WARN
+    msg = _wire(
+        diagnostics.diagnostics_msg(
+            7, [diagnostics.Status("/plant", diagnostics.WARN, "hi", values)]
+        )
+    )
+    ns, (status,) = diagnostics.diagnostics_of(msg)
+    assert ns == 7 and status.name == "/plant" and status.level == diagnostics.WARN
     assert status.number("latency_ms_p99") == 0.1 + 0.2
     assert status.values["done"] == "true" and status.number("deadline_misses") == 3.0
 

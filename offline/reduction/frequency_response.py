@@ -5,7 +5,7 @@ disturbances' too with ``sys.with_disturbances_as_inputs()``),
 on the imaginary axis (:func:`frequency_response`), and the largest singular value of
 the difference of two models over a frequency grid (:func:`hinf_error_on_grid`, the
 reduction's check against the balanced-truncation bound). One sparse LU per point
-through :class:`~offline.reduction.balanced_truncation.ShiftedSolver` (the nested-
+through :class:`~offline.reduction.shifted_solver.ShiftedSolver` (the nested-
 dissection solver of the ADI iteration), a dense solve for ``n <= 400``.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from offline.reduction.balanced_truncation import ShiftedSolver
+from offline.reduction.shifted_solver import ShiftedSolver
 from rompc_core.systems import DescriptorSystem, SystemShapeError
 
 _DENSE_MAX_N = 400

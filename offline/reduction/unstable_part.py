@@ -41,12 +41,9 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from offline.reduction.balanced_truncation import (
-    BTResult,
-    ShiftedSolver,
-    UnstableSystemError,
-    balanced_truncation,
-)
+from offline.reduction.balanced_truncation import BTResult, balanced_truncation
+from offline.reduction.errors import UnstableSystemError
+from offline.reduction.shifted_solver import ShiftedSolver
 from rompc_core.systems import DescriptorSystem
 
 log = logging.getLogger(__name__)

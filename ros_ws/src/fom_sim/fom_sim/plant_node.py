@@ -63,8 +63,9 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
-from msgs_util import convert, topics
-from msgs_util.convert import ConversionError, Status
+from msgs_util import convert, diagnostics, topics
+from msgs_util.convert import ConversionError
+from msgs_util.diagnostics import Status
 from msgs_util.graph_config import declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, run_node, summary
 from msgs_util.validate import InputBox, check_step
@@ -208,7 +209,7 @@ class PlantNode(GraphNode):
     # ------------------------------------------------------------- callbacks
     def _on_status(self, msg: DiagnosticArray) -> None:
         try:
-            statuses = convert.diagnostics_of(msg)[1]
+            statuses = diagnostics.diagnostics_of(msg)[1]
         except ConversionError as exc:
             return self.reject(topics.DIAGNOSTICS, exc)
         for st in statuses:
@@ -401,7 +402,7 @@ class PlantNode(GraphNode):
             else ("safe command" if self._safe else ("running" if self.started else "waiting"))
         )
         warn = self.deadline_misses or self.rejecting or self.safe_command_steps
-        st.level = convert.WARN if warn else convert.OK
+        st.level = diagnostics.WARN if warn else diagnostics.OK
         return st
 
 

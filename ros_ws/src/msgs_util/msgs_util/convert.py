@@ -90,13 +90,12 @@ from __future__ import annotations
 import array
 import importlib
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
@@ -114,7 +113,6 @@ MAX_ARRAY_STAMP_NS = 2**53  # float64 holds every integer below this exactly
 ORIENTATION_TOL = 1e-9
 
 # diagnostic_msgs/DiagnosticStatus levels
-OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 
 # why a message is rejected (ConversionError.reason; the nodes count them per reason)
@@ -620,59 +618,6 @@ def plan_of(
     spec = [("x_bar", (n,)), ("u_plan", (horizon, m)), ("x_plan", (horizon + 1, n))]
     ns, (xbar, u_plan, x_plan) = blocks_of(msg, spec, bundle)
     return ns, xbar, u_plan, x_plan
-
-
-# --------------------------------------------------------------- diagnostics
-@dataclass
-class Status:
-    """One ``diagnostic_msgs/DiagnosticStatus``; ``values`` as strings once decoded."""
-
-    name: str
-    level: int = OK
-    message: str = ""
-    values: Mapping[str, object] = field(default_factory=dict)
-    hardware_id: str = ""
-
-    def number(self, key: str) -> float:
-        """The value ``key`` as a float (KeyError when absent)."""
-        return float(self.values[key])
-
-
-def _text(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float | np.floating):
-        return repr(float(value))
-    return str(value)
-
-
-def diagnostics_msg(ns: int, statuses: Sequence[Status]) -> DiagnosticArray:
-    msg = DiagnosticArray()
-    msg.header.stamp = stamp_msg(ns)
-    for st in statuses:
-        if st.level not in (OK, WARN, ERROR, STALE):
-            raise ConversionError(f"diagnostic level must be 0..3, got {st.level!r}")
-        msg.status.append(
-            DiagnosticStatus(
-                level=bytes([st.level]),
-                name=st.name,
-                message=st.message,
-                hardware_id=st.hardware_id,
-                values=[KeyValue(key=k, value=_text(v)) for k, v in st.values.items()],
-            )
-        )
-    return msg
-
-
-def diagnostics_of(msg: DiagnosticArray) -> tuple[int, list[Status]]:
-    if not isinstance(msg, DiagnosticArray):
-        raise ConversionError(f"expected diagnostic_msgs/DiagnosticArray, got {type(msg).__name__}")
-    out = []
-    for st in msg.status:
-        level = st.level[0] if isinstance(st.level, bytes | bytearray) else int(st.level)
-        values = {kv.key: kv.value for kv in st.values}
-        out.append(Status(st.name, level, st.message, values, st.hardware_id))
-    return stamp_ns(msg.header.stamp), out
 
 
 # -------------------------------------------------------------- type lookup

@@ -60,7 +60,8 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from msgs_util import qos, topics
-from msgs_util.convert import WARN, ConversionError, Status, diagnostics_msg
+from msgs_util.convert import ConversionError
+from msgs_util.diagnostics import WARN, Status, diagnostics_msg
 from msgs_util.graph_config import GraphConfig, declare_graph_parameters, graph_config
 from msgs_util.validate import FUTURE_WINDOW_S, REPEAT_WINDOW, Rejections, WallAnchor, check_step
 

@@ -23,12 +23,8 @@ with ``(S - 1) N`` more blocks of state rows (on the default model 960 rows besi
 536 of the samples); the terminal set is admissible between samples as well
 (:mod:`offline.synthesis.terminal_set`).
 
-Condensed form (states eliminated, ``x = Phi x0 + Gamma U``): the N m inputs are the
-variables, ``min 1/2 U'H2 U + (F2 x0)'U  s.t.  G U <= w0 - Wx x0`` with the dense
-Hessian ``H2 = 2 (Gamma'Qbar Gamma + Rbar)`` (positive definite since R is).  Everything
-but the two x0-dependent vectors is built once in the constructor; one matrix-vector
-product per solve gives both of them (and ``L^-1 q`` and ``Phi x0``), one product with the
-solution ``U`` the states, the rows and the certificate's ``L'U``.
+The QP is solved in condensed form (states eliminated, the N m inputs the variables;
+:mod:`rompc_core.condensed_qp`); its data are :class:`rompc_core.mpc_data.MPCData`.
 
 Backends (``solver=``):
 
@@ -83,14 +79,17 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import daqp
 import numpy as np
 import osqp
-import scipy.linalg as sla
 import scipy.sparse as sp
-from scipy.optimize import nnls
+
+from rompc_core.condensed_qp import CondensedQP
+from rompc_core.mpc_data import MPCData, MPCSolution
+
+__all__ = ["DAQP_SETTINGS", "DEFAULT_SETTINGS", "ROMPC", "MPCData", "MPCSolution"]
 
 # OSQP settings of the run-time QP (any key can be overridden per instance)
 DEFAULT_SETTINGS: dict = {
@@ -136,124 +135,6 @@ _USABLE = (
     osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
     osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED,
 )
-
-
-def _matrix(name: str, value, shape: tuple[int | None, int | None]) -> np.ndarray:
-    """``value`` as a finite float matrix of ``shape`` (None = any size)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 2 or any(e is not None and e != s for e, s in zip(shape, arr.shape)):
-        want = " x ".join("*" if e is None else str(e) for e in shape)
-        raise ValueError(f"MPCData.{name} must be a {want} matrix, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"MPCData.{name} must be finite (has NaN or inf entries)")
-    return arr
-
-
-def _vector(name: str, value, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 1 or arr.size != size:
-        raise ValueError(f"MPCData.{name} must be a vector of length {size}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"MPCData.{name} must be finite (has NaN or inf entries)")
-    return arr
-
-
-def _symmetric(name: str, arr: np.ndarray, definite: bool) -> np.ndarray:
-    scale = max(1.0, float(np.max(np.abs(arr))))
-    if np.max(np.abs(arr - arr.T)) > 1e-9 * scale:
-        raise ValueError(f"MPCData.{name} must be symmetric")
-    arr = 0.5 * (arr + arr.T)
-    low = float(np.min(np.linalg.eigvalsh(arr)))
-    if (definite and low <= 0.0) or low < -1e-10 * scale:
-        kind = "positive definite" if definite else "positive semidefinite"
-        raise ValueError(f"MPCData.{name} must be {kind} (smallest eigenvalue {low:.3g})")
-    return arr
-
-
-@dataclass
-class MPCData:
-    """Data of the QP (eq. 14); the constraint right-hand sides are the tightened ones."""
-
-    A: np.ndarray  # (n, n) ZOH model x+ = A x + B u
-    B: np.ndarray  # (n, m)
-    Q: np.ndarray  # (n, n) stage state weight, symmetric PSD
-    R: np.ndarray  # (m, m) stage input weight, symmetric PD
-    P: np.ndarray  # (n, n) terminal weight, symmetric PSD
-    N: int  # horizon
-    hx: np.ndarray  # (p, n) state rows, hx x <= hx_rhs
-    hx_rhs: np.ndarray  # (p,)
-    hu: np.ndarray  # (q, m) input rows, hu u <= hu_rhs
-    hu_rhs: np.ndarray  # (q,)
-    Gf: np.ndarray  # (r, n) terminal set rows, Gf x_N <= gf
-    gf: np.ndarray  # (r,)
-    K_t: np.ndarray | None = field(default=None)  # (m, n) terminal law, for the shift
-    # (S-1, n, n), (S-1, n, m): the nominal at substep s of a step, A_s x_i + B_s u_i
-    sub_A: np.ndarray | None = field(default=None)
-    sub_B: np.ndarray | None = field(default=None)
-
-    def __post_init__(self) -> None:
-        self.A = _matrix("A", self.A, (None, None))
-        n = self.A.shape[0]
-        self.A = _matrix("A", self.A, (n, n))
-        self.B = _matrix("B", self.B, (n, None))
-        m = self.B.shape[1]
-        self.Q = _symmetric("Q", _matrix("Q", self.Q, (n, n)), definite=False)
-        self.R = _symmetric("R", _matrix("R", self.R, (m, m)), definite=True)
-        self.P = _symmetric("P", _matrix("P", self.P, (n, n)), definite=False)
-        if isinstance(self.N, bool) or int(self.N) != self.N or self.N < 1:
-            raise ValueError(f"MPCData.N must be a positive integer horizon, got {self.N!r}")
-        self.N = int(self.N)
-        self.hx = _matrix("hx", self.hx, (None, n))
-        self.hx_rhs = _vector("hx_rhs", self.hx_rhs, self.hx.shape[0])
-        self.hu = _matrix("hu", self.hu, (None, m))
-        self.hu_rhs = _vector("hu_rhs", self.hu_rhs, self.hu.shape[0])
-        self.Gf = _matrix("Gf", self.Gf, (None, n))
-        self.gf = _vector("gf", self.gf, self.Gf.shape[0])
-        if self.K_t is not None:
-            self.K_t = _matrix("K_t", self.K_t, (m, n))
-        if (self.sub_A is None) != (self.sub_B is None):
-            raise ValueError("MPCData.sub_A and MPCData.sub_B must be given together")
-        if self.sub_A is not None:
-            self.sub_A = np.asarray(self.sub_A, dtype=float)
-            self.sub_B = np.asarray(self.sub_B, dtype=float)
-            k = self.sub_A.shape[0] if self.sub_A.ndim == 3 else -1
-            for name, arr, shape in (
-                ("sub_A", self.sub_A, (k, n, n)),
-                ("sub_B", self.sub_B, (k, n, m)),
-            ):
-                if k < 0 or arr.shape != shape or not np.all(np.isfinite(arr)):
-                    raise ValueError(
-                        f"MPCData.{name} must be a finite stack of shape (S-1, {shape[1]}, "
-                        f"{shape[2]}), got {arr.shape}"
-                    )
-
-    @property
-    def n(self) -> int:
-        return self.A.shape[0]
-
-    @property
-    def m(self) -> int:
-        return self.B.shape[1]
-
-    @property
-    def n_sub(self) -> int:
-        """Substeps between samples with state rows (``S - 1``; 0 without them)."""
-        return 0 if self.sub_A is None else int(self.sub_A.shape[0])
-
-
-@dataclass
-class MPCSolution:
-    """One solve of eq. (14); use the plan only when ``ok``."""
-
-    u0: np.ndarray  # (m,) first input u*_{k|k}
-    x_plan: np.ndarray  # (N+1, n), re-simulated from x0 with u_plan
-    u_plan: np.ndarray  # (N, m)
-    ok: bool
-    status: str
-    iterations: int  # solver iterations (ADMM or active-set)
-    solve_seconds: float  # wall time of the whole call
-    cost: float  # objective of eq. (14) for this plan, x0 term included
-    max_violation: float  # max over all inequality rows of (row . z - rhs)+, own units
 
 
 @dataclass
@@ -305,7 +186,8 @@ class ROMPC:
         diag_p = np.clip(np.diag(data.P), 0.0, None)
         floor = 1e-12 * max(float(diag_p.max()), 1e-300)
         self._sx = np.sqrt(np.maximum(diag_p, floor)) if diag_p.max() > 0 else np.ones(data.n)
-        self._build_condensed()
+        self.qp = CondensedQP(data)
+        self._no_rows = np.zeros(0, dtype=np.intp)
         self._reference: _Problem | None = None
         self._last: MPCSolution | None = None
         self._last_y: np.ndarray | None = None
@@ -318,120 +200,15 @@ class ROMPC:
             self.settings = self._osqp_settings = {**DEFAULT_SETTINGS, **settings}
             self._prob_ = self._setup(self._problem(formulation), self.settings)
 
-    # ------------------------------------------------------------------ build
-    def _build_condensed(self) -> None:
-        """``x_i = Phi_i x0 + Gamma_i U`` (i = 1..N); cost and rows in U."""
-        d = self.data
-        n, m, N = d.n, d.m, d.N
-        phi = np.zeros((N, n, n))
-        gamma = np.zeros((N, n, N * m))
-        ai = np.eye(n)
-        for i in range(N):  # block i holds x_{i+1}
-            if i:
-                gamma[i] = d.A @ gamma[i - 1]
-            gamma[i][:, i * m : (i + 1) * m] = d.B
-            ai = d.A @ ai
-            phi[i] = ai
-        self._phi_flat = phi.reshape(N * n, n)
-        self._gamma_flat = gamma.reshape(N * n, N * m)
-        # cost U'H U + 2 x0'F'U + const with weights Q (x_1..x_{N-1}) and P (x_N)
-        h = np.kron(np.eye(N), d.R)
-        f = np.zeros((N * m, n))
-        for i, w in enumerate([d.Q] * (N - 1) + [d.P]):
-            h += gamma[i].T @ w @ gamma[i]
-            f += gamma[i].T @ w @ phi[i]
-        self._h2 = h + h.T  # OSQP form: 1/2 U'(2H)U + (2 F x0)'U
-        self._f2 = 2.0 * f
-        self._chol = sla.cho_factor(self._h2)
-        # rows (states i = 1..N-1, inputs, terminal): G U <= w0 - wx x0
-        rows, w0, wx = [], [], []
-        for i in range(N - 1):
-            rows.append(d.hx @ gamma[i])
-            w0.append(d.hx_rhs)
-            wx.append(d.hx @ phi[i])
-        rows.append(np.kron(np.eye(N), d.hu))
-        w0.append(np.tile(d.hu_rhs, N))
-        wx.append(np.zeros((N * d.hu.shape[0], n)))
-        rows.append(d.Gf @ gamma[N - 1])
-        w0.append(d.gf)
-        wx.append(d.Gf @ phi[N - 1])
-        # between samples (stage-major: stage i, then substep s): hx (A_s x_i + B_s u_i)
-        for i in range(N if d.n_sub else 0):
-            phi_i = np.eye(n) if i == 0 else phi[i - 1]
-            gamma_i = np.zeros((n, N * m)) if i == 0 else gamma[i - 1]
-            for a_s, b_s in zip(d.sub_A, d.sub_B, strict=True):
-                row = d.hx @ a_s @ gamma_i
-                row[:, i * m : (i + 1) * m] += d.hx @ b_s
-                rows.append(row)
-                w0.append(d.hx_rhs)
-                wx.append(d.hx @ a_s @ phi_i)
-        self._g = np.vstack(rows)
-        self._w0 = np.concatenate(w0)
-        self._wx = np.vstack(wx)
-        self._gnorm = np.maximum(np.linalg.norm(self._g, axis=1), 1e-300)
-        low = np.tril(self._chol[0]) if self._chol[1] else np.triu(self._chol[0]).T
-        self._y_chol = sla.solve_triangular(low, self._g.T, lower=True)  # L^-1 G'
-        self._lt = np.ascontiguousarray(low.T)  # H2 = L L'
-        # the unconstrained optimum J_free(x0) = x0'P0 x0 (finite-horizon Riccati from P)
-        # and J(U) = J_free(x0) + 1/2 ||L'U + L^-1 q||^2: two nonnegative terms
-        p0 = d.P
-        for _ in range(N):
-            bp = d.B.T @ p0
-            p0 = d.Q + d.A.T @ p0 @ d.A - (bp @ d.A).T @ np.linalg.solve(d.R + bp @ d.B, bp @ d.A)
-            p0 = 0.5 * (p0 + p0.T)
-        ev, vec = np.linalg.eigh(p0)
-        c_free = np.sqrt(np.clip(ev, 0.0, None))[:, None] * vec.T  # P0 = C'C
-        # one product per x0 and one per plan U (slices below):
-        #   fw @ x0 = [q; w - w0; L^-1 q; C x0; x_0..x_N of U = 0]   (q = F2 x0, w = w0 - Wx x0)
-        #   gu @ U  = [x_0..x_N of x0 = 0; G U; L'U]
-        nu, nr = N * m, self._g.shape[0]
-        linv_f2 = sla.solve_triangular(low, self._f2, lower=True)
-        phi_full = np.vstack([np.eye(n), self._phi_flat])
-        gamma_full = np.vstack([np.zeros((n, nu)), self._gamma_flat])
-        self._fw = np.vstack([self._f2, -self._wx, linv_f2, c_free, phi_full])
-        self._gu = np.vstack([gamma_full, self._g, self._lt])
-        k, n_x = np.cumsum([0, nu, nr, nu, n, (N + 1) * n]), (N + 1) * n
-        self._sl_q, self._sl_w, self._sl_lq = (
-            slice(k[0], k[1]),
-            slice(k[1], k[2]),
-            slice(k[2], k[3]),
-        )
-        self._sl_free, self._sl_x = slice(k[3], k[4]), slice(k[4], k[5])
-        self._sl_gx, self._sl_g, self._sl_lt = (
-            slice(0, n_x),
-            slice(n_x, n_x + nr),
-            slice(n_x + nr, None),
-        )
-        # working-set shift: rows of G are states (i = 1..N-1), inputs (0..N-1), terminal,
-        # between samples (0..N-1); a stage row moves one stage earlier (-1: first stage,
-        # leaves), the terminal rows stay
-        shift = np.arange(self._g.shape[0])
-        for start, size, step in self._stage_blocks():
-            seg = shift[start : start + size]
-            seg -= step
-            seg[seg < start] = -1
-        self._shift_map = shift
-        self._no_rows = np.zeros(0, dtype=np.intp)
-
-    def _stage_blocks(self) -> list[tuple[int, int, int]]:
-        """``(first row, rows, rows per stage)`` of each block of per-stage rows of G."""
-        d = self.data
-        p_x, p_u, p_f = d.hx.shape[0], d.hu.shape[0], d.Gf.shape[0]
-        n_x, n_u, p_s = (d.N - 1) * p_x, d.N * p_u, d.n_sub * p_x
-        blocks = [(0, n_x, p_x), (n_x, n_u, p_u)]
-        if p_s:
-            blocks.append((n_x + n_u + p_f, d.N * p_s, p_s))
-        return blocks
-
     def _problem(self, formulation: str) -> dict:
         """OSQP data at x0 = 0."""
         if formulation == "condensed":
             return {
-                "P": sp.triu(sp.csc_matrix(self._h2), format="csc"),
-                "q": np.zeros(self._h2.shape[0]),
-                "A": sp.csc_matrix(self._g),
-                "l": np.full(self._g.shape[0], -np.inf),
-                "u": self._w0.copy(),
+                "P": sp.triu(sp.csc_matrix(self.qp.h2), format="csc"),
+                "q": np.zeros(self.qp.h2.shape[0]),
+                "A": sp.csc_matrix(self.qp.g),
+                "l": np.full(self.qp.g.shape[0], -np.inf),
+                "u": self.qp.w0.copy(),
             }
         d = self.data
         n, N = d.n, d.N
@@ -472,8 +249,8 @@ class ROMPC:
             "P": sp.triu(2.0 * hess, format="csc"),
             "q": np.zeros(nx + nu),
             "A": a,
-            "l": np.concatenate([np.zeros(nx), np.full(self._w0.size, -np.inf)]),
-            "u": np.concatenate([np.zeros(nx), self._w0]),
+            "l": np.concatenate([np.zeros(nx), np.full(self.qp.w0.size, -np.inf)]),
+            "u": np.concatenate([np.zeros(nx), self.qp.w0]),
         }
 
     def _setup_daqp(self, settings: dict) -> dict:
@@ -487,15 +264,15 @@ class ROMPC:
                 f"expected any of {', '.join(sorted(known))}"
             )
         merged = {**known, **DAQP_SETTINGS, **settings}
-        rows = self._g.shape[0]
+        rows = self.qp.g.shape[0]
         self._daqp_held: np.ndarray | None = self._no_rows  # DAQP's working set
         self._daqp_lower = np.full(rows, -_DAQP_INF)
         self._sense_cold = np.zeros(rows, dtype=np.int32)
         model.setup(
-            self._h2,
-            np.zeros(self._h2.shape[0]),
-            self._g,
-            np.minimum(self._w0, _DAQP_INF),
+            self.qp.h2,
+            np.zeros(self.qp.h2.shape[0]),
+            self.qp.g,
+            np.minimum(self.qp.w0, _DAQP_INF),
             self._daqp_lower,
             self._sense_cold.copy(),
         )
@@ -525,16 +302,18 @@ class ROMPC:
 
     def _update(self, prob: _Problem, formulation: str, x0: np.ndarray) -> None:
         if formulation == "condensed":
-            prob.solver.update(q=self._f2 @ x0, u=self._w0 - self._wx @ x0)
+            prob.solver.update(q=self.qp.f2 @ x0, u=self.qp.w0 - self.qp.wx @ x0)
         else:
             sax0 = self._sx * (self.data.A @ x0)
             prob.lower[: sax0.size] = sax0
             prob.upper[: sax0.size] = sax0
             if self.data.n_sub:  # the rows between samples of stage 0 carry x0 in the bound
-                start, _, p_s = self._stage_blocks()[-1]
+                start, _, p_s = self.qp.stage_blocks()[-1]
                 rows = slice(start, start + p_s)
                 dyn = self.data.N * self.data.n  # the dynamics rows come first
-                prob.upper[dyn + start : dyn + start + p_s] = self._w0[rows] - self._wx[rows] @ x0
+                prob.upper[dyn + start : dyn + start + p_s] = (
+                    self.qp.w0[rows] - self.qp.wx[rows] @ x0
+                )
             prob.solver.update(l=prob.lower, u=prob.upper)
 
     def _inputs_of(self, formulation: str, z: np.ndarray) -> np.ndarray:
@@ -566,7 +345,7 @@ class ROMPC:
         y = y.copy()
         # (first row, rows, rows per stage, zero the last stage) in y's order
         off = d.N * d.n if self.formulation == "sparse" else 0
-        blocks = [(start + off, size, step, True) for start, size, step in self._stage_blocks()]
+        blocks = [(start + off, size, step, True) for start, size, step in self.qp.stage_blocks()]
         if self.formulation == "sparse":  # dynamics multipliers: keep the last block
             blocks.insert(0, (0, d.N * d.n, d.n, False))
         for start, size, step, zero_last in blocks:
@@ -616,28 +395,12 @@ class ROMPC:
         return sol
 
     # ------------------------------------------------------------------- DAQP
-    def _shift_active(self, active: np.ndarray) -> np.ndarray:
-        """Working set of the shifted plan: state and input rows one stage earlier (the
-        first stage's rows leave), terminal rows unchanged."""
-        if not active.size:
-            return active
-        rows = self._shift_map[active]
-        return rows[rows >= 0]
-
-    def _x0_terms(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(fw @ x0, w)``: the x0 part of everything (slices ``_sl_*``) and the rows'
-        right-hand sides ``w = w0 - Wx x0`` (one product)."""
-        a = self._fw @ x0
-        w = a[self._sl_w]
-        w += self._w0
-        return a, w
-
     def _solve_daqp(self, x0: np.ndarray, t0: float) -> MPCSolution:
-        terms = self._x0_terms(x0)
-        q, w = terms[0][self._sl_q], terms[1]
+        terms = self.qp.x0_terms(x0)
+        q, w = terms[0][self.qp.sl_q], terms[1]
         model = self._daqp
         warm = self._last_active is not None
-        start = self._shift_active(self._last_active) if warm else self._no_rows
+        start = self.qp.shift_active(self._last_active) if warm else self._no_rows
         held = self._daqp_held  # DAQP keeps its last working set: rewrite it only if needed
         if (
             held is not None
@@ -678,7 +441,7 @@ class ROMPC:
         duality-gap certificate holds (module docstring)."""
         name = _DAQP_EXIT.get(flag, f"exit flag {flag}")
         if flag not in (1, 2) or not math.isfinite(lam.sum()):
-            sol, _ = self._assess(x0, np.full(self._h2.shape[0], np.nan), terms)
+            sol, _ = self._assess(x0, np.full(self.qp.h2.shape[0], np.nan), terms)
             sol.ok, sol.status = False, f"DAQP {name} (no plan)"
             return sol, None
         sol, s = self._assess(x0, u, terms)
@@ -690,10 +453,10 @@ class ROMPC:
         comp = 0.0
         if act.size:  # s = L'U + L^-1 (q + G'lam)
             lam_a = np.maximum(lam[act], 0.0)  # any lam >= 0 gives a lower bound on J*
-            s = s + self._y_chol[:, act] @ lam_a
-            comp = float(lam_a @ (w[act] - self._g[act] @ u))
+            s = s + self.qp.y_chol[:, act] @ lam_a
+            comp = float(lam_a @ (w[act] - self.qp.g[act] @ u))
         gap = 0.5 * float(s @ s) + comp
-        lq = a[self._sl_lq]
+        lq = a[self.qp.sl_lq]
         allowed = GAP_RTOL * sol.cost + GAP_ROUNDOFF * float(lq @ lq)
         if not gap <= allowed:
             sol.ok = False
@@ -721,20 +484,20 @@ class ROMPC:
             or z.size == 0
             or not (np.all(np.isfinite(z)) and np.all(np.isfinite(y)))
         ):
-            sol, _ = self._assess(x0, np.full(self._h2.shape[0], np.nan), self._x0_terms(x0))
+            sol, _ = self._assess(x0, np.full(self.qp.h2.shape[0], np.nan), self.qp.x0_terms(x0))
             sol.ok, sol.status = False, f"{status} (no plan)"
             sol.iterations, sol.solve_seconds = iters, time.perf_counter() - t0
             return sol, None, False
         u = self._inputs_of(formulation, z).ravel()
         refined = False
         if refine:
-            u_ref, cert = self._kkt_refine(x0, u, self._ineq_duals(formulation, y))
+            u_ref, cert = self.qp.kkt_refine(x0, u, self._ineq_duals(formulation, y))
             if cert["ok"]:
                 u, refined = u_ref, True
                 status = f"{status}, KKT-refined ({cert['active']} active rows)"
             else:
                 status = f"{status}, KKT step failed ({cert['reason']})"
-        sol, _ = self._assess(x0, u, self._x0_terms(x0))
+        sol, _ = self._assess(x0, u, self.qp.x0_terms(x0))
         if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED and not refined:
             sol.ok = False
         elif not sol.ok:
@@ -748,11 +511,11 @@ class ROMPC:
         (states ``i = 1..N-1``, inputs, terminal set; module docstring), ``w0`` their bounds
         at ``x0 = 0``."""
         x0 = self._check_x0(x0)
-        return self._g.copy(), self._w0 - self._wx @ x0, self._w0.copy()
+        return self.qp.g.copy(), self.qp.w0 - self.qp.wx @ x0, self.qp.w0.copy()
 
     def row_group(self, i: int) -> str:
         """What row ``i`` of :meth:`constraint_rows` constrains (e.g. ``"state i=3"``)."""
-        (s0, n_s, p_x), (u0, n_u, p_u), *sub = self._stage_blocks()
+        (s0, n_s, p_x), (u0, n_u, p_u), *sub = self.qp.stage_blocks()
         if i < s0 + n_s:
             return f"state i={1 + i // p_x}"
         if i < u0 + n_u:
@@ -776,7 +539,7 @@ class ROMPC:
         u_plan = np.array(u_plan, dtype=float).reshape(d.N, d.m)  # a copy: the plan owns it
         x_plan = np.empty((d.N + 1, d.n))
         x_plan[0] = x0
-        x_plan[1:] = (self._phi_flat @ x0 + self._gamma_flat @ u_plan.ravel()).reshape(d.N, d.n)
+        x_plan[1:] = (self.qp.phi_flat @ x0 + self.qp.gamma_flat @ u_plan.ravel()).reshape(d.N, d.n)
         cost, viol = np.nan, np.inf
         if np.isfinite(x_plan).all() and np.isfinite(u_plan).all():
             xs, x_n = x_plan[: d.N], x_plan[d.N]
@@ -822,12 +585,12 @@ class ROMPC:
             x_plan = np.full((d.N + 1, d.n), np.nan)
             x_plan[0] = x0
             return self._solution(x_plan, u_plan, np.nan, np.inf), None
-        g = self._gu @ u
-        x_plan = (a[self._sl_x] + g[self._sl_gx]).reshape(d.N + 1, d.n)
-        s = g[self._sl_lt] + a[self._sl_lq]
-        c = a[self._sl_free]
+        g = self.qp.gu @ u
+        x_plan = (a[self.qp.sl_x] + g[self.qp.sl_gx]).reshape(d.N + 1, d.n)
+        s = g[self.qp.sl_lt] + a[self.qp.sl_lq]
+        c = a[self.qp.sl_free]
         cost = float(c @ c) + 0.5 * float(s @ s)
-        viol = max(0.0, float((g[self._sl_g] - w).max()))
+        viol = max(0.0, float((g[self.qp.sl_g] - w).max()))
         return self._solution(x_plan, u_plan, cost, viol), s
 
     def shifted_plan(self, previous: MPCSolution, k_t: np.ndarray | None = None) -> MPCSolution:
@@ -871,78 +634,8 @@ class ROMPC:
             sol.x_plan, sol.cost, sol.max_violation = ev.x_plan, ev.cost, ev.max_violation
             sol.ok = sol.ok and ev.ok
         if y is not None:
-            stat = self._stationarity(x0, sol.u_plan.ravel(), self._ineq_duals("sparse", y))
+            stat = self.qp.stationarity(x0, sol.u_plan.ravel(), self._ineq_duals("sparse", y))
             sol.status = f"reference: {sol.status}, KKT stationarity {stat:.1e}"
         else:
             sol.status = f"reference: {sol.status}"
         return sol
-
-    def _stationarity(self, x0: np.ndarray, u: np.ndarray, y: np.ndarray) -> float:
-        """``||2H U + 2F x0 + G'y|| / max(1, ||2F x0||, ||2H U||)``."""
-        q = self._f2 @ x0
-        hu_ = self._h2 @ u
-        return float(np.linalg.norm(hu_ + q + self._g.T @ y)) / max(
-            1.0, float(np.linalg.norm(q)), float(np.linalg.norm(hu_))
-        )
-
-    # ------------------------------------------------------- active-set step
-    def _kkt_refine(self, x0: np.ndarray, u: np.ndarray, y: np.ndarray, max_rounds: int = 30):
-        """Exact solution of the condensed QP near ``(u, y)`` by a primal-dual active set.
-
-        ``min 1/2 U'H2 U + q'U s.t. G U <= w``.  The working set W starts as the rows
-        with a positive multiplier or (almost) zero slack; each round solves the
-        equality-constrained QP on W through the Schur complement ``M = G_W H2^-1
-        G_W'`` (H2 > 0 is factorised once), then adds the most violated row or drops
-        the most negative multiplier.  Accepted (the KKT certificate) when every row
-        holds to 1e-9 of ``max(1, |rhs|)``, the rows of W are tight, the multipliers
-        are >= 0 (NNLS when the rows of W are dependent) and the stationarity residual
-        is below 1e-8 of the gradient scale.  Returns ``(U, cert)``; on failure ``U``
-        is the input ``u`` unchanged and ``cert["reason"]`` says why.
-        """
-        q = self._f2 @ x0
-        w = self._w0 - self._wx @ x0
-        gn = self._gnorm
-        wscale = np.maximum(np.abs(w), 1.0)
-        slack = (w - self._g @ u) / wscale
-        ymax = max(float(np.max(np.abs(y), initial=0.0)), 1.0)
-        active = np.flatnonzero((y > 1e-6 * ymax) | (slack < 1e-7))
-        u_free = -sla.cho_solve(self._chol, q)
-        cert = {"ok": False, "active": 0, "reason": "no convergence"}
-        for _ in range(max_rounds):
-            if active.size:
-                yw = self._y_chol[:, active]
-                mat = yw.T @ yw
-                rhs = self._g[active] @ u_free - w[active]
-                lam = np.linalg.lstsq(mat, rhs, rcond=1e-13)[0]
-                cand = u_free - sla.cho_solve(self._chol, self._g[active].T @ lam)
-            else:
-                lam, cand = np.zeros(0), u_free
-            viol = (self._g @ cand - w) / wscale
-            worst = int(np.argmax(viol))
-            if viol[worst] > 1e-9:
-                active = np.union1d(active, [worst])
-                continue
-            if active.size and np.min(lam) < -1e-9 * max(1.0, float(np.max(np.abs(lam)))):
-                # negative multiplier: unique (then drop it) or non-unique (try NNLS)
-                grad = self._h2 @ cand + q
-                lam_nn, resid = nnls(self._g[active].T, -grad, maxiter=20 * active.size + 100)
-                gscale = max(1.0, float(np.linalg.norm(q)), float(np.linalg.norm(grad)))
-                if resid > 1e-9 * gscale:
-                    active = np.delete(active, int(np.argmin(lam * gn[active])))
-                    continue
-                lam = lam_nn
-            # certificate: W tight (complementarity), stationarity with lam >= 0
-            lam = np.maximum(lam, 0.0)
-            grad = self._h2 @ cand + q
-            resid = float(np.linalg.norm(grad + self._g[active].T @ lam))
-            gscale = max(1.0, float(np.linalg.norm(q)), float(np.linalg.norm(grad)))
-            if active.size and np.max(np.abs(viol[active])) > 1e-8:
-                cert["reason"] = "working set not simultaneously tight"
-            elif resid > 1e-8 * gscale:
-                cert["reason"] = f"stationarity residual {resid / gscale:.1e}"
-            else:
-                cert = {"ok": True, "active": active.size, "reason": ""}
-                return cand, cert
-            return u, cert
-        cert["reason"] = f"no convergence in {max_rounds} active-set rounds"
-        return u, cert

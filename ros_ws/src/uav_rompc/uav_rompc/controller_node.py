@@ -26,8 +26,9 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
-from msgs_util import convert, topics
-from msgs_util.convert import ConversionError, Status
+from msgs_util import convert, diagnostics, topics
+from msgs_util.convert import ConversionError
+from msgs_util.diagnostics import Status
 from msgs_util.graph_node import GraphNode, run_node
 from msgs_util.validate import InputBox
 from rompc_core.loops import ControllerLoop
@@ -146,7 +147,7 @@ class ControllerNode(GraphNode):
             st.message = "wave-off: flying the MPC's climb-out law"
         bad = self.loop.late_plans or self.loop.skipped or self.clamped or self.rejecting
         bad = bad or self.loop.mode != NOMINAL
-        st.level = convert.WARN if bad else convert.OK
+        st.level = diagnostics.WARN if bad else diagnostics.OK
         return st
 
 

@@ -29,8 +29,9 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
-from msgs_util import convert, topics
-from msgs_util.convert import ConversionError, Status
+from msgs_util import convert, diagnostics, topics
+from msgs_util.convert import ConversionError
+from msgs_util.diagnostics import Status
 from msgs_util.graph_node import GraphNode, run_node
 from rompc_core.loops import EstimatorLoop
 
@@ -116,7 +117,9 @@ class EstimatorNode(GraphNode):
         st.message = "running" if self.loop.started else "waiting for the first measurement"
         if self.loop.age:
             st.message = f"stale: no measurement for {self.loop.age} substeps (open loop)"
-        st.level = convert.WARN if self.loop.age or self.rejecting else convert.OK  # stale now
+        st.level = (
+            diagnostics.WARN if self.loop.age or self.rejecting else diagnostics.OK
+        )  # stale now
         return st
 
 

@@ -43,8 +43,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from msgs_util import convert, topics
-from msgs_util.convert import ConversionError, Status
+from msgs_util import convert, diagnostics, topics
+from msgs_util.convert import ConversionError
+from msgs_util.diagnostics import Status
 from msgs_util.graph_config import GraphConfigError, declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, NodeFailure, run_node, summary
 from rompc_core.loops import MPCLoop, Plan, PlannerFailure
@@ -250,7 +251,7 @@ class MPCNode(GraphNode):
         elif self.loop.mode != NOMINAL:
             st.message = f"flying a fallback plan ({sup.consecutive} in a row)"
         bad = self.loop.failures or self.deadline_misses or self.rejecting or self.loop.overruns
-        st.level = convert.WARN if bad else convert.OK
+        st.level = diagnostics.WARN if bad else diagnostics.OK
         return st
 
 
