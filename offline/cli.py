@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -56,9 +57,21 @@ def _apply_overrides(data: dict, args: argparse.Namespace) -> dict:
     return data
 
 
+def _output_folder(path: str) -> Path:
+    """``--out``: created if needed and writable, or a ConfigError naming it (exit 2)."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {path}: cannot write there ({exc.strerror or exc})") from None
+    return out
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_folder(args.out)
     for name in REPORT_FILES:
         (out / name).unlink(missing_ok=True)
     t0 = time.perf_counter()

@@ -191,32 +191,42 @@ if [ -n "$EXTRA_PARAMS" ]; then
     EXTRA_PARAMS="$(cd "$(dirname "$EXTRA_PARAMS")" && pwd)/$(basename "$EXTRA_PARAMS")"
 fi
 BUNDLE="$(cd "$(dirname "$BUNDLE")" && pwd)/$(basename "$BUNDLE")"
-# The configuration check before any node starts (each node checks it again): the
-# bundle's header only (ros_ws/src/rompc_core/rompc_core/bundle.py layout), with numpy.
-bundle_config_hash() { # bundle_config_hash PYTHON -> the hash, or a one-line error (exit 1)
-    "$1" - "$BUNDLE" <<'PY'
+# The bundle check before any node starts (each node checks it again), with or without
+# --config-hash: schema, every array's SHA-256, finite values and the configuration hash
+# (rompc_core.controller_bundle.load_controller_bundle); where rompc_core cannot be
+# imported by that python, the header and the hash only, with numpy.
+bundle_check() { # bundle_check PYTHON -> nothing, or a one-line error (exit 1)
+    "$1" - "$BUNDLE" "$CONFIG_HASH" <<'PY'
 import json, sys
-import numpy as np
+path, want = sys.argv[1], sys.argv[2] or None
 try:
-    with np.load(sys.argv[1], allow_pickle=False) as z:
-        print(json.loads(str(z["__header__"]))["config_hash"])
-except Exception as exc:
-    sys.exit(f"not a controller bundle ({type(exc).__name__}: {exc})")
+    from rompc_core.controller_bundle import load_controller_bundle
+except ImportError:
+    import numpy as np
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            got = json.loads(str(z["__header__"]))["config_hash"]
+    except Exception as exc:
+        sys.exit(f"not a controller bundle ({type(exc).__name__}: {exc})")
+    if want and got != want:
+        sys.exit(f"built from another configuration (hash {got[:12]}, expected {want[:12]}); "
+                 "rebuild it with ./run.sh")
+else:
+    try:
+        load_controller_bundle(path, want)
+    except Exception as exc:
+        sys.exit(f"not a controller bundle or not usable ({type(exc).__name__}: {exc})")
 PY
 }
-if [ -n "$CONFIG_HASH" ]; then
-    CHECK_PY=""
-    for py in "$ROOT/.venv/bin/python" python3; do
-        if command -v "$py" >/dev/null && "$py" -c "import numpy" 2>/dev/null; then
-            CHECK_PY="$py"
-            break
-        fi
-    done
-    if [ -n "$CHECK_PY" ]; then
-        actual="$(bundle_config_hash "$CHECK_PY" 2>&1)" || die "bundle $BUNDLE: $actual"
-        [ "$actual" = "$CONFIG_HASH" ] ||
-            die "bundle $BUNDLE was built from another configuration (hash ${actual:0:12}, expected ${CONFIG_HASH:0:12}); rebuild it with ./run.sh"
+CHECK_PY=""
+for py in "$ROOT/.venv/bin/python" python3; do
+    if command -v "$py" >/dev/null && "$py" -c "import numpy" 2>/dev/null; then
+        CHECK_PY="$py"
+        break
     fi
+done
+if [ -n "$CHECK_PY" ]; then
+    problem="$(bundle_check "$CHECK_PY" 2>&1)" || die "bundle $BUNDLE: $problem"
 fi
 
 command -v setsid >/dev/null || die "setsid (util-linux) is needed to run each node in its own process group"
@@ -288,6 +298,16 @@ RUN_NAME="graph_${SCENARIO}_${MODE}"
 mkdir -p "$OUT" || die "cannot create output folder $OUT"
 OUT="$(cd "$OUT" && pwd)"
 RUN_DIR="$OUT/$RUN_NAME"
+# An earlier recording here is kept, never overwritten: its folder moves aside to
+# RUN_NAME.<its time>[-k] (named in the output) and this run gets a fresh one.
+if [ -e "$RUN_DIR/metadata.yaml" ] || compgen -G "$RUN_DIR/*.mcap" >/dev/null; then
+    keep="$RUN_DIR.$(date -r "$RUN_DIR" +%Y%m%d-%H%M%S)"
+    k=1
+    while [ -e "$keep$([ "$k" = 1 ] || echo "-$k")" ]; do k=$((k + 1)); done
+    keep="$keep$([ "$k" = 1 ] || echo "-$k")"
+    mv "$RUN_DIR" "$keep" || die "cannot move the earlier recording $RUN_DIR aside to $keep"
+    note "an earlier recording was in $RUN_DIR: kept as $keep"
+fi
 LOG_DIR="$RUN_DIR/logs"
 mkdir -p "$LOG_DIR" || die "cannot create $LOG_DIR"
 rm -f "$LOG_DIR"/*.log
@@ -325,6 +345,8 @@ cat >"$PARAMS" <<EOF
     # and substep less, graph.yaml)
     use_sim_time: $SIM_TIME
     output_dir: $(yaml_str "$RUN_DIR")
+    # the folder holds this run's logs and parameters only (an earlier bag was moved
+    # aside above); overwrite lets the recorder write next to them
     overwrite: true
     custom_data: ["scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", $(yaml_str "bundle=$BUNDLE")]
 EOF

@@ -65,3 +65,26 @@ def test_a_write_that_fails_half_way_leaves_no_file(bundle, tmp_path, monkeypatc
     with pytest.raises(OSError, match="disk full"):
         save_bundle(bundle, tmp_path / "b.npz")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (lambda h: h.pop("sha256"), "header has no 'sha256' dict"),
+        (lambda h: h.update(kinds=["A"]), "header has no 'kinds' dict"),
+        (lambda h: h.update(kinds={"A": "coo"}), r"unknown field kind\(s\) \['coo'\]"),
+        (lambda h: h.update(kinds={"Z": "dense"}), "field 'Z' is damaged"),
+    ],
+    ids=["no-sha256", "kinds-not-a-dict", "unknown-kind", "missing-array"],
+)
+def test_a_damaged_header_is_a_bundle_error_naming_the_field(bundle, tmp_path, damage, message):
+    """A header written by other code (or damaged) never escapes as a KeyError."""
+    path = tmp_path / "b.npz"
+    save_bundle(bundle, path)
+    with np.load(path, allow_pickle=False) as z:
+        flat = {k: z[k] for k in z.files}
+    header = json.loads(str(flat.pop("__header__")))
+    damage(header)
+    np.savez(path, __header__=np.array(json.dumps(header)), **flat)
+    with pytest.raises(BundleError, match=message):
+        load_bundle(path)

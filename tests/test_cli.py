@@ -72,3 +72,12 @@ def test_bad_input_exits_non_zero_from_the_shell(tmp_path):
     assert proc.returncode == 2
     assert "uav.span" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_an_unwritable_output_folder_exits_2_naming_it(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    out = blocker / "out"
+    assert cli.main(["run", "--out", str(out), "--no-cache", "--level", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out}: cannot write there" in err and "Traceback" not in err

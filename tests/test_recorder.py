@@ -14,6 +14,7 @@ pattern of test_ros_smoke.py). What is checked against the rosbag2 conventions:
   node it started when one fails, on success and on Ctrl-C.
 """
 
+import json
 import os
 import signal
 import subprocess
@@ -22,6 +23,7 @@ import time
 import uuid
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
@@ -710,8 +712,22 @@ def fake_bin(tmp_path, marker) -> Path:
         path = bin_dir / exe
         path.write_text(_FAKE_NODE.format(python=sys.executable))
         path.chmod(0o755)
-    (tmp_path / "bundle.npz").write_bytes(b"fake")
+    _tiny_bundle(tmp_path / "bundle.npz")
     return bin_dir
+
+
+def _tiny_bundle(path: Path, config: dict | None = None, **arrays) -> None:
+    """A well-formed controller bundle of zeros (the script checks every bundle)."""
+    from rompc_core.bundle import Bundle, save_bundle
+    from rompc_core.controller_bundle import FIELDS, SCHEMA
+
+    meta = {
+        "dt": 0.05, "substeps": 5, "horizon": 20, "tau": 1000,
+        "model": {"source": "cfd", "grid": [2, 2]}, "trim": {"theta0": 0.0},
+        "state_names": ["x"], "input_names": ["u"], "schema": SCHEMA,
+    }  # fmt: skip
+    fields = {f: np.zeros(1) for f in FIELDS} | arrays
+    save_bundle(Bundle(arrays=fields, config=config or {"configuration": "tiny"}, meta=meta), path)
 
 
 def _fake_env(fake_bin: Path, **modes: str) -> dict:
@@ -746,6 +762,56 @@ def test_run_graph_ends_the_run_when_the_plant_finishes(tmp_path, marker, fake_b
     assert params["/**/recorder"]["ros__parameters"]["output_dir"] == str(
         tmp_path / "out/graph_A_lockstep"
     )
+
+
+def test_run_graph_keeps_an_earlier_recording(tmp_path, marker, fake_bin):
+    """A second run into the same folder moves the first recording aside, byte for byte."""
+    earlier = tmp_path / "out" / "graph_A_lockstep"
+    earlier.mkdir(parents=True)
+    files = {
+        "metadata.yaml": b"rosbag2_bagfile_information: {}\n",
+        "graph_A_lockstep_0.mcap": b"x" * 999,
+    }
+    for name, data in files.items():
+        (earlier / name).write_bytes(data)
+    env = _fake_env(fake_bin, plant="finish")
+    result = _run_graph(*_graph_args(tmp_path), env=env)
+    assert result.returncode == 0, result.stderr
+    kept = [p for p in (tmp_path / "out").iterdir() if p.name.startswith("graph_A_lockstep.")]
+    assert len(kept) == 1, sorted((tmp_path / "out").iterdir())
+    assert f"kept as {kept[0]}" in result.stderr
+    for name, data in files.items():
+        assert (kept[0] / name).read_bytes() == data
+    assert not (earlier / "graph_A_lockstep_0.mcap").exists()  # this run's folder is new
+    assert (earlier / "params.yaml").is_file()
+    # a third run keeps the second one too, under another name
+    again = _run_graph(*_graph_args(tmp_path), env=env)
+    assert again.returncode == 0, again.stderr
+    assert (earlier / "params.yaml").is_file()
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [("nan", "field K is not finite numbers"), ("no-sha256", "header has no 'sha256'")],
+)
+def test_run_graph_checks_the_bundle_before_any_node_without_config_hash(
+    tmp_path, marker, fake_bin, damage, message
+):
+    bundle = tmp_path / "bundle.npz"
+    if damage == "nan":
+        _tiny_bundle(bundle, K=np.array([np.nan]))
+    else:
+        with np.load(bundle, allow_pickle=False) as z:
+            flat = {k: z[k] for k in z.files}
+        header = json.loads(str(flat.pop("__header__")))
+        del header["sha256"]
+        np.savez(bundle, __header__=np.array(json.dumps(header)), **flat)
+    env = _fake_env(fake_bin, plant="finish")
+    result = _run_graph(*_graph_args(tmp_path), env=env, timeout=60)
+    assert result.returncode == 2, result
+    assert message in result.stderr and "Traceback" not in result.stderr, result.stderr
+    assert not _pgrep(marker), _pgrep(marker)
+    assert not (tmp_path / "out").exists(), "nothing is written for a bad bundle"
 
 
 def test_run_graph_stops_every_node_on_ctrl_c(tmp_path, marker, fake_bin):

@@ -102,6 +102,22 @@ def save_bundle(bundle: Bundle, path: str | os.PathLike) -> None:
         np.savez(f, __header__=np.array(json.dumps(header)), **flat)
 
 
+_HEADER = {"sha256": dict, "kinds": dict, "config": dict, "meta": dict, "config_hash": str}
+
+
+def _check_header(path: Path, header: dict) -> None:
+    """Every field of the header is there with its type (a clear error, not a KeyError)."""
+    for key, kind in _HEADER.items():
+        if not isinstance(header.get(key), kind):
+            raise BundleError(
+                f"{path}: the bundle header has no {key!r} {kind.__name__} "
+                f"(got {type(header.get(key)).__name__}); the file is damaged or not ours"
+            )
+    unknown = sorted(set(header["kinds"].values()) - {"csr", "dense"})
+    if unknown:
+        raise BundleError(f"{path}: unknown field kind(s) {unknown} in the header")
+
+
 def load_bundle(
     path: str | os.PathLike, required: tuple[str, ...] = (), expected_config_hash: str | None = None
 ) -> Bundle:
@@ -116,7 +132,12 @@ def load_bundle(
         raise BundleError(f"{path}: not a readable bundle ({exc})") from exc
     if "__header__" not in flat:
         raise BundleError(f"{path}: missing the bundle header")
-    header = json.loads(str(flat.pop("__header__")))
+    try:
+        header = json.loads(str(flat.pop("__header__")))
+    except json.JSONDecodeError as exc:
+        raise BundleError(f"{path}: the bundle header is not JSON ({exc})") from None
+    if not isinstance(header, dict):
+        raise BundleError(f"{path}: the bundle header is not a JSON object")
     if header.get("format") != FORMAT:
         raise BundleError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
     if header.get("version") != VERSION:
@@ -124,6 +145,7 @@ def load_bundle(
             f"{path}: bundle version {header.get('version')}, this code reads version {VERSION}"
             " (rebuild the bundle)"
         )
+    _check_header(path, header)
     for key, digest in header["sha256"].items():
         if key not in flat:
             raise BundleError(f"{path}: field {key!r} listed in the header is missing")
@@ -136,11 +158,14 @@ def load_bundle(
         )
     arrays: dict[str, np.ndarray | sp.csr_matrix] = {}
     for name, kind in header["kinds"].items():
-        if kind == "csr":
-            data, indices, indptr, shape = (flat[f"{name}__{p}"] for p in _SPARSE_PARTS)
-            arrays[name] = sp.csr_matrix((data, indices, indptr), shape=tuple(shape))
-        else:
-            arrays[name] = flat[name]
+        try:
+            if kind == "csr":
+                data, indices, indptr, shape = (flat[f"{name}__{p}"] for p in _SPARSE_PARTS)
+                arrays[name] = sp.csr_matrix((data, indices, indptr), shape=tuple(shape))
+            else:
+                arrays[name] = flat[name]
+        except (KeyError, ValueError, TypeError) as exc:
+            raise BundleError(f"{path}: field {name!r} is damaged ({exc})") from None
     missing = [name for name in required if name not in arrays]
     if missing:
         raise BundleError(f"{path}: missing field(s) {', '.join(missing)}")

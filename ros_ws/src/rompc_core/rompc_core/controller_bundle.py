@@ -177,6 +177,10 @@ def load_controller_bundle(
     missing = [k for k in META if k not in b.meta]
     if missing:
         raise BundleError(f"{path}: missing meta field(s) {', '.join(missing)}")
+    for name, value in b.arrays.items():  # a bundle written by other code than ours
+        data = value.data if sp.issparse(value) else np.asarray(value)
+        if not np.issubdtype(data.dtype, np.number) or not np.all(np.isfinite(data)):
+            raise BundleError(f"{path}: field {name} is not finite numbers")
     if expected_config_hash is not None and b.config_hash != expected_config_hash:
         raise BundleError(
             f"{path} was built from another configuration (hash {b.config_hash[:12]}, "
