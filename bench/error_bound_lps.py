@@ -34,6 +34,7 @@ from offline.config import cfd_config_from_dict, load_config, synthesis_config_f
 from offline.synthesis.rom_stage import build_rom_stage
 from offline.synthesis.tightening import (
     OUTPUT_NAMES,
+    KernelStepper,
     RPartLP,
     closed_loop_responses,
     r_part_box,
@@ -54,7 +55,7 @@ def build_lps(cache: Path) -> tuple[dict, np.ndarray]:
     kernel = fluid_kernel(stage.fom, cs.substep, model.fluid_order, max_lags=cs.substeps * cs.tau)
     rom, g = stage.rom, stage.gains
     resp = closed_loop_responses(
-        kernel, rom.Ar, rom.Br, rom.Cr, g.K, g.L, cs.substep, cs.substeps, cs.tau
+        KernelStepper(kernel), rom.Ar, rom.Br, rom.Cr, g.K, g.L, cs.substep, cs.substeps, cs.tau
     )
     _, r_box = r_part_box(g.Ad, g.Bd, cons.state_burn_in, cons.input)
     coeffs = np.stack(

@@ -8,6 +8,8 @@ import pytest
 
 from offline.synthesis.settings import ControlSettings
 from offline.synthesis.tightening import (
+    DescriptorStepper,
+    KernelStepper,
     closed_loop_responses,
     estimator_zoh,
     fluid_kernel,
@@ -32,7 +34,7 @@ def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_leve
     rom, g = st.rom, st.gains
     tau = 12
     kern = fluid_kernel(st.fom, H, grid_permutation(mesh.ni, mesh.nj), max_lags=SUB * tau)
-    resp = closed_loop_responses(kern, rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
+    resp = closed_loop_responses(KernelStepper(kern), rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
     n, m = rom.Br.shape
     rng = np.random.default_rng(7)
     r = rng.standard_normal((tau, n + m)) * 0.1
@@ -70,6 +72,25 @@ def test_kernel_decomposition_reproduces_the_backward_euler_closed_loop(rom_leve
     assert np.abs(pred - outs).max() <= 1e-9 * scale, np.abs(pred - outs).max() / scale
 
 
+def test_the_general_descriptor_stepper_gives_the_kernel_recursions_responses(
+    rom_level1, cfd_level1
+):
+    """The any-model path (one sparse backward-Euler solve of the whole FOM per substep)
+    and the UAV's kernel recursion are the same closed loop: equal impulse responses."""
+    st, mesh = rom_level1, cfd_level1.mesh
+    rom, g = st.rom, st.gains
+    tau = 12
+    order = grid_permutation(mesh.ni, mesh.nj)
+    kern = fluid_kernel(st.fom, H, order, max_lags=2 * SUB * tau)  # every lag of the run
+    args = (rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
+    by_kernel = closed_loop_responses(KernelStepper(kern), *args, steps=2 * SUB * tau)
+    by_fom = closed_loop_responses(DescriptorStepper(st.fom, H, order), *args, steps=2 * SUB * tau)
+    for name in ("c_r", "g_w"):
+        a, b = getattr(by_fom, name), getattr(by_kernel, name)
+        assert a.shape == b.shape, name
+        assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max(), (name, np.abs(a - b).max())
+
+
 def test_between_samples_a_worst_nominal_beats_the_sample_bound_and_the_default_covers_it(
     rom_level1, cfd_level1
 ):
@@ -87,7 +108,7 @@ def test_between_samples_a_worst_nominal_beats_the_sample_bound_and_the_default_
     rom, g = st.rom, st.gains
     tau, row = 1000, 5  # dtheta_dot
     kern = fluid_kernel(st.fom, H, grid_permutation(mesh.ni, mesh.nj), max_lags=SUB * tau)
-    resp = closed_loop_responses(kern, rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
+    resp = closed_loop_responses(KernelStepper(kern), rom.Ar, rom.Br, rom.Cr, g.K, g.L, H, SUB, tau)
     cons = ConstraintBounds()
     _, r_box = r_part_box(g.Ad, g.Bd, cons.state_burn_in, cons.input)
     lps = [r_part_lp(resp.c_r[s, ::-1, row, :], g.Ad, g.Bd, r_box) for s in range(SUB)]

@@ -92,6 +92,7 @@ import scipy.sparse as sp
 from offline.synthesis.banded_lp import BandedBoxLP
 from offline.synthesis.settings import LP_SOLVERS
 from rompc_core.fluid_kernel import FluidKernel, fluid_kernel
+from rompc_core.plant import BackwardEulerPlant
 from rompc_core.systems import DescriptorSystem, zoh
 from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
 
@@ -115,18 +116,87 @@ def estimator_zoh(ar, br, cr, lgain, h: float) -> tuple[np.ndarray, np.ndarray, 
 
 @dataclass
 class ClosedLoopResponses:
-    """Impulse responses of the 8 outputs (see module docstring)."""
+    """Impulse responses of the p outputs and m inputs (see module docstring)."""
 
-    c_r: np.ndarray  # (substeps, tau, 8, n + m): r at MPC lag -> output at offset s
-    g_w: np.ndarray  # (substeps * tau, 8, 3 + 6): omega at substep lag -> output
-    free_end: np.ndarray  # (8, 6 + n): output after tau MPC steps per unit initial (q, x_hat)
+    c_r: np.ndarray  # (substeps, tau, p + m, n + m): r at MPC lag -> output at offset s
+    g_w: np.ndarray  # (substeps * tau, p + m, q + p): omega at substep lag -> output
+    free_end: np.ndarray  # (p + m, n0 + n): output after tau MPC steps per unit initial error
     fluid_lags: int
     fluid_truncation: float
     seconds: float
 
 
+class KernelStepper:
+    """The UAV's FOM through its fluid kernel (:mod:`rompc_core.fluid_kernel`): the
+    6 rigid-body states are the outputs, the fluid a convolution of their history."""
+
+    def __init__(self, kernel: FluidKernel) -> None:
+        self.kernel = kernel
+        self.n_out, self.n_disturbances, self.n_initial = N_RIGID, kernel.hbw1.shape[1], N_RIGID
+        self.lags, self.truncation = kernel.lags, kernel.truncation
+        self._sig_inv = np.linalg.inv(kernel.sigma)
+        f = kernel.f
+        self._f_rev = np.ascontiguousarray(
+            f[::-1].transpose(1, 0, 2).reshape(N_RIGID, self.lags * N_RIGID)
+        )
+
+    def start(self, cols: int, steps: int, initial: np.ndarray) -> None:
+        """Zero state in ``cols`` columns, unit initial rigid-state errors in ``initial``."""
+        self.q = np.zeros((N_RIGID, cols))
+        self.q[:, initial] = np.eye(N_RIGID)
+        # q history in time order, hist[i] = q_i; q_0 never enters the convolution (w_0 = 0)
+        self._hist = np.zeros((steps + 1, N_RIGID, cols))
+        self._zero = np.zeros((N_RIGID, cols))
+        self.k = 0
+
+    def output(self) -> np.ndarray:
+        return self.q
+
+    def nominal_output(self, cr: np.ndarray, xbar: np.ndarray) -> np.ndarray:
+        return xbar[:N_RIGID]  # C^r = [I 0]
+
+    def step(self, u: np.ndarray, d: np.ndarray) -> None:
+        kern, k = self.kernel, self.k
+        # -R w_k = sum_{l=0}^{k-1} F_l q_{k-l}: the lags that exist (q_1 .. q_k)
+        use = min(k, self.lags)
+        if use:
+            window = self._hist[k - use + 1 : k + 1].reshape(use * N_RIGID, -1)
+            conv = self._f_rev[:, (self.lags - use) * N_RIGID :] @ window
+        else:
+            conv = self._zero
+        self.q = self._sig_inv @ (kern.e11 @ self.q + kern.hb1 @ u + kern.hbw1 @ d + conv)
+        self.k = k + 1
+        self._hist[self.k] = self.q
+
+
+class DescriptorStepper:
+    """Any FOM ``E x' = A x + B u + Bw d``, ``y = C x`` by its backward-Euler step, all
+    columns in one sparse solve per substep (the plant of :class:`rompc_core.plant.
+    BackwardEulerPlant`); the general path, and a check of :class:`KernelStepper`."""
+
+    def __init__(self, fom: DescriptorSystem, h: float, order: np.ndarray | None = None) -> None:
+        if fom.Bw is None:
+            raise ValueError("DescriptorStepper: the FOM needs disturbance inputs Bw")
+        self.plant = BackwardEulerPlant(fom, h, order=order)
+        self.n_out, self.n_disturbances, self.n_initial = fom.p, fom.n_disturbances, 0
+        self.lags, self.truncation = 0, 0.0
+
+    def start(self, cols: int, steps: int, initial: np.ndarray) -> None:
+        """Zero state in ``cols`` columns (no initial plant-error columns: ``n_initial = 0``)."""
+        self.x = np.zeros((self.plant.n, cols))
+
+    def output(self) -> np.ndarray:
+        return self.plant.sys.C @ self.x
+
+    def nominal_output(self, cr: np.ndarray, xbar: np.ndarray) -> np.ndarray:
+        return cr @ xbar
+
+    def step(self, u: np.ndarray, d: np.ndarray) -> None:
+        self.x = self.plant.step(self.x, u, d)
+
+
 def closed_loop_responses(
-    kernel: FluidKernel,
+    plant: KernelStepper | DescriptorStepper,
     ar: np.ndarray,
     br: np.ndarray,
     cr: np.ndarray,
@@ -135,31 +205,28 @@ def closed_loop_responses(
     h: float,
     substeps: int,
     tau: int,
-    tau_omega: int | None = None,
+    steps: int | None = None,
 ) -> ClosedLoopResponses:
-    """Impulse responses of the implemented closed loop (module docstring), all at once:
-    ``c_r`` over ``tau`` MPC steps, ``g_w`` over ``tau_omega`` (default ``tau``)."""
+    """Impulse responses of the implemented closed loop (module docstring), all at once,
+    over ``steps`` substeps (default ``substeps * tau``; ``c_r`` over the first ``tau``
+    MPC steps, ``g_w`` over all of them): per column a unit ``r_0 = (x_bar_0, u_bar_0)``, a unit
+    ``omega_0 = (d_0, v_0)`` or a unit initial error (plant, then estimate)."""
     t0 = time.perf_counter()
     n, m = br.shape
-    nd = kernel.hbw1.shape[1]
-    ny = cr.shape[0]
+    nd, ny = plant.n_disturbances, cr.shape[0]
+    if plant.n_out != ny:
+        raise ValueError(f"the plant has {plant.n_out} outputs, the ROM {ny}")
     phi_e, gam_u, gam_y = estimator_zoh(ar, br, cr, lgain, h)
     phi_h, gam_h = zoh(ar, br, h)
-    n_r, n_w, n_0 = n + m, nd + ny, N_RIGID + n
+    n_r, n_w, n_0 = n + m, nd + ny, plant.n_initial + n
     cols = n_r + n_w + n_0
     sl_r, sl_w, sl_0 = slice(0, n_r), slice(n_r, n_r + n_w), slice(n_r + n_w, cols)
-    steps = substeps * max(tau, tau_omega or tau)
-    sig_inv = np.linalg.inv(kernel.sigma)
-    f = kernel.f
-    lags = f.shape[0]
-    f_rev = np.ascontiguousarray(f[::-1].transpose(1, 0, 2).reshape(N_RIGID, lags * N_RIGID))
-
-    q = np.zeros((N_RIGID, cols))
+    steps = substeps * tau if steps is None else int(steps)
+    if steps < substeps * tau:
+        raise ValueError(f"steps must be >= substeps * tau = {substeps * tau}, got {steps}")
+    plant.start(cols, steps, np.arange(sl_0.start, sl_0.start + plant.n_initial))
     xhat = np.zeros((n, cols))
-    q[:, sl_0.start : sl_0.start + N_RIGID] = np.eye(N_RIGID)
-    xhat[:, sl_0.start + N_RIGID :] = np.eye(n)
-    # q history in time order, q_hist[i] = q_i; q_0 never enters the convolution (w_0 = 0)
-    q_hist = np.zeros((steps + 1, N_RIGID, cols))
+    xhat[:, sl_0.start + plant.n_initial :] = np.eye(n)
     # nominal within the first MPC step for the r columns
     xbar0 = np.zeros((n, cols))
     xbar0[:, :n] = np.eye(n)
@@ -170,45 +237,37 @@ def closed_loop_responses(
     v0 = np.zeros((ny, cols))
     v0[:, sl_w.start + nd : sl_w.stop] = np.eye(ny)
 
-    out = np.empty((steps, N_RIGID + m, cols))
+    out = np.empty((steps, ny + m, cols))
     xbar = xbar0.copy()
     zero_u, zero_d, zero_v = np.zeros((m, cols)), np.zeros((nd, cols)), np.zeros((ny, cols))
-    zero_q, zero_x = np.zeros((N_RIGID, cols)), np.zeros((n, cols))
+    zero_x = np.zeros((n, cols))
     for k in range(steps):
         first = k < substeps
         ubar = ubar0 if first else zero_u
         xb = xbar if first else zero_x
         kd = k_gain @ (xhat - xb)
-        out[k, :N_RIGID] = q - xb[:N_RIGID]
-        out[k, N_RIGID:] = kd
+        q = plant.output()
+        out[k, :ny] = q - plant.nominal_output(cr, xb)
+        out[k, ny:] = kd
         u = ubar + kd
         y = q + (v0 if k == 0 else zero_v)
         d = d0 if k == 0 else zero_d
-        # -R w_k = sum_{l=0}^{k-1} F_l q_{k-l}: the lags that exist (q_1 .. q_k)
-        use = min(k, lags)
-        if use:
-            window = q_hist[k - use + 1 : k + 1].reshape(use * N_RIGID, cols)
-            conv = f_rev[:, (lags - use) * N_RIGID :] @ window
-        else:
-            conv = zero_q
-        q_next = sig_inv @ (kernel.e11 @ q + kernel.hb1 @ u + kernel.hbw1 @ d + conv)
+        plant.step(u, d)
         xhat = phi_e @ xhat + gam_u @ u + gam_y @ y
         if first:
             xbar = phi_h @ xbar + gam_h @ ubar0
-        q = q_next
-        q_hist[k + 1] = q
     end = substeps * tau
-    free_end = (out[end - 1] if end else np.zeros((N_RIGID + m, cols)))[:, sl_0]
+    free_end = (out[end - 1] if end else np.zeros((ny + m, cols)))[:, sl_0]
     # after tau MPC steps exactly: one more output evaluation is the same recursion; the
     # last substep of the window (tau*substeps - 1) is a conservative stand-in reported as is
-    c_r = out[:end, :, sl_r].reshape(tau, substeps, N_RIGID + m, n_r).transpose(1, 0, 2, 3)
-    g_w = out[: substeps * (tau_omega or tau), :, sl_w]
+    c_r = out[:end, :, sl_r].reshape(tau, substeps, ny + m, n_r).transpose(1, 0, 2, 3)
+    g_w = out[:, :, sl_w]
     return ClosedLoopResponses(
         c_r=np.ascontiguousarray(c_r),
         g_w=g_w,
         free_end=free_end,
-        fluid_lags=lags,
-        fluid_truncation=kernel.truncation,
+        fluid_lags=plant.lags,
+        fluid_truncation=plant.truncation,
         seconds=time.perf_counter() - t0,
     )
 
@@ -492,8 +551,9 @@ def tighten_constraints(
     if tau_omega < tau:
         raise ValueError(f"tau_omega must be >= tau = {tau}, got {tau_omega}")
     resp = closed_loop_responses(
-        kernel, ar, br, cr, k_gain, lgain, h, substeps, tau, tau_omega=tau_omega
-    )
+        KernelStepper(kernel), ar, br, cr, k_gain, lgain, h, substeps, tau,
+        steps=substeps * tau_omega,
+    )  # fmt: skip
     t2 = time.perf_counter()
     w_box = np.concatenate([d_box, v_box])
     omega = omega_bound(resp.g_w, w_box)
