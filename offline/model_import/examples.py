@@ -92,11 +92,14 @@ def tubular_reactor(n: int = 400, peclet: float = 5.0, damkohler: float = 0.5) -
 
 
 def heat_plate(
-    nx: int = 40, ny: int = 40, alpha: float = 1.0, h_loss: float = 2.0
+    nx: int = 40, ny: int = 40, alpha: float = 1.0, h_loss: float = 2.0, lumped: bool = False
 ) -> DescriptorSystem:
     """The heated plate of the module docstring on ``nx x ny`` bilinear elements.
 
     Node ``(i, j)`` (``x = i / nx``, ``y = j / ny``) is unknown ``i (ny + 1) + j``.
+    ``lumped``: the row-sum (lumped) mass matrix instead of the consistent one; its
+    Dirichlet rows then have matching zero columns and, for the sensors off the heated
+    edge, no feed-through.
     """
     if nx < 2 or ny < 2:
         raise ValueError(f"heat_plate: nx, ny must be >= 2, got {nx}, {ny}")
@@ -104,6 +107,8 @@ def heat_plate(
     my, ky, _ = _p1_1d(ny)
     mass = sp.kron(mx, my, format="csr")
     stiff = sp.kron(kx, my) + sp.kron(mx, ky)
+    if lumped:
+        mass = sp.diags(np.asarray(mass.sum(axis=1)).ravel(), format="csr")
     right = sp.csr_matrix(([1.0], ([nx], [nx])), shape=(nx + 1, nx + 1))
     top = sp.csr_matrix(([1.0], ([ny], [ny])), shape=(ny + 1, ny + 1))
     a = -(alpha * stiff) - h_loss * sp.kron(right, my)  # Robin loss on x = 1

@@ -278,11 +278,18 @@ def omega_bound(g_w: np.ndarray, w_box: np.ndarray) -> np.ndarray:
 
 
 def fluid_state_box(
-    ad: np.ndarray, bd: np.ndarray, z_box: np.ndarray, u_box: np.ndarray, tol: float = 1e-13
+    ad: np.ndarray,
+    bd: np.ndarray,
+    z_box: np.ndarray,
+    u_box: np.ndarray,
+    tol: float = 1e-13,
+    n_head: int = N_RIGID,
 ) -> np.ndarray:
-    """l1 bound of the ROM's fluid states with rigid states and inputs in their boxes."""
-    a_ff = ad[N_RIGID:, N_RIGID:]
-    g = np.hstack([ad[N_RIGID:, :N_RIGID], bd[N_RIGID:]])
+    """l1 bound of the ROM's tail states (the UAV's fluid states) with the ``n_head``
+    leading states (the constrained outputs: the UAV's rigid states) and the inputs in
+    their boxes."""
+    a_ff = ad[n_head:, n_head:]
+    g = np.hstack([ad[n_head:, :n_head], bd[n_head:]])
     rho = float(np.max(np.abs(np.linalg.eigvals(a_ff)))) if a_ff.size else 0.0
     if rho >= 1.0:
         raise TighteningError(
@@ -304,8 +311,9 @@ def fluid_state_box(
 def r_part_box(
     ad: np.ndarray, bd: np.ndarray, z_box_burn_in: np.ndarray, u_box: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(fluid box, r box)``: the half-widths of ``r_t = (x_bar_t, u_bar_t)`` in the LPs."""
-    fbox = fluid_state_box(ad, bd, z_box_burn_in, u_box)
+    """``(fluid box, r box)``: the half-widths of ``r_t = (x_bar_t, u_bar_t)`` in the LPs;
+    the leading states are those of ``z_box_burn_in``."""
+    fbox = fluid_state_box(ad, bd, z_box_burn_in, u_box, n_head=z_box_burn_in.size)
     return fbox, np.concatenate([z_box_burn_in, fbox, u_box])
 
 
@@ -555,15 +563,64 @@ def tighten_constraints(
         steps=substeps * tau_omega,
     )  # fmt: skip
     t2 = time.perf_counter()
-    w_box = np.concatenate([d_box, v_box])
-    omega = omega_bound(resp.g_w, w_box)
-    omega_tail = omega_bound(resp.g_w[substeps * tau :], w_box)
-    fbox, r_box = r_part_box(ad, bd, z_box_burn_in, u_box)
+    result = bounds_from_responses(
+        resp,
+        np.arange(n_out),
+        ad,
+        bd,
+        np.concatenate([z_box, u_box]),
+        z_box_burn_in,
+        u_box,
+        np.concatenate([d_box, v_box]),
+        substeps,
+        tau,
+        names=OUTPUT_NAMES,
+        lp_solver=lp_solver,
+        workers=workers,
+        intersample=intersample,
+        progress=progress,
+        first_term=first_term,
+    )
+    result.seconds.update(fluid_kernel=t1 - t0, responses=t2 - t1)
+    result.seconds["total"] = time.perf_counter() - t0
+    check_bounds(result)
+    return result
+
+
+def bounds_from_responses(
+    resp: ClosedLoopResponses,
+    rows: np.ndarray,
+    ad: np.ndarray,
+    bd: np.ndarray,
+    original: np.ndarray,
+    head_box: np.ndarray,
+    u_box: np.ndarray,
+    w_box: np.ndarray,
+    substeps: int,
+    tau: int,
+    *,
+    names: tuple[str, ...],
+    lp_solver: str = "banded",
+    workers: int = 2,
+    intersample: bool = True,
+    progress=None,
+    first_term: np.ndarray | None = None,
+) -> TighteningResult:
+    """The bounds of the module docstring for the response rows ``rows`` (constrained
+    outputs, then inputs): the omega part in closed form, the r part by one LP per
+    output and substep offset over nominal sequences with the ROM's ``head_box.size``
+    leading states in ``head_box``, the tail in its l1 box and the inputs in ``u_box``."""
+    t2 = time.perf_counter()
+    rows = np.asarray(rows)
+    n_out = rows.size
+    omega = omega_bound(resp.g_w[:, rows], w_box)
+    omega_tail = omega_bound(resp.g_w[substeps * tau :, rows], w_box)
+    fbox, r_box = r_part_box(ad, bd, head_box, u_box)
     # per output: coefficients in time order for every offset, (substeps, tau, n + m)
     offsets = substeps if intersample else 1
     jobs = [
-        (o, np.ascontiguousarray(resp.c_r[:offsets, ::-1, o, :]), ad, bd, r_box, lp_solver)
-        for o in range(n_out)
+        (i, np.ascontiguousarray(resp.c_r[:offsets, ::-1, o, :]), ad, bd, r_box, lp_solver)
+        for i, o in enumerate(rows)
     ]
     per_offset = np.zeros((n_out, offsets))
     if workers > 1:
@@ -571,39 +628,29 @@ def tighten_constraints(
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-            for done, (o, b) in enumerate(pool.map(_output_bounds, jobs), start=1):
-                per_offset[o] = b
+            for done, (i, b) in enumerate(pool.map(_output_bounds, jobs), start=1):
+                per_offset[i] = b
                 if progress is not None:  # in LPs: one per offset of each output
                     progress(done * offsets, n_out * offsets)
     else:
         for done, job in enumerate(jobs, start=1):
-            o, b = _output_bounds(job)
-            per_offset[o] = b
+            i, b = _output_bounds(job)
+            per_offset[i] = b
             if progress is not None:
                 progress(done * offsets, n_out * offsets)
-    r_part = per_offset.max(axis=1)
-    worst = per_offset.argmax(axis=1)
     t3 = time.perf_counter()
-    original = np.concatenate([z_box, u_box])
-    result = TighteningResult(
-        names=OUTPUT_NAMES,
-        original=original,
+    return TighteningResult(
+        names=tuple(names),
+        original=np.asarray(original, dtype=float),
         omega_part=omega,
-        r_part=r_part,
+        r_part=per_offset.max(axis=1),
         r_part_per_offset=per_offset,
-        worst_offset=worst,
-        initial_term=np.abs(resp.free_end).sum(axis=1),
+        worst_offset=per_offset.argmax(axis=1),
+        initial_term=np.abs(resp.free_end[rows]).sum(axis=1),
         first_term=np.zeros(n_out) if first_term is None else np.abs(first_term),
         omega_tail=omega_tail,
         fluid_box=fbox,
         fluid_lags=resp.fluid_lags,
         fluid_truncation=resp.fluid_truncation,
-        seconds={
-            "fluid_kernel": t1 - t0,
-            "responses": t2 - t1,
-            "lps": t3 - t2,
-            "total": t3 - t0,
-        },
+        seconds={"lps": t3 - t2},
     )
-    check_bounds(result)
-    return result

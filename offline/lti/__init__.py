@@ -1,0 +1,2 @@
+"""Model interface (b): a generic LTI plant with a spec file (:mod:`offline.lti.spec`)
+through the ROMPC synthesis (:mod:`offline.lti.stage`)."""

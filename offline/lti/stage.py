@@ -1,0 +1,261 @@
+"""The ROMPC synthesis for a generic LTI plant (model interface (b)): ROM, gains, error
+bounds, tightened sets and terminal set, with the same code as the UAV's stages.
+
+For ``E x' = A x + B u + Bw w``, ``y = C x`` (``D = 0``; :mod:`offline.model_import`) and
+an :class:`~offline.lti.spec.LTISpec`:
+
+1. **ROM.**  Balanced truncation of the model with its inputs and outputs scaled
+   (:mod:`offline.reduction.scaling`: inputs by their box, outputs by ``outputs.size``,
+   default the constrained box or 10x the noise) and its unstable part kept exactly
+   (:mod:`offline.reduction.unstable_part`): ``x_r' = A_r x_r + B_r u + Bw_r w``,
+   ``y = C_r x_r``.
+2. **Coordinates.**  The ROM is written in ``xi = T x_r`` with ``T = [C_z; N^T]``, ``C_z``
+   the rows of ``C_r`` of the constrained outputs and ``N`` an orthonormal basis of its
+   null space: the first ``n_z`` states are the constrained outputs, as the UAV's first
+   six states are its constrained rigid-body states.  Everything below (the boxes of
+   the LPs, the QP's rows, the terminal set) then has the UAV's structure with
+   ``n_z`` head states (``C_z`` must have full row rank).
+3. **Gains** (paper V.B): continuous LQR with ``Q = C_r' diag(weights.outputs) C_r +
+   weights.state I``, ``R = diag(weights.inputs)``; the estimator gain as the dual LQR
+   with the disturbance and noise boxes as one-sigma levels
+   (:func:`offline.synthesis.gains.estimator_gain`).
+4. **Error bounds** (paper IV.E, :mod:`offline.synthesis.tightening`): the impulse
+   responses of the implemented closed loop, with the full-size plant stepped by
+   backward Euler (:class:`~offline.synthesis.tightening.DescriptorStepper`), over
+   ``2 tau`` MPC steps; the omega part in closed form and the r part by the LPs over
+   nominal sequences, for every constrained output and input at every substep.  The
+   closed loop must have decayed within that window (checked: the responses' last
+   MPC step below 1e-6 of their peak), which also checks that it is stable.
+5. **Tightened sets and terminal set** (paper IV.B): boxes ``b - Delta`` on the head
+   states and the inputs, and the terminal set of the discrete LQR inside them, between
+   samples too, and inside the tail's l1 box (:mod:`offline.synthesis.terminal_set`).
+
+Not built yet: a plant with a feed-through ``D`` (refused with a clear error), the
+controller bundle of such a plant and its run on the graph.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from offline.lti.spec import LTISpec, SpecError
+from offline.reduction import (
+    balanced_truncation_keeping_unstable,
+    scaled_system,
+    unscale_reduced,
+)
+from offline.synthesis.gains import estimator_gain, lqr
+from offline.synthesis.terminal_set import TerminalIngredients, terminal_ingredients
+from offline.synthesis.tightening import (
+    ClosedLoopResponses,
+    DescriptorStepper,
+    TighteningResult,
+    bounds_from_responses,
+    check_bounds,
+    closed_loop_responses,
+)
+from rompc_core.nominal import NominalROM
+from rompc_core.systems import DescriptorSystem, zoh
+
+log = logging.getLogger(__name__)
+
+DECAY_TOL = 1e-6  # the responses' last MPC step, relative to their peak
+
+
+def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``[S; -S] x <= [b; b]`` for a symmetric box on coordinates ``offset..offset+len(b)``."""
+    k = bounds.size
+    sel = np.zeros((k, n))
+    sel[:, offset : offset + k] = np.eye(k)
+    return np.vstack([sel, -sel]), np.concatenate([bounds, bounds])
+
+
+@dataclass
+class LTIStage:
+    """Everything the synthesis produced, the ROM in ``xi`` coordinates (module doc)."""
+
+    fom: DescriptorSystem
+    a: np.ndarray
+    b: np.ndarray
+    bw: np.ndarray
+    c: np.ndarray
+    transform: np.ndarray  # T: xi = T x_r
+    n_unstable: int
+    hsv: np.ndarray
+    bt_error_bound: float
+    K: np.ndarray
+    L: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    responses: ClosedLoopResponses
+    tightening: TighteningResult
+    terminal: TerminalIngredients
+    hx: np.ndarray
+    hx_rhs: np.ndarray
+    hu: np.ndarray
+    hu_rhs: np.ndarray
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.a.shape[0])
+
+    @property
+    def z_tight(self) -> np.ndarray:
+        return self.tightening.tightened[: self.n_z]
+
+    @property
+    def u_tight(self) -> np.ndarray:
+        return self.tightening.tightened[self.n_z :]
+
+    @property
+    def n_z(self) -> int:
+        return int(self.tightening.original.size - self.b.shape[1])
+
+
+def _check_plant(sys: DescriptorSystem, spec: LTISpec) -> None:
+    if sys.Bw is None:
+        raise SpecError("model: it has no disturbance inputs (give Bw or model.disturbance_cols)")
+    spec.check_model(sys.m, sys.p, sys.n_disturbances)
+    size = max(float(np.abs(sys.C).max()) * max(float(np.abs(sys.B).max()), 1.0), 1e-300)
+    for name, d in (("D", sys.D), ("Dw", sys.Dw)):
+        if d is not None and np.abs(d).max(initial=0.0) > 1e-12 * size:
+            raise SpecError(
+                f"model: {name} is nonzero (a feed-through to the outputs), which the LTI "
+                "controller stage does not support yet"
+            )
+
+
+def _output_size(spec: LTISpec) -> np.ndarray:
+    if spec.output_size is not None:
+        return np.asarray(spec.output_size)
+    size = 10.0 * np.asarray(spec.noise_box)
+    size[list(spec.constrained)] = spec.output_box
+    return size
+
+
+def _xi_coordinates(c: np.ndarray, rows: tuple[int, ...]) -> np.ndarray:
+    cz = c[list(rows)]
+    s = np.linalg.svd(cz, compute_uv=False)
+    if s.size < len(rows) or s[-1] <= 1e-10 * s[0]:
+        raise SpecError(
+            f"spec: the constrained outputs {list(rows)} are dependent on the ROM (C_z has "
+            "rank < rows): constrain independent outputs"
+        )
+    return np.vstack([cz, sla.null_space(cz).T])
+
+
+def build_lti_stage(sys: DescriptorSystem, spec: LTISpec, progress=None) -> LTIStage:
+    """The synthesis of the module docstring for ``sys`` (``E`` nonsingular)."""
+    _check_plant(sys, spec)
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    u_scale, y_size = np.asarray(spec.input_box), _output_size(spec)
+    bt, part = balanced_truncation_keeping_unstable(
+        scaled_system(sys, u_scale, y_size), spec.order, spec.tail_tol
+    )
+    rom = unscale_reduced(bt.reduced, u_scale, y_size)
+    seconds["reduction"] = time.perf_counter() - t0
+    log.info("lti: ROM of order %d (%d unstable kept exactly)", bt.order, part.n)
+
+    t0 = time.perf_counter()
+    t = _xi_coordinates(rom.C, spec.constrained)
+    t_inv = np.linalg.inv(t)
+    a = t @ rom.A.toarray() @ t_inv
+    b, bw, c = t @ rom.B, t @ rom.Bw, rom.C @ t_inv
+    nz = len(spec.constrained)
+    c[list(spec.constrained)] = np.eye(nz, a.shape[0])  # C_z T^-1 = [I 0], exactly
+    q = c.T @ np.diag(spec.q_outputs) @ c + spec.q_state * np.eye(a.shape[0])
+    q = 0.5 * (q + q.T)
+    r = np.diag(spec.r_inputs)
+    k_gain, _ = lqr(a, b, q, r)
+    l_gain = estimator_gain(a, c, bw, np.asarray(spec.disturbance_box), np.asarray(spec.noise_box))
+    ad, bd = zoh(a, b, spec.dt)
+    seconds["gains"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    h = spec.dt / spec.substeps
+    resp = closed_loop_responses_of(sys, a, b, c, k_gain, l_gain, h, spec)
+    seconds["responses"] = time.perf_counter() - t0
+    rows = np.concatenate([np.asarray(spec.constrained), sys.p + np.arange(sys.m)])
+    names = tuple(f"y{i}" for i in spec.constrained) + tuple(f"u{j}" for j in range(sys.m))
+    tight = bounds_from_responses(
+        resp,
+        rows,
+        ad,
+        bd,
+        np.concatenate([spec.output_box, spec.input_box]),
+        np.asarray(spec.output_box),
+        np.asarray(spec.input_box),
+        np.concatenate([spec.disturbance_box, spec.noise_box]),
+        spec.substeps,
+        spec.tau,
+        names=names,
+        progress=progress,
+    )
+    check_bounds(tight)
+    seconds["bounds"] = tight.seconds["lps"]
+
+    t0 = time.perf_counter()
+    n, m = b.shape
+    z_tight, u_tight = tight.tightened[:nz], tight.tightened[nz:]
+    hx, hx_rhs = box_rows(z_tight, n)
+    hu, hu_rhs = box_rows(u_tight, m)
+    sub_a, sub_b = NominalROM(a, b, dt=h).intersample_maps(spec.substeps)
+    tail_rows, tail_rhs = box_rows(tight.fluid_box, n, offset=nz)
+    term = terminal_ingredients(
+        ad, bd, q, r, hx, hx_rhs, hu, hu_rhs, sub=(sub_a, sub_b), x_rows=(tail_rows, tail_rhs)
+    )
+    seconds["terminal_set"] = time.perf_counter() - t0
+    return LTIStage(
+        fom=sys,
+        a=a,
+        b=b,
+        bw=bw,
+        c=c,
+        transform=t,
+        n_unstable=part.n,
+        hsv=bt.hsv,
+        bt_error_bound=bt.error_bound,
+        K=k_gain,
+        L=l_gain,
+        Q=q,
+        R=r,
+        Ad=ad,
+        Bd=bd,
+        responses=resp,
+        tightening=tight,
+        terminal=term,
+        hx=hx,
+        hx_rhs=hx_rhs,
+        hu=hu,
+        hu_rhs=hu_rhs,
+        seconds=seconds,
+    )
+
+
+def closed_loop_responses_of(
+    sys: DescriptorSystem, a, b, c, k_gain, l_gain, h: float, spec: LTISpec
+) -> ClosedLoopResponses:
+    """The closed loop's impulse responses over ``2 tau`` MPC steps; raises when they
+    have not decayed by then (an unstable or too slow closed loop for this tau)."""
+    steps = 2 * spec.substeps * spec.tau
+    resp = closed_loop_responses(
+        DescriptorStepper(sys, h), a, b, c, k_gain, l_gain, h, spec.substeps, spec.tau, steps
+    )
+    peak = float(np.abs(resp.g_w).max())
+    last = float(np.abs(resp.g_w[-spec.substeps :]).max())
+    if not last <= DECAY_TOL * peak:
+        raise SpecError(
+            f"control.tau: the closed loop has not decayed within 2 tau = {2 * spec.tau} MPC "
+            f"steps (last step {last / peak:.1e} of the peak): raise tau, or the loop is "
+            "unstable"
+        )
+    return resp

@@ -1,0 +1,123 @@
+"""Model interface (b): a generic LTI plant (the heated plate of
+offline.model_import.examples) through the ROMPC synthesis, and its bounds checked
+against the runtime's own plant, estimator and control law."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from offline.lti.spec import SpecError, load_spec, spec_from_dict
+from offline.lti.stage import build_lti_stage
+from offline.model_import import split_algebraic
+from offline.model_import.examples import heat_plate
+from rompc_core.control_law import ControlLaw
+from rompc_core.estimator import ReducedOrderEstimator
+from rompc_core.plant import BackwardEulerPlant
+
+SPEC = {
+    "inputs": {"box": [1.0]},
+    "outputs": {"noise": [0.002, 0.002, 0.002], "constrained": [0, 1], "box": [0.8, 0.6]},
+    "disturbance": {"box": [0.2]},
+    "weights": {"outputs": [10.0, 10.0, 1.0], "inputs": [1.0], "state": 1e-6},
+    "control": {"dt": 0.05, "substeps": 5, "horizon": 20, "tau": 100},
+    "rom": {"tail_tol": 1e-5},
+}
+
+
+def _plate():
+    full = split_algebraic(heat_plate(20, 20, lumped=True))
+    keep = slice(0, 3)  # the three sensors (the mean reads the heater: a feed-through)
+    return replace(
+        full, C=full.C[keep], D=full.D[keep], Dw=full.Dw[keep], output_names=full.output_names[keep]
+    )
+
+
+@pytest.fixture(scope="module")
+def stage():
+    return build_lti_stage(_plate(), spec_from_dict(SPEC))
+
+
+def test_the_plate_gets_tightened_sets_and_a_certified_terminal_set(stage):
+    t = stage.tightening
+    assert t.names == ("y0", "y1", "u0")
+    assert np.all(t.tightened > 0) and np.all(t.tightened < t.original)
+    assert stage.terminal.certificate_slack <= 1e-6
+    assert stage.n_unstable == 0 and 4 <= stage.n <= 20
+    # the ROM's first states are the constrained outputs
+    np.testing.assert_array_equal(stage.c[[0, 1]], np.eye(2, stage.n))
+
+
+def _closed_loop(stage, d: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The runtime's plant, estimator and control law with x_bar = u_bar = 0: the
+    constrained outputs and the input at every substep."""
+    h = 0.01
+    plant = BackwardEulerPlant(stage.fom, h)
+    est = ReducedOrderEstimator(stage.a, stage.b, stage.c, stage.L, dt=h)
+    law = ControlLaw(stage.K)
+    x, xhat, zero = np.zeros(stage.fom.n), np.zeros(stage.n), np.zeros(stage.n)
+    out = []
+    for k in range(d.shape[0]):
+        u = law.feedback(xhat, zero)
+        y = plant.output(x)
+        out.append(np.concatenate([y[[0, 1]], u]))
+        xhat = est.step(xhat, u, y + v[k])
+        x = plant.step(x, u, d[k])
+    return np.array(out)
+
+
+def test_the_omega_part_is_the_exact_worst_case_of_the_runtime_closed_loop(stage):
+    """Disturbance and noise at the vertices chosen from the responses' signs drive each
+    output to its omega bound (to round-off); random box sequences stay below it."""
+    resp, t = stage.responses, stage.tightening
+    rows = [0, 1, 3]  # y0, y1 and the input (after the 3 outputs)
+    steps = resp.g_w.shape[0]
+    box = np.array([0.2, 0.002, 0.002, 0.002])
+    for i, row in enumerate(rows):
+        sign = np.sign(resp.g_w[::-1, row, :])  # the last substep sees lag 0
+        w = sign * box
+        reached = _closed_loop(stage, w[:, :1], w[:, 1:])[-1, i]
+        assert reached == pytest.approx(t.omega_part[i], rel=1e-9), t.names[i]
+    rng = np.random.default_rng(3)
+    w = rng.uniform(-1, 1, (steps, 4)) * box
+    worst = np.abs(_closed_loop(stage, w[:, :1], w[:, 1:])).max(axis=0)
+    assert np.all(worst <= t.omega_part)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda s: s["outputs"].update(box=[0.8]), "outputs.box must have 2 entries"),
+        (
+            lambda s: s["outputs"].update(constrained=[0, 7]),
+            r"outputs.constrained must hold an index in 0..2",
+        ),
+        (lambda s: s["inputs"].update(box=[-1.0]), "inputs.box must hold positive numbers"),
+        (lambda s: s.update(control={"tau": 0}), "control.tau must be a positive integer"),
+        (lambda s: s.update(extra={}), r"unknown key\(s\) spec.extra"),
+        (lambda s: s["weights"].update(speed=1), r"unknown key\(s\) weights.speed"),
+        (lambda s: s.pop("disturbance"), "section disturbance is missing"),
+    ],
+)
+def test_a_bad_spec_names_the_field(change, message):
+    data = {k: dict(v) for k, v in SPEC.items()}
+    change(data)
+    with pytest.raises(SpecError, match=message):
+        spec_from_dict(data)
+
+
+def test_a_spec_that_does_not_fit_the_model_names_the_field(tmp_path):
+    path = tmp_path / "spec.yaml"
+    import yaml
+
+    data = {k: dict(v) for k, v in SPEC.items()}
+    data["weights"]["outputs"] = [1.0, 1.0, 1.0, 1.0]
+    data["outputs"]["noise"] = [0.002] * 4
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(SpecError, match="outputs.noise has 4 entries, the model has 3"):
+        build_lti_stage(_plate(), load_spec(path))
+    full = split_algebraic(heat_plate(8, 8, lumped=True))  # the mean output: D != 0
+    with pytest.raises(SpecError, match="D is nonzero"):
+        build_lti_stage(full, spec_from_dict({**data, "weights": {**data["weights"]}}))
