@@ -5,7 +5,8 @@
 # (the `graph` section: plots and equivalence read back from the recording), then 60 s
 # in realtime at 100 Hz with disturbances and noise, composed (the `graph_realtime` section:
 # deadline misses and measurement-to-command latency). Writes into out/ unless --out DIR
-# is given; other arguments go to `python -m offline.cli run`.
+# is given; other arguments go to `python -m offline.cli run` (with --model FILE --spec
+# SPEC, a generic LTI plant: the synthesis and its report, no graph yet).
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
 #   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
 set -euo pipefail
@@ -23,11 +24,18 @@ for ((i = 0; i < ${#args[@]}; i++)); do
     case "${args[$i]}" in
     --out) OUT="${args[$((i + 1))]:-out}" ;;
     --out=*) OUT="${args[$i]#--out=}" ;;
+    --spec | --spec=*) LTI=1 ;;
     esac
 done
 
 python -m offline.cli run "$@"
 [ "${UAV_ROMPC_SKIP_GRAPH:-0}" = "1" ] && exit 0
+if [ "${LTI:-0}" = 1 ]; then
+    # a generic LTI plant (--model FILE --spec SPEC): the synthesis and its report only
+    echo "run.sh: report in $OUT/report.md and $OUT/report.json (the controller bundle" \
+        "and the graph run of a generic LTI plant are not built yet)"
+    exit 0
+fi
 
 GRAPH_SECONDS=40
 hash="$(python -c 'import json,sys; print(json.load(open(sys.argv[1]))["meta"]["bundle_config_hash"])' "$OUT/report.json")"

@@ -23,7 +23,6 @@ Bad files raise :class:`AeroModelError` naming the field and what was expected.
 
 from __future__ import annotations
 
-import hashlib
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from offline.artifacts import sha256_file
 from offline.cfd.build import CFDBuild
 from offline.cfd.linearise import LinearAeroModel
 from offline.cfd.storage import FIELDS, ModelFileError, load_linear_model
@@ -83,14 +83,6 @@ def model_from_cfd(build: CFDBuild) -> AeroVehicleModel:
         provenance={"source": "cfd", "grid": [mesh.ni, mesh.nj], "n_fluid": build.model.n_cfd},
         config={"cfd": build.config.as_dict()},
     )
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _is_bundle(path: Path) -> bool:
@@ -203,7 +195,7 @@ def load_aero_model(path: str | Path) -> AeroVehicleModel:
     else:
         raw = _read_plain(path)
     model = check_aero_model(raw, path)
-    digest = _sha256(path)
+    digest = sha256_file(path)
     order = nested_dissection(abs(model.H0) + sp.diags(model.A0))
     return AeroVehicleModel(
         aero=model,

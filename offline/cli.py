@@ -33,6 +33,8 @@ from offline.config import (
     load_config,
     synthesis_config_from_dict,
 )
+from offline.lti.spec import SpecError
+from offline.model_import import ModelImportError
 from offline.montecarlo.spec import DEFAULT_RUNS
 from offline.synthesis.terminal_set import TerminalSetError
 from offline.synthesis.tightening import TighteningError
@@ -76,6 +78,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         (out / name).unlink(missing_ok=True)
     t0 = time.perf_counter()
     data = _apply_overrides(load_config(args.config), args)
+    if args.spec is not None:
+        return _lti_job(args, data, out, t0)
     config = cfd_config_from_dict(data)
     synthesis = synthesis_config_from_dict(data)  # every section checked before long stages
     cache = None if args.no_cache else Path(args.cache)
@@ -190,6 +194,113 @@ def _imported_model(path: str, data: dict):
         f"{meta['flight']['v0']:.2f} m/s, gamma0 {meta['flight']['gamma0_deg']:.2f} deg.\n"
     )
     return model, section, md
+
+
+def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
+    """``--model FILE --spec SPEC``: a generic LTI plant through the synthesis
+    (:mod:`offline.lti.stage`); report.json's sections ``model``, ``rom``, ``tightening``
+    and ``terminal_set``. Its controller bundle and graph run are not built yet."""
+    from offline.artifacts import sha256_file
+    from offline.lti.spec import load_spec
+    from offline.lti.stage import build_lti_stage
+    from offline.model_import import load_descriptor_system
+
+    if args.model is None:
+        raise ConfigError("--spec needs --model FILE (the plant the spec is for)")
+    if data:
+        raise ConfigError(
+            f"config: section(s) {', '.join(sorted(data))} configure the built-in UAV; with "
+            "--spec everything is in the spec file"
+        )
+    spec = load_spec(args.spec)
+    raw = load_descriptor_system(
+        args.model,
+        sign=spec.sign,
+        input_cols=spec.input_cols,
+        disturbance_cols=spec.disturbance_cols,
+        eliminate_algebraic=False,
+    )
+    from offline.model_import import split_algebraic
+
+    sys = split_algebraic(raw)
+    stage = build_lti_stage(sys, spec, progress=_lp_progress())
+    t = stage.tightening
+    rows = [
+        {
+            "name": name,
+            "original": float(t.original[i]),
+            "tightened": float(t.tightened[i]),
+            "difference": float(t.difference[i]),
+            "omega_part": float(t.omega_part[i]),
+            "r_part": float(t.r_part[i]),
+            "pct_from_disturbance": float(t.pct_from_disturbance[i]),
+            "worst_substep": int(t.worst_offset[i]),
+        }
+        for i, name in enumerate(t.names)
+    ]
+    report = {
+        "model": {
+            "file": Path(args.model).name,
+            "sha256": sha256_file(args.model),
+            "n": raw.n,
+            "n_after_elimination": sys.n,
+            "inputs": sys.m,
+            "outputs": sys.p,
+            "disturbances": sys.n_disturbances,
+        },
+        "rom": {
+            "n_rom": stage.n,
+            "n_unstable_kept": stage.n_unstable,
+            "bt_error_bound_scaled": stage.bt_error_bound,
+            "hsv": [float(v) for v in stage.hsv[: stage.n + 5]],
+        },
+        "tightening": {"rows": rows, "tau": spec.tau, "at": "every substep"},
+        "terminal_set": {
+            "rows": int(stage.terminal.terminal_set.G.shape[0]),
+            "certificate_slack": float(stage.terminal.certificate_slack),
+        },
+        "meta": {
+            "seconds": time.perf_counter() - t0,
+            "stage_seconds": stage.seconds,
+            "not_built": "the controller bundle and the graph run of a generic LTI plant",
+        },
+    }
+    md = [
+        "# uav-rompc report: a generic LTI plant",
+        "",
+        (
+            f"Model `{report['model']['file']}`: n = {raw.n} ({sys.n} after eliminating the "
+            f"algebraic equations), {sys.m} inputs, {sys.p} outputs, {sys.n_disturbances} "
+            f"disturbances. ROM of order {stage.n} ({stage.n_unstable} unstable states kept "
+            "exactly)."
+        ),
+        "",
+        "| row | constraint | tightened | difference | omega part | r part |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {r['name']} | {r['original']:.4g} | {r['tightened']:.4g} | "
+            f"{r['difference']:.4g} | {r['omega_part']:.4g} | {r['r_part']:.4g} |"
+            for r in rows
+        ),
+        "",
+        (
+            f"Terminal set: {report['terminal_set']['rows']} rows, invariance certificate slack "
+            f"{report['terminal_set']['certificate_slack']:.1e}."
+        ),
+        "",
+        "Not built yet for generic plants: the controller bundle and the graph run.",
+        "",
+    ]
+    write_text(out / "report.md", "\n".join(md))
+    write_json(out / "report.json", report)
+    log.info("wrote %s and %s", out / "report.md", out / "report.json")
+    return 0
+
+
+def _lp_progress():
+    from offline.synthesis.controller_stage import _progress
+
+    return _progress("error-bound LPs")
 
 
 def cmd_cfd(args: argparse.Namespace) -> int:
@@ -335,7 +446,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     run.add_argument(
         "--model",
-        help="aerodynamic model file (docs/model_import.md) instead of the built-in CFD",
+        help="aerodynamic model file (docs/model_import.md) instead of the built-in CFD; "
+        "with --spec, a generic LTI plant",
+    )
+    run.add_argument(
+        "--spec",
+        help="spec file of a generic LTI plant (--model FILE; docs/model_import.md)",
     )
     run.add_argument(
         "--quick",
@@ -405,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         return args.func(args)
-    except (ConfigError, ModelFileError, AeroModelError) as exc:
+    except (ConfigError, ModelFileError, AeroModelError, SpecError, ModelImportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:

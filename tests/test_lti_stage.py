@@ -86,6 +86,40 @@ def test_the_omega_part_is_the_exact_worst_case_of_the_runtime_closed_loop(stage
     assert np.all(worst <= t.omega_part)
 
 
+def test_the_r_part_lp_maximiser_flown_by_the_runtime_gives_the_bound(stage):
+    """The worst nominal sequence of the r-part LP (output y0, its worst substep offset),
+    flown through the runtime's plant, estimator, nominal ROM and control law, reaches
+    the LP's value: the r part is attained, so it is neither loose nor short."""
+    from offline.synthesis.tightening import r_part_box, r_part_lp
+    from rompc_core.nominal import NominalROM
+
+    t, resp = stage.tightening, stage.responses
+    i, row, sub, tau = 0, 0, 5, 100
+    worst = int(t.worst_offset[i])
+    _, r_box = r_part_box(stage.Ad, stage.Bd, np.array([0.8, 0.6]), np.array([1.0]))
+    coeff = resp.c_r[worst, ::-1, row, :]
+    value, seq = r_part_lp(coeff, stage.Ad, stage.Bd, r_box)
+    assert value == pytest.approx(t.r_part_per_offset[i, worst], rel=1e-12)
+    n, h = stage.n, 0.01
+    plant = BackwardEulerPlant(stage.fom, h)
+    est = ReducedOrderEstimator(stage.a, stage.b, stage.c, stage.L, dt=h)
+    nominal = NominalROM(stage.a, stage.b, dt=h)
+    law = ControlLaw(stage.K)
+    x, xhat = np.zeros(stage.fom.n), np.zeros(n)
+    for k in range(sub * (tau - 1) + worst + 1):
+        j, s = divmod(k, sub)
+        if s == 0:
+            xbar, ub = seq[j, :n].copy(), seq[j, n:]
+        y = plant.output(x)
+        error = y[row] - stage.c[row] @ xbar
+        u = law.compute(ub, xhat, xbar)
+        xhat = est.step(xhat, u, y)
+        x = plant.step(x, u)
+        xbar = nominal.step(xbar, ub)
+    assert error == pytest.approx(float(np.sum(coeff * seq)), rel=1e-8)
+    assert error <= value * (1 + 1e-6) and error >= 0.999 * value
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
@@ -121,3 +155,34 @@ def test_a_spec_that_does_not_fit_the_model_names_the_field(tmp_path):
     full = split_algebraic(heat_plate(8, 8, lumped=True))  # the mean output: D != 0
     with pytest.raises(SpecError, match="D is nonzero"):
         build_lti_stage(full, spec_from_dict({**data, "weights": {**data["weights"]}}))
+
+
+def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):
+    """``offline.cli run --model FILE --spec SPEC`` (what ./run.sh passes on): the plate
+    written as a user would (Dirichlet rows in E, the disturbance a column of B)."""
+    import json
+
+    import scipy.io as sio
+    import yaml
+
+    from offline.cli import main
+
+    plate = heat_plate(20, 20, lumped=True)
+    model = tmp_path / "plate.mat"
+    sio.savemat(model, {"E": plate.E, "A": plate.A, "B": np.hstack([plate.B, plate.Bw]),
+                        "C": plate.C[:3]})  # fmt: skip
+    spec = tmp_path / "plate.yaml"
+    spec.write_text(yaml.safe_dump({**SPEC, "model": {"disturbance_cols": [1]}}))
+    out = tmp_path / "out"
+    assert main(["run", "--model", str(model), "--spec", str(spec), "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["model"]["n"] == 441 and report["model"]["n_after_elimination"] == 420
+    rows = report["tightening"]["rows"]
+    assert [r["name"] for r in rows] == ["y0", "y1", "u0"]
+    assert all(0 < r["tightened"] < r["original"] for r in rows)
+    assert report["terminal_set"]["certificate_slack"] <= 1e-6
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**SPEC, "outputs": {**SPEC["outputs"], "box": [0.8]}}))
+    assert main(["run", "--model", str(model), "--spec", str(bad), "--out", str(out)]) == 2
+    assert "outputs.box must have 2 entries" in capsys.readouterr().err
+    assert not (out / "report.json").exists()
