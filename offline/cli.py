@@ -238,6 +238,19 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
         }
         for i, name in enumerate(t.names)
     ]
+    scenario = None
+    if spec.steady_input is not None:
+        from offline.lti.scenario import fly_lti, scenario_figures
+
+        res = fly_lti(stage, spec, seed=args.seed)
+        scenario = {
+            "steady_input": list(spec.steady_input),
+            "duration": spec.duration,
+            "disturbance": "uniform",
+            "noise": "uniform",
+            "seed": args.seed,
+            **scenario_figures(stage, spec, res),
+        }
     report = {
         "model": {
             "file": Path(args.model).name,
@@ -259,6 +272,7 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
             "rows": int(stage.terminal.terminal_set.G.shape[0]),
             "certificate_slack": float(stage.terminal.certificate_slack),
         },
+        "scenario": scenario,
         "meta": {
             "seconds": time.perf_counter() - t0,
             "stage_seconds": stage.seconds,
@@ -288,9 +302,21 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
             f"{report['terminal_set']['certificate_slack']:.1e}."
         ),
         "",
-        "Not built yet for generic plants: the controller bundle and the graph run.",
-        "",
     ]
+    if scenario is not None:
+        worst = max(scenario["max_abs_error_over_bound"].values())
+        md += [
+            (
+                f"Scenario (reference simulator, {spec.duration:g} s from the steady state of "
+                f"u = {list(spec.steady_input)}, uniform disturbance and noise, seed {args.seed}): "
+                f"largest |output| / constraint "
+                f"{max(scenario['max_abs_output_over_constraint'].values()):.3f}, largest "
+                f"error / bound {worst:.3f}, {scenario['plans_ok']} of {scenario['plans']} QPs "
+                "solved."
+            ),
+            "",
+        ]
+    md += ["Not built yet for generic plants: the controller bundle and the graph run.", ""]
     write_text(out / "report.md", "\n".join(md))
     write_json(out / "report.json", report)
     log.info("wrote %s and %s", out / "report.md", out / "report.json")

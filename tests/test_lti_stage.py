@@ -24,6 +24,7 @@ SPEC = {
     "weights": {"outputs": [10.0, 10.0, 1.0], "inputs": [1.0], "state": 1e-6},
     "control": {"dt": 0.05, "substeps": 5, "horizon": 20, "tau": 100},
     "rom": {"tail_tol": 1e-5},
+    "scenario": {"steady_input": [0.7], "duration": 10.0},
 }
 
 
@@ -181,8 +182,28 @@ def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):
     assert [r["name"] for r in rows] == ["y0", "y1", "u0"]
     assert all(0 < r["tightened"] < r["original"] for r in rows)
     assert report["terminal_set"]["certificate_slack"] <= 1e-6
+    assert max(report["scenario"]["max_abs_error_over_bound"].values()) <= 1.0
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({**SPEC, "outputs": {**SPEC["outputs"], "box": [0.8]}}))
     assert main(["run", "--model", str(model), "--spec", str(bad), "--out", str(out)]) == 2
     assert "outputs.box must have 2 entries" in capsys.readouterr().err
     assert not (out / "report.json").exists()
+
+
+@pytest.mark.parametrize("draws", ["uniform", "vertices"])
+def test_the_plate_flown_by_the_reference_simulator_keeps_the_guarantee(stage, draws):
+    """From the steady state of u = 0.7, with disturbance and noise drawn in their boxes:
+    the one closed loop (rompc_core.simulator.simulate) converges, every constraint
+    holds, every error stays below its bound at every substep."""
+    from offline.lti.scenario import fly_lti, scenario_figures
+
+    spec = spec_from_dict(SPEC)
+    res = fly_lti(stage, spec, disturbance=draws, noise=draws, seed=4)
+    fig = scenario_figures(stage, spec, res)
+    assert fig["plans_ok"] == fig["plans"] == 200
+    assert max(fig["max_abs_output_over_constraint"].values()) < 1.0
+    assert max(fig["max_abs_input_over_constraint"].values()) < 1.0
+    assert max(fig["max_abs_error_over_bound"].values()) <= 1.0, fig
+    assert fig["nominal_plan_max_violation_of_tightened"] <= 1e-7
+    assert np.abs(res.xi[0, :2]).min() > 0.4  # it starts far from the origin ...
+    assert np.abs(res.xbar[-1]).max() < 1e-3  # ... and the nominal reaches it

@@ -30,8 +30,9 @@ an :class:`~offline.lti.spec.LTISpec`:
    states and the inputs, and the terminal set of the discrete LQR inside them, between
    samples too, and inside the tail's l1 box (:mod:`offline.synthesis.terminal_set`).
 
-Not built yet: a plant with a feed-through ``D`` (refused with a clear error), the
-controller bundle of such a plant and its run on the graph.
+A scenario flown by the reference simulator: :mod:`offline.lti.scenario`.  Not built
+yet: a plant with a feed-through ``D`` (refused with a clear error), the controller
+bundle of such a plant and its run on the graph.
 """
 
 from __future__ import annotations

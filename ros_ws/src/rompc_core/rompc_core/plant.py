@@ -86,6 +86,10 @@ class BackwardEulerPlant:
         return self.sys.p
 
     @property
+    def n_disturbances(self) -> int:
+        return self.sys.n_disturbances
+
+    @property
     def solver(self) -> StepSolver:
         """The factorisation of ``E - dt A`` that each step solves with."""
         return self._lu
@@ -167,6 +171,10 @@ class ConvolutionPlant:
     @property
     def p(self) -> int:
         return N_RIGID
+
+    @property
+    def n_disturbances(self) -> int:
+        return self.sys.n_disturbances
 
     def register_free_response(self, w0: np.ndarray, free: np.ndarray) -> None:
         """Make a precomputed ``R Phi_w^k w0`` (lags x 6) known, for kernels without an LU

@@ -250,7 +250,7 @@ def simulate(
         raise ValueError(f"simulate: scenario.ubar_pre must have length {m}")
     if on_failure not in ON_FAILURE:
         raise ValueError(f"simulate: on_failure must be one of {ON_FAILURE}, got {on_failure!r}")
-    d_max = _check_box("d_max", d_max, 3)
+    d_max = _check_box("d_max", d_max, plant.n_disturbances)
     v_max = _check_box("v_max", v_max, estimator.p)
     drawn = [m for m in (disturbance, noise) if isinstance(m, str) and m != "off"]
     if rng is None and drawn:
