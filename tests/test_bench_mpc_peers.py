@@ -125,8 +125,8 @@ SETTINGS = {
 @pytest.mark.parametrize("key", list(PEERS))
 def test_every_peer_reaches_our_accuracy_along_the_closed_loop(problem, key):
     factory, _, _, module = PEERS[key]
-    if importlib.util.find_spec(module) is None:
-        pytest.skip(f"{module} not installed")
+    # every peer is pinned in the dev extra: a missing one is a packaging error, not a skip
+    assert importlib.util.find_spec(module) is not None, f"{module} is not installed"
     d, states, plans = problem
     qp = SparseQP(d)
     ctx = type("Ctx", (), {"qp": qp, "cqp": CondensedQP(qp), "d": d, "dt": 0.1})

@@ -148,8 +148,6 @@ def _publisher_qos(topic: str):
 
 
 def test_topic_types_of_msgs_util_are_the_ones_the_recorder_expects():
-    if not hasattr(topics, "TOPIC_TYPES"):
-        pytest.skip("msgs_util.topics.TOPIC_TYPES not defined yet")
     for name, type_name in EXPECTED_TYPES.items():
         assert topics.TOPIC_TYPES.get(name) == type_name, name
     assert set(topics.ALL_TOPICS) <= set(topics.TOPIC_TYPES)
