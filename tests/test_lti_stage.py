@@ -153,9 +153,31 @@ def test_a_spec_that_does_not_fit_the_model_names_the_field(tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(SpecError, match="outputs.noise has 4 entries, the model has 3"):
         build_lti_stage(_plate(), load_spec(path))
-    full = split_algebraic(heat_plate(8, 8, lumped=True))  # the mean output: D != 0
-    with pytest.raises(SpecError, match="D is nonzero"):
-        build_lti_stage(full, spec_from_dict({**data, "weights": {**data["weights"]}}))
+
+
+@pytest.mark.parametrize("draws", ["uniform", "vertices"])
+def test_a_plant_with_feed_through_keeps_the_guarantee(draws):
+    """The consistent-mass plate (Dirichlet rows without zero columns: the elimination
+    gives D and the state change of offline.model_import.algebraic) with the mean
+    temperature measured too (it reads the heater: D = 1.4e-2): the measurement holds the
+    held input, the estimator removes it, the bounds and the QP carry D_z; every
+    constraint holds and every error stays below its bound."""
+    from offline.lti.scenario import fly_lti, scenario_figures
+
+    sys = split_algebraic(heat_plate(20, 20))
+    assert np.abs(sys.D).max() > 1e-3  # a real feed-through
+    data = {k: dict(v) for k, v in SPEC.items()}
+    data["outputs"] = {"noise": [0.002] * 4, "constrained": [0, 3], "box": [0.8, 0.6]}
+    data["weights"] = {"outputs": [10.0, 1.0, 1.0, 10.0], "inputs": [1.0], "state": 1e-6}
+    spec = spec_from_dict(data)
+    st = build_lti_stage(sys, spec)
+    assert np.abs(st.d[3]).max() > 1e-3
+    res = fly_lti(st, spec, disturbance=draws, noise=draws, seed=5)
+    fig = scenario_figures(st, spec, res)
+    assert fig["plans_ok"] == fig["plans"]
+    assert max(fig["max_abs_output_over_constraint"].values()) < 1.0
+    assert max(fig["max_abs_error_over_bound"].values()) <= 1.0, fig
+    assert fig["nominal_plan_max_violation_of_tightened"] <= 1e-7
 
 
 def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):

@@ -62,7 +62,7 @@ def fly_lti(
     )  # fmt: skip
     return simulate(
         BackwardEulerPlant(stage.fom, h),
-        ReducedOrderEstimator(stage.a, stage.b, stage.c, stage.L, dt=h),
+        ReducedOrderEstimator(stage.a, stage.b, stage.c, stage.L, dt=h, dr=stage.d),
         NominalROM(stage.a, stage.b, dt=h),
         ControlLaw(stage.K),
         ROMPC(data),
@@ -85,8 +85,15 @@ def scenario_figures(stage: LTIStage, spec: LTISpec, res: SimulationResult) -> d
     rows = list(spec.constrained)
     t = stage.tightening
     nz = len(rows)
-    z = res.xi[:, rows]
-    error = z - res.xbar @ stage.c[rows].T
+    fom = stage.fom
+    # the plant's C x_k from its measurement C x_k + D u_{k-1} + Dw d_{k-1}; the
+    # constrained output just after command k, C x_k + D u_k + Dw d_k (k < K)
+    u_prev = np.vstack([np.zeros((1, res.u.shape[1])), res.u[:-1]])
+    d_prev = np.vstack([np.zeros((1, res.d.shape[1])), res.d[:-1]])
+    cx = res.xi[:-1] - u_prev @ fom.D.T - d_prev @ fom.Dw.T
+    z = (cx + res.u @ fom.D.T + res.d @ fom.Dw.T)[:, rows]
+    zbar = res.xbar[:-1] @ stage.c[rows].T + res.ubar @ stage.d[rows].T
+    error = z - zbar
     u_err = res.control_error_term()
     plan_viol = 0.0
     for x_plan, u_plan in zip(res.x_plan, res.u_plan, strict=True):

@@ -1,7 +1,7 @@
 """The ROMPC synthesis for a generic LTI plant (model interface (b)): ROM, gains, error
 bounds, tightened sets and terminal set, with the same code as the UAV's stages.
 
-For ``E x' = A x + B u + Bw w``, ``y = C x`` (``D = 0``; :mod:`offline.model_import`) and
+For ``E x' = A x + B u + Bw w``, ``y = C x + D u + Dw w`` (:mod:`offline.model_import`) and
 an :class:`~offline.lti.spec.LTISpec`:
 
 1. **ROM.**  Balanced truncation of the model with its inputs and outputs scaled
@@ -30,8 +30,13 @@ an :class:`~offline.lti.spec.LTISpec`:
    states and the inputs, and the terminal set of the discrete LQR inside them, between
    samples too, and inside the tail's l1 box (:mod:`offline.synthesis.terminal_set`).
 
-A scenario flown by the reference simulator: :mod:`offline.lti.scenario`.  Not built
-yet: a plant with a feed-through ``D`` (refused with a clear error), the controller
+A scenario flown by the reference simulator: :mod:`offline.lti.scenario`.  A feed-through
+``D``, ``Dw`` (the elimination of Dirichlet rows with a consistent mass matrix makes
+one) is part of the loop: the constrained output just after a command is ``C x + D u
++ Dw w``, the measurement ``C x_k + D u_{k-1} + Dw w_{k-1}`` (the input held over the
+substep that ended), of which the estimator removes the known ``D u_{k-1}``; the LPs
+take the nominal's head states in the output box widened by ``|D_z| u_max``, and the
+QP keeps ``|C_z x_bar| <= z_tight - |D_z| u_tight``.  Not built yet: the controller
 bundle of such a plant and its run on the graph.
 """
 
@@ -85,6 +90,8 @@ class LTIStage:
     b: np.ndarray
     bw: np.ndarray
     c: np.ndarray
+    d: np.ndarray  # the feed-throughs (the model's own: reduction keeps them)
+    dw: np.ndarray
     transform: np.ndarray  # T: xi = T x_r
     n_unstable: int
     hsv: np.ndarray
@@ -125,13 +132,6 @@ def _check_plant(sys: DescriptorSystem, spec: LTISpec) -> None:
     if sys.Bw is None:
         raise SpecError("model: it has no disturbance inputs (give Bw or model.disturbance_cols)")
     spec.check_model(sys.m, sys.p, sys.n_disturbances)
-    size = max(float(np.abs(sys.C).max()) * max(float(np.abs(sys.B).max()), 1.0), 1e-300)
-    for name, d in (("D", sys.D), ("Dw", sys.Dw)):
-        if d is not None and np.abs(d).max(initial=0.0) > 1e-12 * size:
-            raise SpecError(
-                f"model: {name} is nonzero (a feed-through to the outputs), which the LTI "
-                "controller stage does not support yet"
-            )
 
 
 def _output_size(spec: LTISpec) -> np.ndarray:
@@ -187,14 +187,18 @@ def build_lti_stage(sys: DescriptorSystem, spec: LTISpec, progress=None) -> LTIS
     seconds["responses"] = time.perf_counter() - t0
     rows = np.concatenate([np.asarray(spec.constrained), sys.p + np.arange(sys.m)])
     names = tuple(f"y{i}" for i in spec.constrained) + tuple(f"u{j}" for j in range(sys.m))
+    # the nominal output is C_z x_bar + D_z u_bar: its head states lie within the output
+    # box widened by |D_z| u_max (a relaxation of the nominal sequences: still rigorous)
+    d_z = np.abs(rom.D[list(spec.constrained)])
+    u_box = np.asarray(spec.input_box)
     tight = bounds_from_responses(
         resp,
         rows,
         ad,
         bd,
         np.concatenate([spec.output_box, spec.input_box]),
-        np.asarray(spec.output_box),
-        np.asarray(spec.input_box),
+        np.asarray(spec.output_box) + d_z @ u_box,
+        u_box,
         np.concatenate([spec.disturbance_box, spec.noise_box]),
         spec.substeps,
         spec.tau,
@@ -207,7 +211,13 @@ def build_lti_stage(sys: DescriptorSystem, spec: LTISpec, progress=None) -> LTIS
     t0 = time.perf_counter()
     n, m = b.shape
     z_tight, u_tight = tight.tightened[:nz], tight.tightened[nz:]
-    hx, hx_rhs = box_rows(z_tight, n)
+    head = z_tight - d_z @ u_tight  # |C_z x_bar| <= this and |u_bar| <= u_tight: |z_bar| <= z_tight
+    if np.any(head <= 0.0):
+        raise SpecError(
+            f"spec: the feed-through of the constrained outputs ({(d_z @ u_tight).tolist()}) "
+            f"leaves no room in their tightened box {z_tight.tolist()}: widen outputs.box"
+        )
+    hx, hx_rhs = box_rows(head, n)
     hu, hu_rhs = box_rows(u_tight, m)
     sub_a, sub_b = NominalROM(a, b, dt=h).intersample_maps(spec.substeps)
     tail_rows, tail_rhs = box_rows(tight.fluid_box, n, offset=nz)
@@ -221,6 +231,8 @@ def build_lti_stage(sys: DescriptorSystem, spec: LTISpec, progress=None) -> LTIS
         b=b,
         bw=bw,
         c=c,
+        d=rom.D,
+        dw=rom.Dw,
         transform=t,
         n_unstable=part.n,
         hsv=bt.hsv,

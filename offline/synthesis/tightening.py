@@ -134,6 +134,7 @@ class KernelStepper:
         self.kernel = kernel
         self.n_out, self.n_disturbances, self.n_initial = N_RIGID, kernel.hbw1.shape[1], N_RIGID
         self.lags, self.truncation = kernel.lags, kernel.truncation
+        self.feed = None  # no feed-through
         self._sig_inv = np.linalg.inv(kernel.sigma)
         f = kernel.f
         self._f_rev = np.ascontiguousarray(
@@ -180,6 +181,11 @@ class DescriptorStepper:
         self.plant = BackwardEulerPlant(fom, h, order=order)
         self.n_out, self.n_disturbances, self.n_initial = fom.p, fom.n_disturbances, 0
         self.lags, self.truncation = 0, 0.0
+        # (D, Dw) of a plant with a feed-through: the constrained output just after the
+        # command is C x_k + D u_k + Dw d_k, the measurement C x_k + D u_{k-1} + Dw d_{k-1}
+        # of which the estimator removes the known D u_{k-1} (rompc_core.plant, .loops)
+        has = bool(np.any(fom.D)) or bool(np.any(fom.Dw))
+        self.feed = (fom.D, fom.Dw) if has else None
 
     def start(self, cols: int, steps: int, initial: np.ndarray) -> None:
         """Zero state in ``cols`` columns (no initial plant-error columns: ``n_initial = 0``)."""
@@ -241,17 +247,23 @@ def closed_loop_responses(
     xbar = xbar0.copy()
     zero_u, zero_d, zero_v = np.zeros((m, cols)), np.zeros((nd, cols)), np.zeros((ny, cols))
     zero_x = np.zeros((n, cols))
+    d_prev = zero_d
     for k in range(steps):
         first = k < substeps
         ubar = ubar0 if first else zero_u
         xb = xbar if first else zero_x
         kd = k_gain @ (xhat - xb)
+        d = d0 if k == 0 else zero_d
         q = plant.output()
         out[k, :ny] = q - plant.nominal_output(cr, xb)
+        if plant.feed is not None:  # D (u_k - u_bar) + Dw d_k of the output after the command
+            out[k, :ny] += plant.feed[0] @ kd + plant.feed[1] @ d
         out[k, ny:] = kd
         u = ubar + kd
         y = q + (v0 if k == 0 else zero_v)
-        d = d0 if k == 0 else zero_d
+        if plant.feed is not None:  # the measurement as the estimator uses it: + Dw d_{k-1}
+            y = y + plant.feed[1] @ d_prev
+        d_prev = d
         plant.step(u, d)
         xhat = phi_e @ xhat + gam_u @ u + gam_y @ y
         if first:

@@ -77,7 +77,10 @@ def check_dt(name: str, dt: float) -> float:
 class ReducedOrderEstimator:
     """Eq. (15) at a fixed step ``dt``: ``x_hat+ = Phi_e x_hat + Gamma_u u + Gamma_y y``."""
 
-    def __init__(self, ar, br, cr, lgain, dt: float = 0.01) -> None:
+    def __init__(self, ar, br, cr, lgain, dt: float = 0.01, dr=None) -> None:
+        """``dr``: the feed-through ``D`` of a plant that has one; a measurement ``y_k``
+        then holds ``D u_{k-1}`` (:class:`rompc_core.plant.BackwardEulerPlant`), which
+        :meth:`corrected` removes before the update."""
         ar = check_matrix("estimator.ar", ar, (None, None))
         n = ar.shape[0]
         ar = check_matrix("estimator.ar", ar, (n, n))
@@ -88,6 +91,9 @@ class ReducedOrderEstimator:
         self.dt = check_dt("estimator.dt", dt)
         self.n, self.m, self.p = n, br.shape[1], p
         self.cr = cr  # C^r: the prediction C^r x_hat that replaces a lost measurement
+        self.dr = None
+        if dr is not None and np.any(dr):
+            self.dr = check_matrix("estimator.dr", dr, (p, br.shape[1]))
         phi, gam = zoh(ar - lgain @ cr, np.hstack([br, lgain]), self.dt)
         self.phi = phi
         self.gamma_u = np.ascontiguousarray(gam[:, : self.m])
@@ -102,6 +108,10 @@ class ReducedOrderEstimator:
             check_vector("estimator.u", u, self.m),
             check_vector("estimator.y", y, self.p),
         )
+
+    def corrected(self, y: np.ndarray, u_previous: np.ndarray) -> np.ndarray:
+        """``y_k - D u_{k-1}``: the measurement without the known feed-through."""
+        return y if self.dr is None else y - self.dr @ u_previous
 
     def step(self, xhat: np.ndarray, u: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The estimate one step later, with the applied ``u`` and measured ``y`` held."""

@@ -175,6 +175,7 @@ class EstimatorLoop:
                 y = self.cr @ self.xhat
                 self.age += 1
             else:
+                y = self.estimator.corrected(y, self._last_u)  # y_k - D u_{k-1}
                 self.age = 0
             if u is None:
                 u = self._last_u

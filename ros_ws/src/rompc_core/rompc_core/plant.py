@@ -76,6 +76,12 @@ class BackwardEulerPlant:
         self._hb = self.dt * sys.B
         self._hbw = None if sys.Bw is None else self.dt * sys.Bw
         self._x: np.ndarray | None = None
+        # a model with a feed-through measures the input (and disturbance) held over the
+        # substep that just ended: y_k = C x_k + D u_{k-1} + Dw d_{k-1} (zero before the
+        # first step); for D = Dw = 0 (the UAV) y_k = C x_k
+        self._feed = bool(np.any(sys.D)) or (sys.Dw is not None and bool(np.any(sys.Dw)))
+        self._u_held: np.ndarray | None = None
+        self._d_held: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -120,12 +126,18 @@ class BackwardEulerPlant:
         if x0.shape != (self.n,):
             raise ValueError(f"plant.reset: x0 must have {self.n} entries, got {x0.shape}")
         self._x = x0.copy()
+        self._u_held = self._d_held = None
 
     def advance(self, u: np.ndarray, d: np.ndarray | None = None) -> None:
         self._x = self.step(self._x, u, d)
+        if self._feed:
+            self._u_held, self._d_held = np.array(u, dtype=float), d
 
     def measure(self) -> np.ndarray:
-        return self.output(self._x)
+        """``y_k = C x_k + D u_{k-1} + Dw d_{k-1}`` (the held input and disturbance)."""
+        if not self._feed:
+            return self.output(self._x)
+        return self.output(self._x, self._u_held, self._d_held)
 
 
 class ConvolutionPlant:
