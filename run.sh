@@ -6,7 +6,7 @@
 # in realtime at 100 Hz with disturbances and noise, composed (the `graph_realtime` section:
 # deadline misses and measurement-to-command latency). Writes into out/ unless --out DIR
 # is given; other arguments go to `python -m offline.cli run` (with --model FILE --spec
-# SPEC, a generic LTI plant: the synthesis and its report, no graph yet).
+# SPEC, a generic LTI plant: the synthesis, its bundle and report, no graph yet).
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
 #   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
 set -euo pipefail
@@ -32,8 +32,8 @@ python -m offline.cli run "$@"
 [ "${UAV_ROMPC_SKIP_GRAPH:-0}" = "1" ] && exit 0
 if [ "${LTI:-0}" = 1 ]; then
     # a generic LTI plant (--model FILE --spec SPEC): the synthesis and its report only
-    echo "run.sh: report in $OUT/report.md and $OUT/report.json (the controller bundle" \
-        "and the graph run of a generic LTI plant are not built yet)"
+    echo "run.sh: report in $OUT/report.md and $OUT/report.json, controller bundle" \
+        "$OUT/lti_controller_bundle.npz (the graph run of a generic LTI plant is not built yet)"
     exit 0
 fi
 

@@ -41,6 +41,7 @@ from offline.synthesis.tightening import TighteningError
 
 log = logging.getLogger("offline")
 REPORT_FILES = ("report.json", "report.md")
+LTI_BUNDLE_NAME = "lti_controller_bundle.npz"
 
 
 def _apply_overrides(data: dict, args: argparse.Namespace) -> dict:
@@ -213,16 +214,12 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
             "--spec everything is in the spec file"
         )
     spec = load_spec(args.spec)
-    raw = load_descriptor_system(
+    sys = load_descriptor_system(
         args.model,
         sign=spec.sign,
         input_cols=spec.input_cols,
         disturbance_cols=spec.disturbance_cols,
-        eliminate_algebraic=False,
-    )
-    from offline.model_import import split_algebraic
-
-    sys = split_algebraic(raw)
+    )  # the algebraic equations eliminated (logged)
     stage = build_lti_stage(sys, spec, progress=_lp_progress())
     t = stage.tightening
     rows = [
@@ -239,24 +236,29 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
         for i, name in enumerate(t.names)
     ]
     scenario = None
+    model_info = {"file": Path(args.model).name, "sha256": sha256_file(args.model)}
     if spec.steady_input is not None:
-        from offline.lti.scenario import fly_lti, scenario_figures
+        from offline.lti.scenario import fly_lti, scenario_figures, write_lti_bundle
+        from rompc_core.lti_bundle import load_lti_bundle
 
-        res = fly_lti(stage, spec, seed=args.seed)
+        bundle_path = out / LTI_BUNDLE_NAME
+        write_lti_bundle(
+            stage, spec, bundle_path, model_info, {"model": model_info, "spec": spec.raw}
+        )
+        bundle = load_lti_bundle(bundle_path)
+        res = fly_lti(bundle, seed=args.seed)
         scenario = {
             "steady_input": list(spec.steady_input),
             "duration": spec.duration,
             "disturbance": "uniform",
             "noise": "uniform",
             "seed": args.seed,
-            **scenario_figures(stage, spec, res),
+            **scenario_figures(bundle, res),
         }
     report = {
         "model": {
-            "file": Path(args.model).name,
-            "sha256": sha256_file(args.model),
-            "n": raw.n,
-            "n_after_elimination": sys.n,
+            **model_info,
+            "n": sys.n,
             "inputs": sys.m,
             "outputs": sys.p,
             "disturbances": sys.n_disturbances,
@@ -276,15 +278,16 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
         "meta": {
             "seconds": time.perf_counter() - t0,
             "stage_seconds": stage.seconds,
-            "not_built": "the controller bundle and the graph run of a generic LTI plant",
+            "bundle": None if scenario is None else str(out / LTI_BUNDLE_NAME),
+            "not_built": "the graph run of a generic LTI plant",
         },
     }
     md = [
         "# uav-rompc report: a generic LTI plant",
         "",
         (
-            f"Model `{report['model']['file']}`: n = {raw.n} ({sys.n} after eliminating the "
-            f"algebraic equations), {sys.m} inputs, {sys.p} outputs, {sys.n_disturbances} "
+            f"Model `{report['model']['file']}`: n = {sys.n} (after eliminating the algebraic "
+            f"equations), {sys.m} inputs, {sys.p} outputs, {sys.n_disturbances} "
             f"disturbances. ROM of order {stage.n} ({stage.n_unstable} unstable states kept "
             "exactly)."
         ),
@@ -316,7 +319,7 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
             ),
             "",
         ]
-    md += ["Not built yet for generic plants: the controller bundle and the graph run.", ""]
+    md += ["Not built yet for generic plants: the graph run.", ""]
     write_text(out / "report.md", "\n".join(md))
     write_json(out / "report.json", report)
     log.info("wrote %s and %s", out / "report.md", out / "report.json")

@@ -41,6 +41,14 @@ def stage():
     return build_lti_stage(_plate(), spec_from_dict(SPEC))
 
 
+def _bundle(stage, spec, path):
+    from offline.lti.scenario import write_lti_bundle
+    from rompc_core.lti_bundle import load_lti_bundle
+
+    write_lti_bundle(stage, spec, path, {"file": "plate"}, {"spec": spec.raw})
+    return load_lti_bundle(path)
+
+
 def test_the_plate_gets_tightened_sets_and_a_certified_terminal_set(stage):
     t = stage.tightening
     assert t.names == ("y0", "y1", "u0")
@@ -156,7 +164,7 @@ def test_a_spec_that_does_not_fit_the_model_names_the_field(tmp_path):
 
 
 @pytest.mark.parametrize("draws", ["uniform", "vertices"])
-def test_a_plant_with_feed_through_keeps_the_guarantee(draws):
+def test_a_plant_with_feed_through_keeps_the_guarantee(draws, tmp_path):
     """The consistent-mass plate (Dirichlet rows without zero columns: the elimination
     gives D and the state change of offline.model_import.algebraic) with the mean
     temperature measured too (it reads the heater: D = 1.4e-2): the measurement holds the
@@ -172,8 +180,9 @@ def test_a_plant_with_feed_through_keeps_the_guarantee(draws):
     spec = spec_from_dict(data)
     st = build_lti_stage(sys, spec)
     assert np.abs(st.d[3]).max() > 1e-3
-    res = fly_lti(st, spec, disturbance=draws, noise=draws, seed=5)
-    fig = scenario_figures(st, spec, res)
+    b = _bundle(st, spec, tmp_path / "b.npz")
+    res = fly_lti(b, disturbance=draws, noise=draws, seed=5)
+    fig = scenario_figures(b, res)
     assert fig["plans_ok"] == fig["plans"]
     assert max(fig["max_abs_output_over_constraint"].values()) < 1.0
     assert max(fig["max_abs_error_over_bound"].values()) <= 1.0, fig
@@ -199,7 +208,8 @@ def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "--model", str(model), "--spec", str(spec), "--out", str(out)]) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["model"]["n"] == 441 and report["model"]["n_after_elimination"] == 420
+    assert report["model"]["n"] == 420  # 441 nodes, the 21 Dirichlet rows eliminated
+    assert (out / "lti_controller_bundle.npz").is_file()
     rows = report["tightening"]["rows"]
     assert [r["name"] for r in rows] == ["y0", "y1", "u0"]
     assert all(0 < r["tightened"] < r["original"] for r in rows)
@@ -213,15 +223,15 @@ def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("draws", ["uniform", "vertices"])
-def test_the_plate_flown_by_the_reference_simulator_keeps_the_guarantee(stage, draws):
+def test_the_plate_flown_by_the_reference_simulator_keeps_the_guarantee(stage, draws, tmp_path):
     """From the steady state of u = 0.7, with disturbance and noise drawn in their boxes:
     the one closed loop (rompc_core.simulator.simulate) converges, every constraint
     holds, every error stays below its bound at every substep."""
     from offline.lti.scenario import fly_lti, scenario_figures
 
-    spec = spec_from_dict(SPEC)
-    res = fly_lti(stage, spec, disturbance=draws, noise=draws, seed=4)
-    fig = scenario_figures(stage, spec, res)
+    b = _bundle(stage, spec_from_dict(SPEC), tmp_path / "b.npz")
+    res = fly_lti(b, disturbance=draws, noise=draws, seed=4)
+    fig = scenario_figures(b, res)
     assert fig["plans_ok"] == fig["plans"] == 200
     assert max(fig["max_abs_output_over_constraint"].values()) < 1.0
     assert max(fig["max_abs_input_over_constraint"].values()) < 1.0
@@ -229,3 +239,15 @@ def test_the_plate_flown_by_the_reference_simulator_keeps_the_guarantee(stage, d
     assert fig["nominal_plan_max_violation_of_tightened"] <= 1e-7
     assert np.abs(res.xi[0, :2]).min() > 0.4  # it starts far from the origin ...
     assert np.abs(res.xbar[-1]).max() < 1e-3  # ... and the nominal reaches it
+
+
+def test_the_lti_bundle_is_checked_on_load(stage, tmp_path, bundle_level1_file):
+    from rompc_core.bundle import BundleError
+    from rompc_core.lti_bundle import load_lti_bundle
+
+    b = _bundle(stage, spec_from_dict(SPEC), tmp_path / "b.npz")
+    assert b.meta["row_names"] == ["y0", "y1", "u0"] and b.fom().n == stage.fom.n
+    with pytest.raises(BundleError, match="missing field"):
+        load_lti_bundle(bundle_level1_file)  # the UAV's bundle is another schema
+    with pytest.raises(BundleError, match="another configuration"):
+        load_lti_bundle(tmp_path / "b.npz", "0" * 64)

@@ -30,14 +30,14 @@ an :class:`~offline.lti.spec.LTISpec`:
    states and the inputs, and the terminal set of the discrete LQR inside them, between
    samples too, and inside the tail's l1 box (:mod:`offline.synthesis.terminal_set`).
 
-A scenario flown by the reference simulator: :mod:`offline.lti.scenario`.  A feed-through
+A feed-through
 ``D``, ``Dw`` (the elimination of Dirichlet rows with a consistent mass matrix makes
 one) is part of the loop: the constrained output just after a command is ``C x + D u
 + Dw w``, the measurement ``C x_k + D u_{k-1} + Dw w_{k-1}`` (the input held over the
 substep that ended), of which the estimator removes the known ``D u_{k-1}``; the LPs
 take the nominal's head states in the output box widened by ``|D_z| u_max``, and the
-QP keeps ``|C_z x_bar| <= z_tight - |D_z| u_tight``.  Not built yet: the controller
-bundle of such a plant and its run on the graph.
+QP keeps ``|C_z x_bar| <= z_tight - |D_z| u_tight``.  The bundle and the scenario:
+:mod:`offline.lti.scenario`.  Not built yet: the run on the graph.
 """
 
 from __future__ import annotations

@@ -1,0 +1,156 @@
+"""The controller bundle of a generic LTI plant (model interface (b)), and its loop.
+
+One versioned ``.npz`` (:mod:`rompc_core.bundle`: a SHA-256 per array, atomic write)
+with what the closed loop of a plant ``E x' = A x + B u + Bw w``, ``y = C x + D u + Dw
+w`` needs, written by ``offline.lti`` and read here without any offline code:
+
+* plant: ``fom_E, fom_A, fom_B, fom_Bw, fom_C, fom_D, fom_Dw``;
+* ROM (the stage's coordinates): ``rom_A, rom_B, rom_C, rom_D``; gains ``K``, ``L``;
+* QP (eq. 14): ``mpc_A, mpc_B, mpc_sub_A, mpc_sub_B, Q, R, P, K_t, hx, hx_rhs, hu,
+  hu_rhs, Gf, gf``;
+* the sets and bounds: ``constrained`` (output indices), ``z_box``, ``u_box``,
+  ``z_tight``, ``u_tight``, ``error_bound``, ``d_box``, ``v_box``;
+* the scenario: ``scenario_x0`` (plant), ``scenario_xbar0`` (estimate and nominal).
+
+``meta``: ``dt, substeps, horizon, tau``, the names and ``model`` (file and SHA-256).
+:func:`lti_loop_parts` builds the plant, estimator, nominal ROM, control law and MPC
+from it, as :func:`rompc_core.assembly.loop_parts` does for the UAV.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.control_law import ControlLaw
+from rompc_core.estimator import ReducedOrderEstimator
+from rompc_core.mpc import ROMPC, MPCData
+from rompc_core.nominal import NominalROM
+from rompc_core.plant import BackwardEulerPlant
+from rompc_core.scenarios import Scenario
+from rompc_core.systems import DescriptorSystem
+
+SCHEMA = "lti-controller/1"
+FIELDS = (
+    "fom_E", "fom_A", "fom_B", "fom_Bw", "fom_C", "fom_D", "fom_Dw",
+    "rom_A", "rom_B", "rom_C", "rom_D", "K", "L",
+    "mpc_A", "mpc_B", "mpc_sub_A", "mpc_sub_B", "Q", "R", "P", "K_t",
+    "hx", "hx_rhs", "hu", "hu_rhs", "Gf", "gf",
+    "constrained", "z_box", "u_box", "z_tight", "u_tight", "error_bound", "d_box", "v_box",
+    "scenario_x0", "scenario_xbar0",
+)  # fmt: skip
+META = ("dt", "substeps", "horizon", "tau", "model", "input_names", "output_names")
+
+
+@dataclass
+class LTIControllerBundle:
+    """A loaded, validated LTI controller bundle (module docstring)."""
+
+    arrays: dict[str, Any]
+    meta: dict[str, Any]
+    config: dict[str, Any]
+    config_hash: str
+    content_hash: str = ""
+
+    def __getattr__(self, name: str):
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    @property
+    def h(self) -> float:
+        return float(self.meta["dt"]) / int(self.meta["substeps"])
+
+    def fom(self) -> DescriptorSystem:
+        a = self.arrays
+        return DescriptorSystem(
+            E=a["fom_E"], A=a["fom_A"], B=a["fom_B"], C=a["fom_C"], Bw=a["fom_Bw"],
+            D=a["fom_D"], Dw=a["fom_Dw"],
+            input_names=list(self.meta["input_names"]),
+            output_names=list(self.meta["output_names"]),
+        )  # fmt: skip
+
+
+def save_lti_bundle(
+    path: str | os.PathLike, arrays: dict[str, Any], meta: dict[str, Any], config: dict
+) -> None:
+    missing = [f for f in FIELDS if f not in arrays]
+    if missing:
+        raise ValueError(f"lti bundle: missing field(s) {', '.join(missing)}")
+    missing_meta = [k for k in META if k not in meta]
+    if missing_meta:
+        raise ValueError(f"lti bundle: missing meta {', '.join(missing_meta)}")
+    for name, value in arrays.items():
+        data = value.data if sp.issparse(value) else np.asarray(value)
+        if not np.all(np.isfinite(data)):
+            raise ValueError(f"lti bundle: field {name} has non-finite entries")
+    save_bundle(Bundle(arrays=dict(arrays), config=config, meta={**meta, "schema": SCHEMA}), path)
+
+
+def load_lti_bundle(
+    path: str | os.PathLike, expected_config_hash: str | None = None
+) -> LTIControllerBundle:
+    """Load and validate; :class:`BundleError` names what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise BundleError(f"bundle not found: {path} (build it with ./run.sh --spec)")
+    b = load_bundle(path, required=FIELDS, expected_config_hash=expected_config_hash)
+    if b.meta.get("schema") != SCHEMA:
+        raise BundleError(f"{path}: schema {b.meta.get('schema')!r}, expected {SCHEMA!r}")
+    missing = [k for k in META if k not in b.meta]
+    if missing:
+        raise BundleError(f"{path}: missing meta field(s) {', '.join(missing)}")
+    for name, value in b.arrays.items():
+        data = value.data if sp.issparse(value) else np.asarray(value)
+        if not np.issubdtype(data.dtype, np.number) or not np.all(np.isfinite(data)):
+            raise BundleError(f"{path}: field {name} is not finite numbers")
+    return LTIControllerBundle(
+        arrays=dict(b.arrays),
+        meta=dict(b.meta),
+        config=b.config,
+        config_hash=b.config_hash,
+        content_hash=b.content_hash,
+    )
+
+
+@dataclass
+class LTILoopParts:
+    plant: BackwardEulerPlant
+    estimator: ReducedOrderEstimator
+    nominal: NominalROM
+    law: ControlLaw
+    planner: ROMPC
+
+
+def lti_loop_parts(b: LTIControllerBundle, **mpc_settings) -> LTILoopParts:
+    """The closed loop's parts on the bundle's numbers."""
+    h, a = b.h, b.arrays
+    data = MPCData(
+        A=a["mpc_A"], B=a["mpc_B"], Q=a["Q"], R=a["R"], P=a["P"], N=int(b.meta["horizon"]),
+        hx=a["hx"], hx_rhs=a["hx_rhs"], hu=a["hu"], hu_rhs=a["hu_rhs"], Gf=a["Gf"],
+        gf=a["gf"], K_t=a["K_t"], sub_A=a["mpc_sub_A"], sub_B=a["mpc_sub_B"],
+    )  # fmt: skip
+    return LTILoopParts(
+        plant=BackwardEulerPlant(b.fom(), h),
+        estimator=ReducedOrderEstimator(
+            a["rom_A"], a["rom_B"], a["rom_C"], a["L"], dt=h, dr=a["rom_D"]
+        ),
+        nominal=NominalROM(a["rom_A"], a["rom_B"], dt=h),
+        law=ControlLaw(a["K"]),
+        planner=ROMPC(data, **mpc_settings),
+    )
+
+
+def lti_scenario(b: LTIControllerBundle) -> Scenario:
+    """The bundle's scenario: the plant and the ROM at rest under the spec's input."""
+    x0, xbar0 = np.asarray(b.scenario_x0), np.asarray(b.scenario_xbar0)
+    return Scenario(
+        name="steady_input", xf0=x0, n_rom=xbar0.size, xhat0=xbar0.copy(), xbar0=xbar0.copy()
+    )
