@@ -175,3 +175,64 @@ def load_bundle(
         meta=header["meta"],
         content_hash=_content_hash(header),
     )
+
+
+def save_schema_bundle(
+    path: str | os.PathLike,
+    arrays: dict[str, Any],
+    meta: dict[str, Any],
+    config: dict,
+    *,
+    fields: tuple[str, ...],
+    meta_keys: tuple[str, ...],
+    schema: str,
+    what: str,
+) -> None:
+    """Save a bundle of one schema: every field and meta key present, every array finite
+    (``what`` names the kind in the errors, e.g. ``"controller bundle"``)."""
+    missing = [f for f in fields if f not in arrays]
+    if missing:
+        raise ValueError(f"{what}: missing field(s) {', '.join(missing)}")
+    missing_meta = [k for k in meta_keys if k not in meta]
+    if missing_meta:
+        raise ValueError(f"{what}: missing meta {', '.join(missing_meta)}")
+    for name, value in arrays.items():
+        data = value.data if sp.issparse(value) else np.asarray(value)
+        if not np.all(np.isfinite(data)):
+            raise ValueError(f"{what}: field {name} has non-finite entries")
+    save_bundle(Bundle(arrays=dict(arrays), config=config, meta={**meta, "schema": schema}), path)
+
+
+def load_schema_bundle(
+    path: str | os.PathLike,
+    *,
+    fields: tuple[str, ...],
+    meta_keys: tuple[str, ...],
+    schema: str,
+    expected_config_hash: str | None = None,
+    missing_hint: str = "build it with ./run.sh",
+) -> Bundle:
+    """Load a bundle of one schema and check it: the schema, every field and meta key,
+    finite numbers and (when given) the configuration hash; :class:`BundleError` names
+    what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise BundleError(f"bundle not found: {path} ({missing_hint})")
+    b = load_bundle(path, required=fields)
+    if b.meta.get("schema") != schema:
+        raise BundleError(
+            f"{path}: schema {b.meta.get('schema')!r}, expected {schema!r} (rebuild the bundle)"
+        )
+    missing = [k for k in meta_keys if k not in b.meta]
+    if missing:
+        raise BundleError(f"{path}: missing meta field(s) {', '.join(missing)}")
+    for name, value in b.arrays.items():  # a bundle written by other code than ours
+        data = value.data if sp.issparse(value) else np.asarray(value)
+        if not np.issubdtype(data.dtype, np.number) or not np.all(np.isfinite(data)):
+            raise BundleError(f"{path}: field {name} is not finite numbers")
+    if expected_config_hash is not None and b.config_hash != expected_config_hash:
+        raise BundleError(
+            f"{path} was built from another configuration (hash {b.config_hash[:12]}, "
+            f"expected {expected_config_hash[:12]})"
+        )
+    return b

@@ -32,13 +32,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
-from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.bundle import load_schema_bundle, save_schema_bundle
 from rompc_core.systems import DescriptorSystem
 
 SCHEMA = "controller/3"  # 3: meta "model" for "grid"; 2: B's hand-over, rows between samples
@@ -149,43 +147,20 @@ class ControllerBundle:
 def save_controller_bundle(
     path: str | os.PathLike, arrays: dict[str, Any], meta: dict[str, Any], config: dict
 ) -> None:
-    missing = [f for f in FIELDS if f not in arrays]
-    if missing:
-        raise ValueError(f"controller bundle: missing field(s) {', '.join(missing)}")
-    missing_meta = [k for k in META if k not in meta]
-    if missing_meta:
-        raise ValueError(f"controller bundle: missing meta {', '.join(missing_meta)}")
-    for name, value in arrays.items():
-        data = value.data if sp.issparse(value) else np.asarray(value)
-        if not np.all(np.isfinite(data)):
-            raise ValueError(f"controller bundle: field {name} has non-finite entries")
-    save_bundle(Bundle(arrays=dict(arrays), config=config, meta={**meta, "schema": SCHEMA}), path)
+    save_schema_bundle(
+        path, arrays, meta, config, fields=FIELDS, meta_keys=META, schema=SCHEMA,
+        what="controller bundle",
+    )  # fmt: skip
 
 
 def load_controller_bundle(
     path: str | os.PathLike, expected_config_hash: str | None = None
 ) -> ControllerBundle:
     """Load and validate; :class:`BundleError` names what is wrong."""
-    path = Path(path)
-    if not path.is_file():
-        raise BundleError(f"bundle not found: {path} (build it with ./run.sh)")
-    b = load_bundle(path, required=FIELDS)
-    if b.meta.get("schema") != SCHEMA:
-        raise BundleError(
-            f"{path}: schema {b.meta.get('schema')!r}, expected {SCHEMA!r} (rebuild the bundle)"
-        )
-    missing = [k for k in META if k not in b.meta]
-    if missing:
-        raise BundleError(f"{path}: missing meta field(s) {', '.join(missing)}")
-    for name, value in b.arrays.items():  # a bundle written by other code than ours
-        data = value.data if sp.issparse(value) else np.asarray(value)
-        if not np.issubdtype(data.dtype, np.number) or not np.all(np.isfinite(data)):
-            raise BundleError(f"{path}: field {name} is not finite numbers")
-    if expected_config_hash is not None and b.config_hash != expected_config_hash:
-        raise BundleError(
-            f"{path} was built from another configuration (hash {b.config_hash[:12]}, "
-            f"expected {expected_config_hash[:12]})"
-        )
+    b = load_schema_bundle(
+        path, fields=FIELDS, meta_keys=META, schema=SCHEMA,
+        expected_config_hash=expected_config_hash,
+    )  # fmt: skip
     return ControllerBundle(
         arrays=dict(b.arrays),
         meta=dict(b.meta),

@@ -21,13 +21,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
-from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.bundle import load_schema_bundle, save_schema_bundle
 from rompc_core.control_law import ControlLaw
 from rompc_core.estimator import ReducedOrderEstimator
 from rompc_core.mpc import ROMPC, MPCData
@@ -81,36 +79,20 @@ class LTIControllerBundle:
 def save_lti_bundle(
     path: str | os.PathLike, arrays: dict[str, Any], meta: dict[str, Any], config: dict
 ) -> None:
-    missing = [f for f in FIELDS if f not in arrays]
-    if missing:
-        raise ValueError(f"lti bundle: missing field(s) {', '.join(missing)}")
-    missing_meta = [k for k in META if k not in meta]
-    if missing_meta:
-        raise ValueError(f"lti bundle: missing meta {', '.join(missing_meta)}")
-    for name, value in arrays.items():
-        data = value.data if sp.issparse(value) else np.asarray(value)
-        if not np.all(np.isfinite(data)):
-            raise ValueError(f"lti bundle: field {name} has non-finite entries")
-    save_bundle(Bundle(arrays=dict(arrays), config=config, meta={**meta, "schema": SCHEMA}), path)
+    save_schema_bundle(
+        path, arrays, meta, config, fields=FIELDS, meta_keys=META, schema=SCHEMA,
+        what="lti bundle",
+    )  # fmt: skip
 
 
 def load_lti_bundle(
     path: str | os.PathLike, expected_config_hash: str | None = None
 ) -> LTIControllerBundle:
     """Load and validate; :class:`BundleError` names what is wrong."""
-    path = Path(path)
-    if not path.is_file():
-        raise BundleError(f"bundle not found: {path} (build it with ./run.sh --spec)")
-    b = load_bundle(path, required=FIELDS, expected_config_hash=expected_config_hash)
-    if b.meta.get("schema") != SCHEMA:
-        raise BundleError(f"{path}: schema {b.meta.get('schema')!r}, expected {SCHEMA!r}")
-    missing = [k for k in META if k not in b.meta]
-    if missing:
-        raise BundleError(f"{path}: missing meta field(s) {', '.join(missing)}")
-    for name, value in b.arrays.items():
-        data = value.data if sp.issparse(value) else np.asarray(value)
-        if not np.issubdtype(data.dtype, np.number) or not np.all(np.isfinite(data)):
-            raise BundleError(f"{path}: field {name} is not finite numbers")
+    b = load_schema_bundle(
+        path, fields=FIELDS, meta_keys=META, schema=SCHEMA,
+        expected_config_hash=expected_config_hash, missing_hint="build it with ./run.sh --spec",
+    )  # fmt: skip
     return LTIControllerBundle(
         arrays=dict(b.arrays),
         meta=dict(b.meta),
