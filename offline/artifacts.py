@@ -7,6 +7,7 @@ of the code that produced them (:func:`source_digest`). Files are written throug
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import json
@@ -34,6 +35,15 @@ def source_digest(*patterns: str) -> str:
             h.update(f"{package or 'offline'}/{path.relative_to(root).as_posix()}".encode())
             h.update(path.read_bytes())
     return h.hexdigest()[:16]
+
+
+@functools.cache
+def code_digest(*patterns: str) -> str:
+    """:func:`source_digest` of ``patterns``, taken once per process: the digest of the
+    code this process runs. ``offline.cli run`` takes every stage's before the first stage
+    starts, so a source edited while a job runs cannot key an artifact that the code
+    loaded before the edit made (the cache would then hold it under the new code's key)."""
+    return source_digest(*patterns)
 
 
 def _package_root(package: str) -> Path:

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 
 from offline.aero_model import AeroModelError
-from offline.artifacts import write_json, write_text
+from offline.artifacts import code_digest, write_json, write_text
 from offline.cfd.build import build_cfd_model, peak_rss_mb
 from offline.cfd.steady import SteadySolveError
 from offline.cfd.storage import ModelFileError
@@ -73,7 +73,19 @@ def _output_folder(path: str) -> Path:
     return out
 
 
+def _take_code_digests() -> None:
+    """Every stage's code digest, once, before the first stage starts (with the stage
+    modules imported now): the caches are keyed by the code this job runs."""
+    from offline.cfd.build import source_digest
+    from offline.synthesis import controller_stage, rom_stage
+
+    source_digest()
+    code_digest(*rom_stage.SOURCES)
+    code_digest(*controller_stage.SOURCES)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    _take_code_digests()
     out = _output_folder(args.out)
     for name in REPORT_FILES:
         (out / name).unlink(missing_ok=True)

@@ -79,6 +79,7 @@ def test_the_cache_key_changes_with_the_code_that_made_the_bundle(aero_level1, m
     version string): the key holds the digest of those sources."""
     from pathlib import Path
 
+    from offline.artifacts import code_digest
     from offline.synthesis import controller_stage
 
     before = controller_stage.synthesis_key(aero_level1, CONFIG)
@@ -89,6 +90,11 @@ def test_the_cache_key_changes_with_the_code_that_made_the_bundle(aero_level1, m
         return data + b"# edited" if path.name == "tightening.py" else data
 
     monkeypatch.setattr(Path, "read_bytes", edited)
+    # within a process the digest is the code it loaded: an edit while a job runs does
+    # not key that job's artifacts with code that did not make them
+    assert controller_stage.synthesis_key(aero_level1, CONFIG) == before
+    code_digest.cache_clear()  # a new process: the edited code's digest
     assert controller_stage.synthesis_key(aero_level1, CONFIG) != before
     monkeypatch.undo()
+    code_digest.cache_clear()
     assert controller_stage.synthesis_key(aero_level1, CONFIG) == before

@@ -12,8 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from offline import __version__
-from offline.artifacts import config_hash
-from offline.artifacts import source_digest as artifact_source_digest
+from offline.artifacts import code_digest, config_hash
 from offline.cfd.flux import FluxOptions
 from offline.cfd.jacobian import colour_cells
 from offline.cfd.linearise import LinearAeroModel, linearise
@@ -28,9 +27,9 @@ log = logging.getLogger(__name__)
 
 
 def source_digest() -> str:
-    """Digest of the CFD sources (:func:`offline.artifacts.source_digest`): any change to
+    """Digest of the CFD sources (:func:`offline.artifacts.code_digest`): any change to
     the discretisation invalidates caches."""
-    return artifact_source_digest("cfd/*.py", "uav.py", "air.py", "rompc_core:sparse_lu.py")
+    return code_digest("cfd/*.py", "uav.py", "air.py", "rompc_core:sparse_lu.py")
 
 
 @dataclass(frozen=True)

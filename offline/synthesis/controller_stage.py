@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from offline.aero_model import AeroVehicleModel
-from offline.artifacts import config_hash, source_digest
+from offline.artifacts import code_digest, config_hash
 from offline.synthesis.handover import steady_flight_first_term
 from offline.synthesis.rom_stage import ROMStage
 from offline.synthesis.settings import SynthesisConfig
@@ -59,7 +59,7 @@ SOURCES = (
 
 
 def synthesis_key(model: AeroVehicleModel, config: SynthesisConfig) -> str:
-    return config_hash("controller", source_digest(*SOURCES), model.key, config.as_dict())
+    return config_hash("controller", code_digest(*SOURCES), model.key, config.as_dict())
 
 
 @dataclass

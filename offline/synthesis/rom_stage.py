@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from offline.aero_model import AeroVehicleModel
-from offline.artifacts import config_hash, source_digest
+from offline.artifacts import code_digest, config_hash
 from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
 from offline.reduction import balanced_truncation, hinf_error_on_grid, static_correction
 from offline.rom import ReducedOrderModel, couple_rom
@@ -91,7 +91,7 @@ def _reduce_fluid(model: AeroVehicleModel, config: SynthesisConfig, cache: Path 
     s_u, s_y = fluid_scales(model, config)
     key = config_hash(
         "bt-scaled",
-        source_digest(*SOURCES),
+        code_digest(*SOURCES),
         model.key,
         rs.order,
         rs.tail_tol,
