@@ -77,9 +77,11 @@ def _take_code_digests() -> None:
     """Every stage's code digest, once, before the first stage starts (with the stage
     modules imported now): the caches are keyed by the code this job runs."""
     from offline.cfd.build import source_digest
+    from offline.lti import stage as lti_stage
     from offline.synthesis import controller_stage, rom_stage
 
     source_digest()
+    code_digest(*lti_stage.SOURCES)
     code_digest(*rom_stage.SOURCES)
     code_digest(*controller_stage.SOURCES)
 
@@ -232,7 +234,10 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
         input_cols=spec.input_cols,
         disturbance_cols=spec.disturbance_cols,
     )  # the algebraic equations eliminated (logged)
-    stage = build_lti_stage(sys, spec, progress=_lp_progress())
+    cache = None if args.no_cache else Path(args.cache)
+    stage = build_lti_stage(
+        sys, spec, progress=_lp_progress(), cache=cache, model_key=sha256_file(args.model)
+    )
     t = stage.tightening
     rows = [
         {

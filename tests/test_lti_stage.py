@@ -206,7 +206,8 @@ def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):
     spec = tmp_path / "plate.yaml"
     spec.write_text(yaml.safe_dump({**SPEC, "model": {"disturbance_cols": [1]}}))
     out = tmp_path / "out"
-    assert main(["run", "--model", str(model), "--spec", str(spec), "--out", str(out)]) == 0
+    cache = ["--cache", str(tmp_path / "cache")]
+    assert main(["run", "--model", str(model), "--spec", str(spec), "--out", str(out), *cache]) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["model"]["n"] == 420  # 441 nodes, the 21 Dirichlet rows eliminated
     assert (out / "lti_controller_bundle.npz").is_file()
@@ -217,7 +218,7 @@ def test_the_main_job_runs_a_users_mat_file_and_spec(tmp_path, capsys):
     assert max(report["scenario"]["max_abs_error_over_bound"].values()) <= 1.0
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({**SPEC, "outputs": {**SPEC["outputs"], "box": [0.8]}}))
-    assert main(["run", "--model", str(model), "--spec", str(bad), "--out", str(out)]) == 2
+    assert main(["run", "--model", str(model), "--spec", str(bad), "--out", str(out), *cache]) == 2
     assert "outputs.box must have 2 entries" in capsys.readouterr().err
     assert not (out / "report.json").exists()
 
@@ -251,3 +252,21 @@ def test_the_lti_bundle_is_checked_on_load(stage, tmp_path, bundle_level1_file):
         load_lti_bundle(bundle_level1_file)  # the UAV's bundle is another schema
     with pytest.raises(BundleError, match="another configuration"):
         load_lti_bundle(tmp_path / "b.npz", "0" * 64)
+
+
+def test_the_stage_is_cached_by_model_spec_and_code(tmp_path):
+    """A second build with the same model, spec and code loads the stage; another spec
+    is another entry."""
+    sys, spec = _plate(), spec_from_dict(SPEC)
+    first = build_lti_stage(sys, spec, cache=tmp_path, model_key="plate-sha")
+    again = build_lti_stage(sys, spec, cache=tmp_path, model_key="plate-sha")
+    assert first.responses is not None and again.responses is None
+    assert again.seconds["cached"] is True
+    for name in ("a", "K", "L", "hx_rhs"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    np.testing.assert_array_equal(again.tightening.difference, first.tightening.difference)
+    np.testing.assert_array_equal(again.terminal.terminal_set.G, first.terminal.terminal_set.G)
+    assert again.terminal.certificate_slack == first.terminal.certificate_slack
+    other = spec_from_dict({**SPEC, "disturbance": {"box": [0.1]}})
+    third = build_lti_stage(sys, other, cache=tmp_path, model_key="plate-sha")
+    assert third.responses is not None and len(list(tmp_path.glob("lti-*.npz"))) == 2

@@ -45,10 +45,12 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import scipy.linalg as sla
 
+from offline.artifacts import code_digest, config_hash
 from offline.lti.spec import LTISpec, SpecError
 from offline.reduction import (
     balanced_truncation_keeping_unstable,
@@ -56,7 +58,7 @@ from offline.reduction import (
     unscale_reduced,
 )
 from offline.synthesis.gains import estimator_gain, lqr
-from offline.synthesis.terminal_set import TerminalIngredients, terminal_ingredients
+from offline.synthesis.terminal_set import TerminalIngredients, TerminalSet, terminal_ingredients
 from offline.synthesis.tightening import (
     ClosedLoopResponses,
     DescriptorStepper,
@@ -65,12 +67,18 @@ from offline.synthesis.tightening import (
     check_bounds,
     closed_loop_responses,
 )
+from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
 from rompc_core.nominal import NominalROM
 from rompc_core.systems import DescriptorSystem, zoh
 
 log = logging.getLogger(__name__)
 
 DECAY_TOL = 1e-6  # the responses' last MPC step, relative to their peak
+# the code that decides the stage's numbers (a change in any of it is a new cache entry)
+SOURCES = (
+    "lti/*.py", "reduction/*.py", "synthesis/tightening.py", "synthesis/banded_lp.py",
+    "synthesis/terminal_set.py", "synthesis/gains.py", "rompc_core:*.py",
+)  # fmt: skip
 
 
 def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -102,7 +110,7 @@ class LTIStage:
     R: np.ndarray
     Ad: np.ndarray
     Bd: np.ndarray
-    responses: ClosedLoopResponses
+    responses: ClosedLoopResponses | None  # None when the stage came from the cache
     tightening: TighteningResult
     terminal: TerminalIngredients
     hx: np.ndarray
@@ -153,9 +161,101 @@ def _xi_coordinates(c: np.ndarray, rows: tuple[int, ...]) -> np.ndarray:
     return np.vstack([cz, sla.null_space(cz).T])
 
 
-def build_lti_stage(sys: DescriptorSystem, spec: LTISpec, progress=None) -> LTIStage:
-    """The synthesis of the module docstring for ``sys`` (``E`` nonsingular)."""
+def stage_key(model_key: str, spec: LTISpec) -> str:
+    """The cache key: the model (its file's SHA-256), the whole spec and the code."""
+    return config_hash("lti", code_digest(*SOURCES), model_key, spec.raw)
+
+
+def build_lti_stage(
+    sys: DescriptorSystem,
+    spec: LTISpec,
+    progress=None,
+    cache: Path | None = None,
+    model_key: str = "",
+) -> LTIStage:
+    """The synthesis of the module docstring for ``sys`` (``E`` nonsingular); with a
+    ``cache`` folder and the model's ``model_key``, loaded from there when the same
+    model, spec and code made it before (``lti-<key>.npz``; the responses are not kept)."""
     _check_plant(sys, spec)
+    path = None
+    if cache is not None and model_key:
+        path = Path(cache) / f"lti-{stage_key(model_key, spec)}.npz"
+        if path.is_file():
+            try:
+                stage = _load_stage(path, sys)
+                log.info("lti: loaded the cached stage %s", path)
+                return stage
+            except BundleError as exc:
+                log.warning("lti: ignoring unusable cache file (%s)", exc)
+    stage = _synthesise(sys, spec, progress)
+    if path is not None:
+        _save_stage(stage, path)
+    return stage
+
+
+_ARRAYS = ("a", "b", "bw", "c", "d", "dw", "transform", "hsv", "K", "L", "Q", "R", "Ad", "Bd",
+           "hx", "hx_rhs", "hu", "hu_rhs")  # fmt: skip
+_TIGHT = ("original", "omega_part", "r_part", "r_part_per_offset", "worst_offset",
+          "initial_term", "first_term", "omega_tail", "fluid_box")  # fmt: skip
+
+
+def _save_stage(stage: LTIStage, path: Path) -> None:
+    t, term = stage.tightening, stage.terminal
+    ts = term.terminal_set
+    arrays = {name: getattr(stage, name) for name in _ARRAYS}
+    arrays.update({f"t_{name}": getattr(t, name) for name in _TIGHT})
+    arrays.update(P=term.P, K_t=term.K_t, G=ts.G, g=ts.g)
+    meta = {
+        "n_unstable": stage.n_unstable,
+        "bt_error_bound": stage.bt_error_bound,
+        "names": list(t.names),
+        "fluid_lags": t.fluid_lags,
+        "fluid_truncation": t.fluid_truncation,
+        "terminal": {
+            "iterations": ts.iterations, "rows_before_pruning": ts.rows_before_pruning,
+            "lp_count": ts.lp_count, "invariance_slack": ts.invariance_slack,
+            "admissibility_slack": ts.admissibility_slack, "seconds": term.seconds,
+        },
+        "seconds": stage.seconds,
+    }  # fmt: skip
+    save_bundle(Bundle(arrays=arrays, config={}, meta=meta), path)
+
+
+def _load_stage(path: Path, sys: DescriptorSystem) -> LTIStage:
+    b = load_bundle(path, required=(*_ARRAYS, *(f"t_{n}" for n in _TIGHT), "P", "K_t", "G", "g"))
+    m = b.meta
+    tight = TighteningResult(
+        names=tuple(m["names"]),
+        **{name: b[f"t_{name}"] for name in _TIGHT},
+        fluid_lags=int(m["fluid_lags"]),
+        fluid_truncation=float(m["fluid_truncation"]),
+        seconds={},
+    )
+    tm = m["terminal"]
+    term = TerminalIngredients(
+        P=b["P"],
+        K_t=b["K_t"],
+        terminal_set=TerminalSet(
+            G=b["G"], g=b["g"], iterations=int(tm["iterations"]),
+            rows_before_pruning=int(tm["rows_before_pruning"]), lp_count=int(tm["lp_count"]),
+            invariance_slack=float(tm["invariance_slack"]),
+            admissibility_slack=float(tm["admissibility_slack"]),
+        ),
+        seconds=float(tm["seconds"]),
+    )  # fmt: skip
+    return LTIStage(
+        fom=sys,
+        **{name: b[name] for name in _ARRAYS},
+        n_unstable=int(m["n_unstable"]),
+        bt_error_bound=float(m["bt_error_bound"]),
+        responses=None,
+        tightening=tight,
+        terminal=term,
+        seconds={"cached": True, **m["seconds"]},
+    )
+
+
+def _synthesise(sys: DescriptorSystem, spec: LTISpec, progress=None) -> LTIStage:
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
     u_scale, y_size = np.asarray(spec.input_box), _output_size(spec)
