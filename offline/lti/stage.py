@@ -58,7 +58,12 @@ from offline.reduction import (
     unscale_reduced,
 )
 from offline.synthesis.gains import estimator_gain, lqr
-from offline.synthesis.terminal_set import TerminalIngredients, TerminalSet, terminal_ingredients
+from offline.synthesis.terminal_set import (
+    TerminalIngredients,
+    TerminalSet,
+    box_rows,
+    terminal_ingredients,
+)
 from offline.synthesis.tightening import (
     ClosedLoopResponses,
     DescriptorStepper,
@@ -79,14 +84,6 @@ SOURCES = (
     "lti/*.py", "reduction/*.py", "synthesis/tightening.py", "synthesis/banded_lp.py",
     "synthesis/terminal_set.py", "synthesis/gains.py", "rompc_core:*.py",
 )  # fmt: skip
-
-
-def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """``[S; -S] x <= [b; b]`` for a symmetric box on coordinates ``offset..offset+len(b)``."""
-    k = bounds.size
-    sel = np.zeros((k, n))
-    sel[:, offset : offset + k] = np.eye(k)
-    return np.vstack([sel, -sel]), np.concatenate([bounds, bounds])
 
 
 @dataclass

@@ -19,7 +19,7 @@ from offline.artifacts import code_digest, config_hash
 from offline.synthesis.handover import steady_flight_first_term
 from offline.synthesis.rom_stage import ROMStage
 from offline.synthesis.settings import SynthesisConfig
-from offline.synthesis.terminal_set import terminal_ingredients
+from offline.synthesis.terminal_set import box_rows, terminal_ingredients
 from offline.synthesis.tightening import tighten_constraints
 from rompc_core.bundle import BundleError
 from rompc_core.control_law import ControlLaw
@@ -38,14 +38,6 @@ from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
 log = logging.getLogger(__name__)
 
 BUNDLE_NAME = "controller_bundle.npz"
-
-
-def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """``[S; -S] x <= [b; b]`` for a symmetric box on coordinates ``offset..offset+len(b)``."""
-    k = bounds.size
-    sel = np.zeros((k, n))
-    sel[:, offset : offset + k] = np.eye(k)
-    return np.vstack([sel, -sel]), np.concatenate([bounds, bounds])
 
 
 # the code that decides the bundle's numbers (a change in any of it is a new bundle)

@@ -350,6 +350,14 @@ def invariance_certificate(
     return float(inv), float(adm), lps
 
 
+def box_rows(bounds: np.ndarray, n: int, offset: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``[S; -S] x <= [b; b]`` for a symmetric box on coordinates ``offset..offset+len(b)``."""
+    k = bounds.size
+    sel = np.zeros((k, n))
+    sel[:, offset : offset + k] = np.eye(k)
+    return np.vstack([sel, -sel]), np.concatenate([bounds, bounds])
+
+
 def terminal_ingredients(
     ad: np.ndarray,
     bd: np.ndarray,

@@ -177,6 +177,34 @@ def load_bundle(
     )
 
 
+@dataclass
+class SchemaBundle:
+    """A loaded bundle of one schema: its fields as attributes (``b.K``), its meta,
+    configuration and hashes (:func:`load_schema_bundle`; the kinds subclass it)."""
+
+    arrays: dict[str, Any]
+    meta: dict[str, Any]
+    config: dict[str, Any]
+    config_hash: str
+    content_hash: str = ""  # Bundle.content_hash of the file it came from
+
+    def __getattr__(self, name: str):
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    @classmethod
+    def from_bundle(cls, b: Bundle):
+        return cls(
+            arrays=dict(b.arrays),
+            meta=dict(b.meta),
+            config=b.config,
+            config_hash=b.config_hash,
+            content_hash=b.content_hash,
+        )
+
+
 def save_schema_bundle(
     path: str | os.PathLike,
     arrays: dict[str, Any],

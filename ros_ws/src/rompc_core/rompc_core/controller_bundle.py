@@ -31,12 +31,11 @@ fluid model came from: our CFD with its grid, or a file with its SHA-256).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from rompc_core.bundle import load_schema_bundle, save_schema_bundle
+from rompc_core.bundle import SchemaBundle, load_schema_bundle, save_schema_bundle
 from rompc_core.systems import DescriptorSystem
 
 SCHEMA = "controller/3"  # 3: meta "model" for "grid"; 2: B's hand-over, rows between samples
@@ -89,27 +88,14 @@ FIELDS = (
 META = ("dt", "substeps", "horizon", "tau", "model", "trim", "state_names", "input_names")
 
 
-@dataclass
-class ControllerBundle:
+class ControllerBundle(SchemaBundle):
     """Loaded, validated controller bundle; fields as in the module docstring."""
-
-    arrays: dict[str, Any]
-    meta: dict[str, Any]
-    config: dict[str, Any]
-    config_hash: str
-    content_hash: str = ""  # rompc_core.bundle.Bundle.content_hash of the file it came from
 
     @property
     def bundle_id(self) -> str:
         """Short content digest (12 hex digits of :attr:`content_hash`): the bundle's identity
         on the graph's messages (msgs_util.convert, "bundle tag"); "" when not from a file."""
         return self.content_hash[:12]
-
-    def __getattr__(self, name: str):
-        arrays = self.__dict__.get("arrays", {})
-        if name in arrays:
-            return arrays[name]
-        raise AttributeError(name)
 
     @property
     def dt(self) -> float:
@@ -161,10 +147,4 @@ def load_controller_bundle(
         path, fields=FIELDS, meta_keys=META, schema=SCHEMA,
         expected_config_hash=expected_config_hash,
     )  # fmt: skip
-    return ControllerBundle(
-        arrays=dict(b.arrays),
-        meta=dict(b.meta),
-        config=b.config,
-        config_hash=b.config_hash,
-        content_hash=b.content_hash,
-    )
+    return ControllerBundle.from_bundle(b)

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from rompc_core.bundle import load_schema_bundle, save_schema_bundle
+from rompc_core.bundle import SchemaBundle, load_schema_bundle, save_schema_bundle
 from rompc_core.control_law import ControlLaw
 from rompc_core.estimator import ReducedOrderEstimator
 from rompc_core.mpc import ROMPC, MPCData
@@ -46,21 +46,8 @@ FIELDS = (
 META = ("dt", "substeps", "horizon", "tau", "model", "input_names", "output_names")
 
 
-@dataclass
-class LTIControllerBundle:
+class LTIControllerBundle(SchemaBundle):
     """A loaded, validated LTI controller bundle (module docstring)."""
-
-    arrays: dict[str, Any]
-    meta: dict[str, Any]
-    config: dict[str, Any]
-    config_hash: str
-    content_hash: str = ""
-
-    def __getattr__(self, name: str):
-        arrays = self.__dict__.get("arrays", {})
-        if name in arrays:
-            return arrays[name]
-        raise AttributeError(name)
 
     @property
     def h(self) -> float:
@@ -93,13 +80,7 @@ def load_lti_bundle(
         path, fields=FIELDS, meta_keys=META, schema=SCHEMA,
         expected_config_hash=expected_config_hash, missing_hint="build it with ./run.sh --spec",
     )  # fmt: skip
-    return LTIControllerBundle(
-        arrays=dict(b.arrays),
-        meta=dict(b.meta),
-        config=b.config,
-        config_hash=b.config_hash,
-        content_hash=b.content_hash,
-    )
+    return LTIControllerBundle.from_bundle(b)
 
 
 @dataclass
