@@ -355,6 +355,10 @@ class _PlantStream:
 
         node.create_subscription(Odometry, topics.GROUND_TRUTH, on_truth, listen)
         node.create_subscription(WrenchStamped, topics.APPLIED_COMMAND, on_applied, listen)
+        # read only so that a plant started with wait_for_recorder waits for this listener:
+        # the hostile tool reads ground_truth too, so that writer's count alone could open
+        # the gate before the listener is matched; no attacker reads the measurement
+        node.create_subscription(Odometry, topics.MEASUREMENT, lambda msg: None, listen)
 
 
 def _statuses(node, into: dict):
@@ -662,6 +666,10 @@ def _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, seconds, rate, o
             f"duration:={seconds}",
             "-p",
             "shutdown_when_done:=true",
+            # the listener is the recorder: the plant starts once it is matched, so no
+            # substep is lost to its discovery (at load in CI it missed the first 138)
+            "-p",
+            "wait_for_recorder:=true",
         ]
         procs["plant"] = _start(tmp_path, "plant", env, *plant_args)
         deadline = time.monotonic() + seconds + 90.0
