@@ -5,8 +5,11 @@
 # (the `graph` section: plots and equivalence read back from the recording), then 60 s
 # in realtime at 100 Hz with disturbances and noise, composed (the `graph_realtime` section:
 # deadline misses and measurement-to-command latency). Writes into out/ unless --out DIR
-# is given; other arguments go to `python -m offline.cli run` (with --model FILE --spec
-# SPEC, a generic LTI plant: the synthesis, its bundle and report, no graph yet).
+# is given; other arguments go to `python -m offline.cli run`. With --model FILE --spec
+# SPEC, a generic LTI plant: the synthesis, its bundle and report, then the spec's
+# scenario (disturbances and noise drawn, as in the `scenario` section) on the node graph,
+# its plant's topics Float64MultiArrays: lockstep (`graph`, compared with the reference
+# simulator) and realtime, composed (`graph_realtime`), both read back from MCAP.
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
 #   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
 set -euo pipefail
@@ -31,9 +34,27 @@ done
 python -m offline.cli run "$@"
 [ "${UAV_ROMPC_SKIP_GRAPH:-0}" = "1" ] && exit 0
 if [ "${LTI:-0}" = 1 ]; then
-    # a generic LTI plant (--model FILE --spec SPEC): the synthesis and its report only
-    echo "run.sh: report in $OUT/report.md and $OUT/report.json, controller bundle" \
-        "$OUT/lti_controller_bundle.npz (the graph run of a generic LTI plant is not built yet)"
+    # a generic LTI plant (--model FILE --spec SPEC): the spec's scenario on the graph
+    BUNDLE="$OUT/lti_controller_bundle.npz"
+    read -r hash seconds < <(python -c 'import json,sys; r=json.load(open(sys.argv[1]))
+print(r["meta"]["bundle_config_hash"] or "-", (r["scenario"] or {}).get("duration", "-"))' "$OUT/report.json")
+    if [ "$hash" = - ]; then
+        echo "run.sh: report in $OUT/report.md and $OUT/report.json (the spec has no" \
+            "scenario: no controller bundle, no graph run)"
+        exit 0
+    fi
+    "$ROOT/scripts/run_graph.sh" --bundle "$BUNDLE" --config-hash "$hash" --scenario spec \
+        --mode lockstep --duration "$seconds" --disturbances on --out "$OUT"
+    python -m offline.reports.graph_report --bag "$OUT/graph_spec_lockstep" --bundle "$BUNDLE" \
+        --report "$OUT/report.json" --duration "$seconds" --draws uniform --mode lockstep >/dev/null
+    if [ "${UAV_ROMPC_SKIP_REALTIME:-0}" != "1" ]; then
+        "$ROOT/scripts/run_graph.sh" --bundle "$BUNDLE" --config-hash "$hash" --scenario spec \
+            --mode realtime --duration "$seconds" --disturbances on --compose all --out "$OUT"
+        python -m offline.reports.graph_report --bag "$OUT/graph_spec_realtime" \
+            --bundle "$BUNDLE" --report "$OUT/report.json" --duration "$seconds" \
+            --draws uniform --mode realtime --section graph_realtime >/dev/null
+    fi
+    echo "run.sh: report in $OUT/report.md and $OUT/report.json, controller bundle $BUNDLE"
     exit 0
 fi
 

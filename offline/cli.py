@@ -214,7 +214,8 @@ def _imported_model(path: str, data: dict):
 def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
     """``--model FILE --spec SPEC``: a generic LTI plant through the synthesis
     (:mod:`offline.lti.stage`); report.json's sections ``model``, ``rom``, ``tightening``
-    and ``terminal_set``. Its controller bundle and graph run are not built yet."""
+    and ``terminal_set``; with the spec's scenario, the controller bundle (the graph's,
+    ``run.sh`` flies it next) and the section ``scenario`` flown by the reference simulator."""
     from offline.artifacts import sha256_file
     from offline.lti.spec import load_spec
     from offline.lti.stage import build_lti_stage
@@ -296,7 +297,7 @@ def _lti_job(args: argparse.Namespace, data: dict, out: Path, t0: float) -> int:
             "seconds": time.perf_counter() - t0,
             "stage_seconds": stage.seconds,
             "bundle": None if scenario is None else str(out / LTI_BUNDLE_NAME),
-            "not_built": "the graph run of a generic LTI plant",
+            "bundle_config_hash": None if scenario is None else bundle.config_hash,
         },
     }
     md = [

@@ -2,13 +2,17 @@
 # Fly one scenario on the ROS 2 node graph (plant, estimator, mpc, controller) and record
 # every topic with the recorder node into a ROS 2 bag (rosbag2 MCAP storage).
 #
-#   scripts/run_graph.sh [--bundle PATH] [--scenario A|B] [--mode lockstep|realtime]
+#   scripts/run_graph.sh [--bundle PATH] [--scenario A|B|spec] [--mode lockstep|realtime]
 #                        [--duration S] [--out DIR] [--seed N] [--disturbances on|off]
 #                        [--noise on|off] [--config-hash HASH] [--timeout S]
 #                        [--compose none|loop|all] [--respawn NODES] [--params FILE]
 #
-#   --bundle PATH         controller bundle (default out/controller_bundle.npz)
-#   --scenario A|B        initial condition of paper V.C (default A)
+#   --bundle PATH         controller bundle (default out/controller_bundle.npz): the UAV's,
+#                         or a generic LTI plant's (lti_controller_bundle.npz of
+#                         ./run.sh --model FILE --spec SPEC; its plant's topics are
+#                         Float64MultiArrays, msgs_util.wire)
+#   --scenario A|B|spec   initial condition: A or B of paper V.C for the UAV (default A),
+#                         spec for an LTI plant (the spec's initial state; its default)
 #   --mode M              lockstep (sim time, deterministic) or realtime (default lockstep)
 #   --duration S          seconds flown after t = 0 (default 60; B flies 50 s before t = 0)
 #   --out DIR             output folder (default out/); the run goes to DIR/graph_<scenario>_<mode>/
@@ -83,7 +87,7 @@ usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' 
 # Arguments
 # ---------------------------------------------------------------------------------------
 BUNDLE="$ROOT/out/controller_bundle.npz"
-SCENARIO="A"
+SCENARIO="" # the bundle's kind decides: A for the UAV, spec for an LTI plant
 MODE="lockstep"
 DURATION="60"
 OUT="$ROOT/out"
@@ -146,8 +150,8 @@ on_off() {
 }
 
 case "$SCENARIO" in
-    A | B) ;;
-    *) die "unknown scenario '$SCENARIO' (expected A or B)" ;;
+    A | B | spec | "") ;;
+    *) die "unknown scenario '$SCENARIO' (expected A or B for the UAV, spec for an LTI plant)" ;;
 esac
 case "$MODE" in
     lockstep | realtime) ;;
@@ -193,27 +197,30 @@ fi
 BUNDLE="$(cd "$(dirname "$BUNDLE")" && pwd)/$(basename "$BUNDLE")"
 # The bundle check before any node starts (each node checks it again), with or without
 # --config-hash: schema, every array's SHA-256, finite values and the configuration hash
-# (rompc_core.controller_bundle.load_controller_bundle); where rompc_core cannot be
-# imported by that python, the header and the hash only, with numpy.
-bundle_check() { # bundle_check PYTHON -> nothing, or a one-line error (exit 1)
+# (rompc_core.runtime_model.load_runtime_model, either kind); where rompc_core cannot be
+# imported by that python, the header and the hash only, with numpy. It prints the
+# bundle's kind: uav or lti.
+bundle_check() { # bundle_check PYTHON -> the kind on stdout, or a one-line error (exit 1)
     "$1" - "$BUNDLE" "$CONFIG_HASH" <<'PY'
 import json, sys
 path, want = sys.argv[1], sys.argv[2] or None
 try:
-    from rompc_core.controller_bundle import load_controller_bundle
+    from rompc_core.runtime_model import load_runtime_model
 except ImportError:
     import numpy as np
     try:
         with np.load(path, allow_pickle=False) as z:
-            got = json.loads(str(z["__header__"]))["config_hash"]
+            header = json.loads(str(z["__header__"]))
+        got, schema = header["config_hash"], header["meta"].get("schema")
     except Exception as exc:
         sys.exit(f"not a controller bundle ({type(exc).__name__}: {exc})")
     if want and got != want:
         sys.exit(f"built from another configuration (hash {got[:12]}, expected {want[:12]}); "
                  "rebuild it with ./run.sh")
+    print("lti" if str(schema).startswith("lti-controller/") else "uav")
 else:
     try:
-        load_controller_bundle(path, want)
+        print(load_runtime_model(path, want).kind)
     except Exception as exc:
         sys.exit(f"not a controller bundle or not usable ({type(exc).__name__}: {exc})")
 PY
@@ -225,9 +232,25 @@ for py in "$ROOT/.venv/bin/python" python3; do
         break
     fi
 done
+KIND=""
 if [ -n "$CHECK_PY" ]; then
-    problem="$(bundle_check "$CHECK_PY" 2>&1)" || die "bundle $BUNDLE: $problem"
+    check_err="$(mktemp)"
+    KIND="$(bundle_check "$CHECK_PY" 2>"$check_err")" || {
+        problem="$(cat "$check_err")"
+        rm -f "$check_err"
+        die "bundle $BUNDLE: $problem"
+    }
+    rm -f "$check_err"
 fi
+[ -n "$KIND" ] || { [ "$SCENARIO" = spec ] && KIND=lti; } || KIND=uav
+if [ -z "$SCENARIO" ]; then
+    if [ "$KIND" = lti ]; then SCENARIO=spec; else SCENARIO=A; fi
+fi
+case "$KIND:$SCENARIO" in
+    uav:A | uav:B | lti:spec) ;;
+    uav:*) die "scenario '$SCENARIO' is an LTI plant's; the bundle $BUNDLE is the UAV's (expected A or B)" ;;
+    lti:*) die "scenario '$SCENARIO' is the UAV's; the bundle $BUNDLE is an LTI plant's (expected spec)" ;;
+esac
 
 command -v setsid >/dev/null || die "setsid (util-linux) is needed to run each node in its own process group"
 
@@ -319,6 +342,14 @@ yaml_str() { # a double-quoted YAML string
     local v="${1//\\/\\\\}"
     printf '"%s"' "${v//\"/\\\"}"
 }
+recorder_types() { # an LTI plant's topics are Float64MultiArrays (msgs_util.wire)
+    [ "$KIND" = lti ] || return 0
+    local t list=""
+    for t in measurement ground_truth command applied_command; do
+        list="$list${list:+, }\"$t=std_msgs/msg/Float64MultiArray\""
+    done
+    echo "    types: [$list]"
+}
 # Keys as in the package configs: a later file overrides an earlier one per key, and a
 # `-p` would not override the plant's `/**/plant` section, hence a file.
 cat >"$PARAMS" <<EOF
@@ -340,15 +371,17 @@ cat >"$PARAMS" <<EOF
     shutdown_when_done: true
 /**/recorder:
   ros__parameters:
-    # log times in run time, as ros2 bag record --use-sim-time; the graph's nodes keep
-    # time by their messages' stamps and need no time source (one callback per node
-    # and substep less, graph.yaml)
-    use_sim_time: $SIM_TIME
+    # log times in run time, as ros2 bag record --use-sim-time, from the /clock samples
+    # it records (not use_sim_time: rclpy's time source dies on a forged negative
+    # /clock stamp); the graph's nodes keep time by their messages' stamps and need no
+    # time source (one callback per node and substep less, graph.yaml)
+    log_time_from_clock: $SIM_TIME
     output_dir: $(yaml_str "$RUN_DIR")
     # the folder holds this run's logs and parameters only (an earlier bag was moved
     # aside above); overwrite lets the recorder write next to them
     overwrite: true
-    custom_data: ["scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", $(yaml_str "bundle=$BUNDLE")]
+$(recorder_types)
+    custom_data: ["kind=$KIND", "scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", $(yaml_str "bundle=$BUNDLE")]
 EOF
 
 # ---------------------------------------------------------------------------------------

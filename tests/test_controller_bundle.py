@@ -21,7 +21,10 @@ def _arrays():
 
 
 def _meta():
-    return {k: 1 for k in META} | {"model": {"source": "cfd", "grid": [2, 2]}, "trim": {}}
+    return {k: 1 for k in META} | {
+        "model": {"source": "cfd", "grid": [2, 2]},
+        "trim": {"thrust0_N": 0.0, "moment0_Nm": 0.0},
+    }
 
 
 def test_round_trip_keeps_every_field(tmp_path):
@@ -78,3 +81,12 @@ def test_other_configuration_missing_file_and_corruption_are_clear_errors(tmp_pa
     # the generic loader agrees
     with pytest.raises(BundleError):
         load_bundle(path)
+
+
+@pytest.mark.parametrize("trim", [{}, {"thrust0_N": 1.0, "moment0_Nm": "x"}, "level"])
+def test_a_bundle_without_a_numeric_trim_is_refused(tmp_path, trim):
+    """The graph's commands are trim + u: a trim that is not two numbers names the field."""
+    path = tmp_path / "b.npz"
+    save_controller_bundle(path, _arrays(), {**_meta(), "trim": trim}, {"x": 1})
+    with pytest.raises(BundleError, match=r"meta trim\.(thrust0_N|moment0_Nm) must be a finite"):
+        load_controller_bundle(path)

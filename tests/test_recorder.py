@@ -646,7 +646,10 @@ def marker(tmp_path) -> str:
     ("args", "message"),
     [
         (["--bundle", "{tmp}/{marker}/no_such_bundle.npz"], "bundle not found"),
-        (["--scenario", "C"], "unknown scenario 'C' (expected A or B)"),
+        (
+            ["--scenario", "C"],
+            "unknown scenario 'C' (expected A or B for the UAV, spec for an LTI plant)",
+        ),
         (["--mode", "fastest"], "unknown mode 'fastest'"),
         (["--disturbances", "yes"], "--disturbances must be 'on' or 'off'"),
         (["--config-hash", "0" * 64], "not a controller bundle"),
@@ -721,7 +724,7 @@ def _tiny_bundle(path: Path, config: dict | None = None, **arrays) -> None:
 
     meta = {
         "dt": 0.05, "substeps": 5, "horizon": 20, "tau": 1000,
-        "model": {"source": "cfd", "grid": [2, 2]}, "trim": {"theta0": 0.0},
+        "model": {"source": "cfd", "grid": [2, 2]}, "trim": {"theta0": 0.0, "thrust0_N": 0.0, "moment0_Nm": 0.0},
         "state_names": ["x"], "input_names": ["u"], "schema": SCHEMA,
     }  # fmt: skip
     fields = {f: np.zeros(1) for f in FIELDS} | arrays
@@ -911,7 +914,7 @@ def test_run_graph_refuses_a_bundle_of_another_configuration_before_starting_any
         "horizon": 20,
         "tau": 1000,
         "model": {"source": "cfd", "grid": [2, 2]},
-        "trim": {"theta0": 0.0},
+        "trim": {"theta0": 0.0, "thrust0_N": 0.0, "moment0_Nm": 0.0},
         "state_names": ["x"],
         "input_names": ["u"],
     }

@@ -11,7 +11,8 @@ flies the same scenario with :func:`rompc_core.simulator.simulate` (same seed,
 :func:`rompc_core.simulator.metrics` (convergence, margins to the original
 constraints, from the ground truth and the applied commands) and adds the section
 (DESIGN.md §8: ``graph`` by default, ``--section graph_realtime`` for a realtime run)
-to ``report.json`` and ``report.md``.
+to ``report.json`` and ``report.md``. A generic LTI plant's bundle gets its own section
+(:mod:`offline.reports.lti_graph_report`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 
 from offline.artifacts import write_json, write_text
 from rompc_core.controller_bundle import load_controller_bundle
+from rompc_core.runtime_model import LTI, load_runtime_model
 from rompc_core.vehicle import INPUTS, RIGID_STATES
 from uav_rompc.mcap_bag import mcap_file, read_bag
 
@@ -251,9 +253,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
-        section, md, _ = graph_section(
-            args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws, args.mode
-        )
+        model = load_runtime_model(args.bundle)
+        if model.kind == LTI:  # a generic LTI plant's bundle (its scenario is the spec's)
+            from offline.reports.lti_graph_report import lti_graph_section
+
+            section, md, _ = lti_graph_section(
+                args.bag, model.bundle, args.duration, args.seed, args.draws, args.mode
+            )
+        else:
+            section, md, _ = graph_section(
+                args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws,
+                args.mode,
+            )  # fmt: skip
     except (FileNotFoundError, ValueError) as exc:
         print(f"graph_report: error: {exc}", file=sys.stderr)
         return 2

@@ -1,15 +1,19 @@
-"""The plant node: the full-order model of the UAV, with disturbances and sensor noise.
+"""The plant node: the full-order model, with disturbances and sensor noise.
 
-A thin shell around :class:`rompc_core.plant_loop.PlantLoop` (the FOM of the bundle
-integrated by backward Euler at h = 0.01 s through its fluid kernel,
-``rompc_core.assembly.plant_from_bundle``).
+A thin shell around :class:`rompc_core.plant_loop.PlantLoop` with the bundle's plant
+(``rompc_core.runtime_model``): the UAV's FOM integrated by backward Euler at h = 0.01 s
+through its fluid kernel (``rompc_core.assembly.plant_from_bundle``), or a generic LTI
+plant's descriptor system by backward Euler at its substep
+(``rompc_core.plant.BackwardEulerPlant``).
 
-Topics (names and types: :mod:`msgs_util.topics`, layouts: :mod:`msgs_util.convert`)
-    publishes ``measurement`` (Odometry, ``y_k`` with noise), ``ground_truth``
-    (Odometry, the true rigid-body state), ``applied_command`` (WrenchStamped, the
-    absolute command integrated over substep k, stamped k), ``/clock`` (lockstep
-    only) and ``/diagnostics``; subscribes to ``command`` (WrenchStamped, absolute
-    ``[T_c, M_c]``; the plant subtracts the bundle's trim).
+Topics (names: :mod:`msgs_util.topics`, types by the bundle's kind: :mod:`msgs_util.wire`,
+layouts: :mod:`msgs_util.convert`)
+    publishes ``measurement`` (``y_k`` with noise; Odometry for the UAV), ``ground_truth``
+    (the noiseless output: the true rigid-body state), ``applied_command`` (the absolute
+    command integrated over substep k, stamped k; WrenchStamped for the UAV), ``/clock``
+    (lockstep only) and ``/diagnostics``; subscribes to ``command`` (the absolute command,
+    ``[T_c, M_c]`` for the UAV; the plant subtracts the bundle's trim). For an LTI plant
+    the four are Float64MultiArrays, blocks ``y`` and ``u``.
 
 Parameters
     the graph's (``bundle_path``, ``expected_config_hash``, ``scenario``,
@@ -59,8 +63,6 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
 from msgs_util import convert, diagnostics, topics
@@ -88,7 +90,7 @@ PARAMETERS = {
     ),
     "safe_command": (
         [0.0, 0.0],
-        "realtime: [thrust, moment] deviation from trim applied after command_timeout",
+        "realtime: deviation from trim after command_timeout, one per input (UAV: [T, M])",
     ),
     "measurement_drop_probability": (
         0.0,
@@ -111,8 +113,10 @@ class PlantNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("plant", **kwargs)
-        declare_parameters(self, PARAMETERS)
-        self.params = parameter_values(self, PARAMETERS)
+        spec = dict(PARAMETERS)  # safe_command: one deviation per input of the bundle
+        spec["safe_command"] = ([0.0] * self.cfg.model.n_inputs, PARAMETERS["safe_command"][1])
+        declare_parameters(self, spec)
+        self.params = parameter_values(self, spec)
         self.loop = self._make_loop()
         self.lockstep = not self.cfg.realtime
         self.started = False
@@ -133,13 +137,16 @@ class PlantNode(GraphNode):
         self._wall0 = 0.0
         self._wall_seconds = 0.0
 
-        self.measurement_pub = self.create_graph_publisher(Odometry, topics.MEASUREMENT)
-        self.truth_pub = self.create_graph_publisher(Odometry, topics.GROUND_TRUTH)
-        self.applied_pub = self.create_graph_publisher(WrenchStamped, topics.APPLIED_COMMAND)
+        wire = self.cfg.wire
+        self.measurement_pub = self.create_graph_publisher(
+            wire.measurement_type, topics.MEASUREMENT
+        )
+        self.truth_pub = self.create_graph_publisher(wire.measurement_type, topics.GROUND_TRUTH)
+        self.applied_pub = self.create_graph_publisher(wire.command_type, topics.APPLIED_COMMAND)
         self.clock_pub = self.create_graph_publisher(Clock, topics.CLOCK) if self.lockstep else None
         # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
         self.create_subscription(
-            WrenchStamped, topics.COMMAND, self._on_command, self.qos(topics.COMMAND), raw=True
+            wire.command_type, topics.COMMAND, self._on_command, self.qos(topics.COMMAND), raw=True
         )
         self.create_timer(0.05, self._watchdog, clock=self.steady)
         self._tick_timer = None
@@ -161,8 +168,6 @@ class PlantNode(GraphNode):
         )
 
     def _make_loop(self) -> PlantLoop:
-        from rompc_core.assembly import plant_from_bundle
-
         p = self.params
         if p["step_timeout"] <= 0.0:
             raise ValueError(f"parameter 'step_timeout' must be > 0, got {p['step_timeout']}")
@@ -171,10 +176,11 @@ class PlantNode(GraphNode):
                 f"parameter 'command_timeout' must be > 0 s, got {p['command_timeout']}"
             )
         safe = p["safe_command"]
-        if len(safe) != 2 or not all(math.isfinite(float(v)) for v in safe):
+        m = self.cfg.model.n_inputs
+        if len(safe) != m or not all(math.isfinite(float(v)) for v in safe):
             raise ValueError(
-                "parameter 'safe_command' must be two finite numbers [thrust, moment] "
-                f"(deviation from trim), got {list(safe)}"
+                f"parameter 'safe_command' must be {m} finite numbers (deviation from trim, "
+                f"one per input{', [thrust, moment]' if m == 2 else ''}), got {list(safe)}"
             )
         self._safe_tau = self.cfg.trim + np.asarray(safe, dtype=float)
         self._hold_steps = max(1, round(p["command_timeout"] / self.cfg.bundle.h))
@@ -190,7 +196,7 @@ class PlantNode(GraphNode):
         b = self.cfg.bundle
         try:
             return PlantLoop(
-                plant_from_bundle(b),
+                self.cfg.model.parts.plant,
                 self.cfg.scenario,
                 p["duration"],
                 steps_per_solve=self.cfg.steps_per_solve,
@@ -218,7 +224,7 @@ class PlantNode(GraphNode):
 
     def _on_command(self, msg: bytes) -> None:
         try:
-            ns, tau = convert.wrench_command(msg)
+            ns, tau = self.cfg.wire.command_of(msg)
             # the plant is the clock: no command can be for a later substep than its own
             # (lockstep: one substep old is a repeat, ignored below; realtime: a late
             # command is still the newest one to hold, unless older than the window)
@@ -321,7 +327,7 @@ class PlantNode(GraphNode):
         k = self.loop.k
         self._applied = tau
         ns = self.cfg.times.ns(k)
-        self.publish(self.applied_pub, convert.wrench_msg, tau, ns, raw=True)
+        self.publish(self.applied_pub, self.cfg.wire.command_msg, tau, ns, raw=True)
         self.loop.advance(tau - self.cfg.trim)
         self._publish_step()
 
@@ -330,10 +336,12 @@ class PlantNode(GraphNode):
         self._last_progress = time.monotonic()
         if repeat and k > 0:
             previous = ns - self.cfg.times.h_ns
-            self.publish(self.applied_pub, convert.wrench_msg, self._applied, previous, raw=True)
+            self.publish(
+                self.applied_pub, self.cfg.wire.command_msg, self._applied, previous, raw=True
+            )
         y = self.loop.measurement()  # first: the estimator waits for it
         sent = y is not None and self.publish(
-            self.measurement_pub, convert.odometry_msg, y, ns, raw=True
+            self.measurement_pub, self.cfg.wire.measurement_msg, y, ns, raw=True
         )
         if sent and not repeat:
             self._sent[k] = time.monotonic()
@@ -353,7 +361,7 @@ class PlantNode(GraphNode):
         if self._truth is not None:
             xi, ns = self._truth
             self._truth = None
-            self.publish(self.truth_pub, convert.odometry_msg, xi, ns, raw=True)
+            self.publish(self.truth_pub, self.cfg.wire.measurement_msg, xi, ns, raw=True)
 
     def _finish(self) -> None:
         self._wall_seconds = time.monotonic() - self._wall0

@@ -8,10 +8,15 @@ raise :class:`GraphConfigError` naming the parameter; a node's ``main`` turns th
 (and :class:`rompc_core.bundle.BundleError`) into a one-line message and exit code 2
 (:func:`msgs_util.node_main.run_node`).
 
-Scenarios: ``"A"`` and ``"B"`` of paper V.C (``rompc_core.assembly.
-scenario_from_bundle``), and ``"state"``: the plant starts at ``initial_state`` (the
-six rigid-body states, fluid at rest) at ``t = 0``, and the estimator and the
-nominal ROM start from the first measurement, as in scenario B.
+The bundle is of either kind (``rompc_core.runtime_model``: the UAV's, or a generic LTI
+plant's); :attr:`GraphConfig.model` is it as the nodes see it, :attr:`GraphConfig.wire`
+the message types of the plant's topics (``msgs_util.wire``).
+
+Scenarios: for the UAV ``"A"`` (the default) and ``"B"`` of paper V.C
+(``rompc_core.assembly.scenario_from_bundle``), and ``"state"``: the plant starts at
+``initial_state`` (the six rigid-body states, fluid at rest) at ``t = 0``, and the
+estimator and the nominal ROM start from the first measurement, as in scenario B; for
+an LTI plant ``"spec"``, the spec's initial state (``rompc_core.lti_bundle.lti_scenario``).
 
 Time: the substep ``k`` runs from 0 at the start of the run; the scenario time is
 ``t = t_start + k h`` (``t_start = -50 s`` in scenario B), and the MPC takes over at
@@ -28,14 +33,18 @@ import numpy as np
 
 from msgs_util.convert import StepTimes
 from msgs_util.qos import MODES
+from msgs_util.wire import Wire
 
-SCENARIOS = ("A", "B", "state")
+SCENARIOS = ("A", "B", "state", "spec")
 
 #: name -> (default, description) of the parameters every node declares.
 GRAPH_PARAMETERS: dict[str, tuple[Any, str]] = {
     "bundle_path": ("", "controller bundle (npz) of the offline pipeline; required"),
     "expected_config_hash": ("", "config hash the bundle must have ('' accepts any)"),
-    "scenario": ("A", f"initial conditions: one of {', '.join(SCENARIOS)}"),
+    "scenario": (
+        "",
+        "initial conditions: A, B or state (the UAV), spec (an LTI plant); '' the bundle's first",
+    ),
     "initial_state": (
         [0.0] * 6,
         "scenario 'state': dp_x, dp_z, dtheta, dp_x_dot, dp_z_dot, dtheta_dot (SI, rad)",
@@ -61,7 +70,7 @@ class GraphConfigError(ValueError):
 class GraphConfig:
     """The run every node of one graph shares."""
 
-    bundle: Any  # rompc_core.controller_bundle.ControllerBundle
+    bundle: Any  # rompc_core.controller_bundle.ControllerBundle or lti_bundle.LTIControllerBundle
     scenario: Any  # rompc_core.scenarios.Scenario
     mode: str
     times: StepTimes  # stamps of the substeps, h = bundle.h
@@ -69,6 +78,8 @@ class GraphConfig:
     steps_per_solve: int  # substeps per MPC step (bundle.substeps)
     diagnostics_period: float
     trim: np.ndarray  # absolute [T_c0, M_c0] of the glideslope trim (N, N m)
+    model: Any = None  # rompc_core.runtime_model.RuntimeModel of the bundle
+    wire: Wire | None = None  # the plant's topics for the bundle's kind
     wait_for_recorder: bool = False  # every writer waits for the recorder before the run
     join_in_flight: bool = False  # restarted in flight: the first message sets the substep
 
@@ -122,7 +133,7 @@ def graph_config(node) -> GraphConfig:
 def make_graph_config(
     bundle_path: str,
     expected_config_hash: str = "",
-    scenario: str = "A",
+    scenario: str = "",
     initial_state=(0.0,) * 6,
     mode: str = "lockstep",
     diagnostics_period: float = 1.0,
@@ -130,13 +141,12 @@ def make_graph_config(
     join_in_flight: bool = False,
 ) -> GraphConfig:
     """:class:`GraphConfig` from parameter values (see :data:`GRAPH_PARAMETERS`)."""
-    from rompc_core.assembly import scenario_from_bundle
-    from rompc_core.controller_bundle import load_controller_bundle
+    from rompc_core.runtime_model import UAV, load_runtime_model
     from rompc_core.scenarios import Scenario
 
     if mode not in MODES:
         raise GraphConfigError(f"parameter 'mode' must be one of {MODES}, got {mode!r}")
-    if scenario not in SCENARIOS:
+    if scenario not in ("", *SCENARIOS):
         raise GraphConfigError(
             f"parameter 'scenario': unknown scenario {scenario!r}; expected one of "
             f"{', '.join(SCENARIOS)}"
@@ -159,8 +169,10 @@ def make_graph_config(
             "parameter 'bundle_path' is required: the controller bundle written by ./run.sh "
             "(out/controller_bundle.npz)"
         )
-    bundle = load_controller_bundle(bundle_path, expected_config_hash or None)
-    if scenario == "state":
+    model = load_runtime_model(bundle_path, expected_config_hash or None)
+    bundle = model.bundle
+    scenario = scenario or model.default_scenario
+    if scenario == "state" and model.kind == UAV:
         x0 = np.asarray(initial_state, dtype=float)
         if x0.shape != (6,) or not np.all(np.isfinite(x0)):
             raise GraphConfigError(
@@ -171,7 +183,10 @@ def make_graph_config(
         xf0[:6] = x0
         sc = Scenario(name="state", xf0=xf0, n_rom=bundle.rom_Ar.shape[0])
     else:
-        sc = scenario_from_bundle(bundle, scenario)
+        try:
+            sc = model.scenario(scenario)
+        except ValueError as exc:
+            raise GraphConfigError(f"parameter 'scenario': {exc}") from None
     h, s = bundle.h, bundle.substeps
     n_pre = round(-sc.t_start / h)
     if abs(n_pre * h + sc.t_start) > 1e-9 * max(1.0, abs(sc.t_start)) or n_pre % s:
@@ -186,7 +201,9 @@ def make_graph_config(
         n_pre=n_pre,
         steps_per_solve=s,
         diagnostics_period=float(diagnostics_period),
-        trim=bundle.trim,
+        trim=model.trim,
+        model=model,
+        wire=Wire(model.kind, model.n_outputs, model.n_inputs, bundle.bundle_id),
         wait_for_recorder=wait_for_recorder,
         join_in_flight=join_in_flight,
     )

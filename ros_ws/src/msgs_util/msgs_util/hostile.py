@@ -25,7 +25,9 @@ drawing for each one a fault class of :data:`FAULTS`:
 
 (Fixed-size messages have no sizes, labels or bundle: there ``wrong_size``,
 ``wrong_label`` and ``wrong_bundle`` send another child frame or a yaw torque; arrays
-have no frame: there ``wrong_frame`` and ``lateral`` send a wrong ``data_offset``.)
+have no frame: there ``wrong_frame`` and ``lateral`` send a wrong ``data_offset``.) With
+an LTI plant's bundle the plant's topics are arrays too (``msgs_util.wire``): blocks
+``y`` and ``u``, tagged as the others.
 
 Writers are RELIABLE, VOLATILE, KEEP_LAST(10): they match the lockstep (reliable) and the
 realtime (best-effort) readers. What validation can and cannot catch: docs/graph.md,
@@ -44,6 +46,7 @@ from collections import Counter
 import numpy as np
 
 from msgs_util import topics
+from msgs_util.wire import PLANT_TOPICS, Wire
 
 #: Topics the tool attacks: every topic one of the graph's nodes reads.
 TARGETS = (
@@ -84,11 +87,14 @@ class Forger:
         bundle_id: str | None = None,
         trim: np.ndarray | None = None,
         u_box: np.ndarray | None = None,
+        kind: str = "uav",
+        p: int = 6,
     ) -> None:
         self.rng = rng
         self.n, self.m, self.h_ns = n, m, h_ns
+        self.kind, self.p = kind, p  # the plant's topics: msgs_util.wire
         self.bundle_id = bundle_id
-        self.trim = np.zeros(2) if trim is None else np.asarray(trim, float)
+        self.trim = np.zeros(m) if trim is None else np.asarray(trim, float)
         self.u_box = np.array([100.0, 50.0]) if u_box is None else np.asarray(u_box, float)
         self.k_now = 0  # the graph's substep as far as the tool knows
         self.sent: Counter[tuple[str, str]] = Counter()
@@ -174,7 +180,13 @@ class Forger:
             tag = None if self.rng.random() < 0.3 else f"{int(self.rng.integers(2**48)):012x}"
         x = self.rng.normal(0.0, 10.0, n)
         u = self.rng.normal(0.0, 50.0, m)
-        if topic == topics.ESTIMATE:
+        if topic in PLANT_TOPICS:  # an LTI plant's (msgs_util.wire)
+            if topic == topics.MEASUREMENT:
+                msg = convert.blocks_msg(ns, [("y", self.rng.normal(0.0, 10.0, self.p))], tag)
+            else:
+                tau = self.trim + self.rng.uniform(-3.0, 3.0, m) * self.u_box
+                msg = convert.blocks_msg(ns, [("u", tau)], tag)
+        elif topic == topics.ESTIMATE:
             msg = convert.estimate_msg(ns, x, bundle=tag)
         elif topic == topics.NOMINAL_INPUT:
             msg = convert.nominal_input_msg(ns, u, x, bundle=tag)
@@ -233,9 +245,9 @@ class Forger:
         """One hostile message for ``topic`` (its fault class drawn uniformly)."""
         fault = str(self.rng.choice(FAULTS))
         self.sent[(topic, fault)] += 1
-        if topic == topics.MEASUREMENT:
+        if self.kind == "uav" and topic == topics.MEASUREMENT:
             return self.odometry(fault)
-        if topic in (topics.COMMAND, topics.APPLIED_COMMAND):
+        if self.kind == "uav" and topic in (topics.COMMAND, topics.APPLIED_COMMAND):
             return self.wrench(fault)
         if topic == topics.CLOCK:
             return self.clock(fault)
@@ -248,24 +260,26 @@ def forger_for_bundle(rng: np.random.Generator, bundle_path: str | None) -> Forg
     """A :class:`Forger` that knows the bundle's sizes, trim, bounds and id (if given)."""
     if not bundle_path:
         return Forger(rng)
-    from rompc_core.controller_bundle import load_controller_bundle
+    from rompc_core.runtime_model import load_runtime_model
 
-    b = load_controller_bundle(bundle_path)
+    model = load_runtime_model(bundle_path)
+    b = model.bundle
     return Forger(
         rng,
-        n=int(b.rom_Ar.shape[0]),
-        m=int(b.rom_Br.shape[1]),
+        n=int(model.estimator_output.shape[1]),
+        m=model.n_inputs,
         h_ns=round(b.h * 1e9),
         bundle_id=b.bundle_id,
-        trim=b.trim,
+        trim=model.trim,
         u_box=b.u_box,
+        kind=model.kind,
+        p=model.n_outputs,
     )
 
 
 def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
     """Publish for ``args.duration`` s at ``args.rate`` Hz per topic; the counts sent."""
     import rclpy
-    from nav_msgs.msg import Odometry
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     from msgs_util import convert
@@ -280,14 +294,13 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
         history=HistoryPolicy.KEEP_LAST,
         depth=10,
     )
-    pubs = {
-        t: node.create_publisher(convert.message_class(topics.TOPIC_TYPES[t]), t, profile)
-        for t in TARGETS
-    }
+    wire = Wire(forger.kind, forger.p, forger.m)  # any tag: it only follows the stamps
+    types = wire.topic_types()
+    pubs = {t: node.create_publisher(convert.message_class(types[t]), t, profile) for t in TARGETS}
 
-    def follow(msg: Odometry) -> None:  # the graph's substep, for "far" stamps
+    def follow(msg) -> None:  # the graph's substep, for "far" stamps
         try:
-            ns = convert.odometry_state(msg)[0]
+            ns = wire.measurement_of(msg)[0]
         except convert.ConversionError:
             return
         forger.k_now = max(forger.k_now, ns // forger.h_ns)
@@ -295,7 +308,7 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
     best_effort = QoSProfile(
         reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1
     )
-    node.create_subscription(Odometry, topics.GROUND_TRUTH, follow, best_effort)
+    node.create_subscription(wire.measurement_type, topics.GROUND_TRUTH, follow, best_effort)
     period = 1.0 / args.rate
     start = time.monotonic()
     tick = 0

@@ -49,8 +49,8 @@ TRANSIENT_LOCAL durability wherever it is RELIABLE, and ``recorder_qos(mode, top
 asks for TRANSIENT_LOCAL on those topics in lockstep. The start gate
 (``msgs_util.graph_node``) counts the subscriptions a *writer* has matched, but a
 VOLATILE reader that matches the writer a moment later, on its side, drops what was
-sent in between. (``/clock`` has one more hole: the recorder's ``use_sim_time``
-time-source reader on it can reach the count before its recording reader exists.)
+sent in between. (``/clock`` had one more hole while the recorder used ``use_sim_time``:
+that time source's reader could reach the count before its recording reader existed.)
 Samples lost at the end of a run, when a writer exits before a lost sample is sent
 again, are another matter: ``GraphNode.wait_for_acks``. A TRANSIENT_LOCAL reader gets
 the writer's history (``depth`` samples) whenever it matches, so the recording of a

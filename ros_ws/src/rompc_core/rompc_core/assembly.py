@@ -7,7 +7,7 @@ numbers (:mod:`rompc_core.controller_bundle`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -64,24 +64,37 @@ def plant_from_bundle(b: ControllerBundle) -> ConvolutionPlant:
     return plant
 
 
-@dataclass
 class LoopParts:
-    plant: ConvolutionPlant
-    estimator: ReducedOrderEstimator
-    nominal: NominalROM
-    law: ControlLaw
-    planner: ROMPC
+    """The closed loop's parts on the bundle's numbers, each built when first used: a node
+    needs one or two of them, and the plant's kernel and the QP's condensing take time."""
+
+    def __init__(self, b: ControllerBundle, **mpc_settings) -> None:
+        self.bundle, self._mpc_settings = b, mpc_settings
+
+    @cached_property
+    def plant(self) -> ConvolutionPlant:
+        return plant_from_bundle(self.bundle)
+
+    @cached_property
+    def estimator(self) -> ReducedOrderEstimator:
+        b = self.bundle
+        return ReducedOrderEstimator(b.rom_Ar, b.rom_Br, b.rom_Cr, b.L, dt=b.h)
+
+    @cached_property
+    def nominal(self) -> NominalROM:
+        return NominalROM(self.bundle.rom_Ar, self.bundle.rom_Br, dt=self.bundle.h)
+
+    @cached_property
+    def law(self) -> ControlLaw:
+        return ControlLaw(self.bundle.K)
+
+    @cached_property
+    def planner(self) -> ROMPC:
+        return ROMPC(mpc_data(self.bundle), **self._mpc_settings)
 
 
 def loop_parts(b: ControllerBundle, **mpc_settings) -> LoopParts:
-    h = b.h
-    return LoopParts(
-        plant=plant_from_bundle(b),
-        estimator=ReducedOrderEstimator(b.rom_Ar, b.rom_Br, b.rom_Cr, b.L, dt=h),
-        nominal=NominalROM(b.rom_Ar, b.rom_Br, dt=h),
-        law=ControlLaw(b.K),
-        planner=ROMPC(mpc_data(b), **mpc_settings),
-    )
+    return LoopParts(b, **mpc_settings)
 
 
 def scenario_from_bundle(b: ControllerBundle, name: str) -> Scenario:

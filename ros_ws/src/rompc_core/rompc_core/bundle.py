@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,6 +119,18 @@ def _check_header(path: Path, header: dict) -> None:
         raise BundleError(f"{path}: unknown field kind(s) {unknown} in the header")
 
 
+def bundle_schema(path: str | os.PathLike) -> str | None:
+    """The ``schema`` of a bundle file's meta, read from its header alone (no array is
+    loaded); None if the file has no readable header (:func:`load_bundle` then says why)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["__header__"]))
+        schema = header["meta"]["schema"]
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+        return None
+    return schema if isinstance(schema, str) else None
+
+
 def load_bundle(
     path: str | os.PathLike, required: tuple[str, ...] = (), expected_config_hash: str | None = None
 ) -> Bundle:
@@ -187,6 +200,31 @@ class SchemaBundle:
     config: dict[str, Any]
     config_hash: str
     content_hash: str = ""  # Bundle.content_hash of the file it came from
+
+    @property
+    def bundle_id(self) -> str:
+        """Short content digest (12 hex digits of :attr:`content_hash`): the bundle's identity
+        on the graph's messages (msgs_util.convert, "bundle tag"); "" when not from a file."""
+        return self.content_hash[:12]
+
+    @property
+    def dt(self) -> float:
+        """The MPC step (s)."""
+        return float(self.meta["dt"])
+
+    @property
+    def substeps(self) -> int:
+        """Substeps of the loop per MPC step."""
+        return int(self.meta["substeps"])
+
+    @property
+    def h(self) -> float:
+        """The substep of the loop (s)."""
+        return self.dt / self.substeps
+
+    @property
+    def horizon(self) -> int:
+        return int(self.meta["horizon"])
 
     def __getattr__(self, name: str):
         arrays = self.__dict__.get("arrays", {})

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from rompc_core.bundle import SchemaBundle, load_schema_bundle, save_schema_bundle
+from rompc_core.bundle import BundleError, SchemaBundle, load_schema_bundle, save_schema_bundle
 from rompc_core.systems import DescriptorSystem
 
 SCHEMA = "controller/3"  # 3: meta "model" for "grid"; 2: B's hand-over, rows between samples
@@ -92,28 +92,6 @@ class ControllerBundle(SchemaBundle):
     """Loaded, validated controller bundle; fields as in the module docstring."""
 
     @property
-    def bundle_id(self) -> str:
-        """Short content digest (12 hex digits of :attr:`content_hash`): the bundle's identity
-        on the graph's messages (msgs_util.convert, "bundle tag"); "" when not from a file."""
-        return self.content_hash[:12]
-
-    @property
-    def dt(self) -> float:
-        return float(self.meta["dt"])
-
-    @property
-    def substeps(self) -> int:
-        return int(self.meta["substeps"])
-
-    @property
-    def h(self) -> float:
-        return self.dt / self.substeps
-
-    @property
-    def horizon(self) -> int:
-        return int(self.meta["horizon"])
-
-    @property
     def trim(self) -> np.ndarray:
         """``[T_c0, M_c0]`` (N, N m): the trim command; the graph's commands are absolute,
         ``trim + u``."""
@@ -147,4 +125,9 @@ def load_controller_bundle(
         path, fields=FIELDS, meta_keys=META, schema=SCHEMA,
         expected_config_hash=expected_config_hash,
     )  # fmt: skip
+    trim = b.meta["trim"]
+    for key in ("thrust0_N", "moment0_Nm"):
+        value = trim.get(key) if isinstance(trim, dict) else None
+        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+            raise BundleError(f"{path}: meta trim.{key} must be a finite number, got {value!r}")
     return ControllerBundle.from_bundle(b)

@@ -20,7 +20,7 @@ from it, as :func:`rompc_core.assembly.loop_parts` does for the UAV.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -48,10 +48,6 @@ META = ("dt", "substeps", "horizon", "tau", "model", "input_names", "output_name
 
 class LTIControllerBundle(SchemaBundle):
     """A loaded, validated LTI controller bundle (module docstring)."""
-
-    @property
-    def h(self) -> float:
-        return float(self.meta["dt"]) / int(self.meta["substeps"])
 
     def fom(self) -> DescriptorSystem:
         a = self.arrays
@@ -83,32 +79,46 @@ def load_lti_bundle(
     return LTIControllerBundle.from_bundle(b)
 
 
-@dataclass
 class LTILoopParts:
-    plant: BackwardEulerPlant
-    estimator: ReducedOrderEstimator
-    nominal: NominalROM
-    law: ControlLaw
-    planner: ROMPC
+    """The closed loop's parts on the bundle's numbers, each built when first used (the
+    plant's sparse LU is the FOM's size; only the plant node and the simulator need it)."""
+
+    def __init__(self, b: LTIControllerBundle, **mpc_settings) -> None:
+        self.bundle, self._mpc_settings = b, mpc_settings
+
+    @cached_property
+    def plant(self) -> BackwardEulerPlant:
+        return BackwardEulerPlant(self.bundle.fom(), self.bundle.h)
+
+    @cached_property
+    def estimator(self) -> ReducedOrderEstimator:
+        a = self.bundle.arrays
+        return ReducedOrderEstimator(
+            a["rom_A"], a["rom_B"], a["rom_C"], a["L"], dt=self.bundle.h, dr=a["rom_D"]
+        )
+
+    @cached_property
+    def nominal(self) -> NominalROM:
+        return NominalROM(self.bundle.rom_A, self.bundle.rom_B, dt=self.bundle.h)
+
+    @cached_property
+    def law(self) -> ControlLaw:
+        return ControlLaw(self.bundle.K)
+
+    @cached_property
+    def planner(self) -> ROMPC:
+        b, a = self.bundle, self.bundle.arrays
+        data = MPCData(
+            A=a["mpc_A"], B=a["mpc_B"], Q=a["Q"], R=a["R"], P=a["P"], N=b.horizon,
+            hx=a["hx"], hx_rhs=a["hx_rhs"], hu=a["hu"], hu_rhs=a["hu_rhs"], Gf=a["Gf"],
+            gf=a["gf"], K_t=a["K_t"], sub_A=a["mpc_sub_A"], sub_B=a["mpc_sub_B"],
+        )  # fmt: skip
+        return ROMPC(data, **self._mpc_settings)
 
 
 def lti_loop_parts(b: LTIControllerBundle, **mpc_settings) -> LTILoopParts:
     """The closed loop's parts on the bundle's numbers."""
-    h, a = b.h, b.arrays
-    data = MPCData(
-        A=a["mpc_A"], B=a["mpc_B"], Q=a["Q"], R=a["R"], P=a["P"], N=int(b.meta["horizon"]),
-        hx=a["hx"], hx_rhs=a["hx_rhs"], hu=a["hu"], hu_rhs=a["hu_rhs"], Gf=a["Gf"],
-        gf=a["gf"], K_t=a["K_t"], sub_A=a["mpc_sub_A"], sub_B=a["mpc_sub_B"],
-    )  # fmt: skip
-    return LTILoopParts(
-        plant=BackwardEulerPlant(b.fom(), h),
-        estimator=ReducedOrderEstimator(
-            a["rom_A"], a["rom_B"], a["rom_C"], a["L"], dt=h, dr=a["rom_D"]
-        ),
-        nominal=NominalROM(a["rom_A"], a["rom_B"], dt=h),
-        law=ControlLaw(a["K"]),
-        planner=ROMPC(data, **mpc_settings),
-    )
+    return LTILoopParts(b, **mpc_settings)
 
 
 def lti_scenario(b: LTIControllerBundle) -> Scenario:

@@ -9,7 +9,8 @@ A thin shell around :class:`rompc_core.loops.ControllerLoop` (with the bundle's
 Topics
     subscribes to ``estimate`` (``x_hat_k``) and ``nominal_input`` (``u_bar_j`` with
     the grid state ``x_bar_{k_j}``, which it adopts at ``k_j``); publishes ``command``
-    (WrenchStamped, the absolute ``[T_c, M_c]`` = trim + u, stamped k h), the nominal
+    (the absolute command trim + u, stamped k h: a WrenchStamped ``[T_c, M_c]`` for the
+    UAV, a Float64MultiArray ``u`` for an LTI plant, ``msgs_util.wire``), the nominal
     state ``nominal_state`` (``x_bar_k``, as soon as it is known: the MPC's hand-over)
     and ``/diagnostics`` (``late_plans``, ``skipped_steps``).
 
@@ -23,7 +24,6 @@ Parameters: the graph's (msgs_util.graph_config).
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
 from msgs_util import convert, diagnostics, topics
@@ -44,7 +44,7 @@ class ControllerNode(GraphNode):
         self.n, self.m = self.loop.law.n, self.loop.law.m
         self.box = InputBox(self.cfg.bundle.u_box)  # original input bounds of u
         self.clamped = 0
-        self.command_pub = self.create_graph_publisher(WrenchStamped, topics.COMMAND)
+        self.command_pub = self.create_graph_publisher(self.cfg.wire.command_type, topics.COMMAND)
         self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
         # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
         self.create_subscription(
@@ -63,9 +63,7 @@ class ControllerNode(GraphNode):
         )
 
     def _make_loop(self) -> ControllerLoop:
-        from rompc_core.assembly import loop_parts
-
-        parts, cfg = loop_parts(self.cfg.bundle), self.cfg
+        parts, cfg = self.cfg.model.parts, self.cfg
         return ControllerLoop(
             parts.nominal, parts.law, cfg.scenario, cfg.n_pre, cfg.steps_per_solve, cfg.realtime
         )
@@ -118,7 +116,7 @@ class ControllerNode(GraphNode):
             ns = self.cfg.times.ns(k)
             if kind == "command":
                 tau = self.cfg.trim + self.guard(k, value)
-                self.publish(self.command_pub, convert.wrench_msg, tau, ns, raw=True)
+                self.publish(self.command_pub, self.cfg.wire.command_msg, tau, ns, raw=True)
             else:  # off the path to the plant (GraphNode.publish_later)
                 self.publish_later(
                     self.nominal_pub,

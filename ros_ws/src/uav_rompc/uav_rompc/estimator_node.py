@@ -4,9 +4,10 @@ A thin shell around :class:`rompc_core.loops.EstimatorLoop` (with the bundle's
 ``rompc_core.estimator.ReducedOrderEstimator``, exact ZOH at h).
 
 Topics
-    subscribes to ``measurement`` (Odometry, ``y_k``) and ``applied_command``
-    (WrenchStamped, the absolute command the plant integrated over substep k; the
-    bundle's trim is subtracted); publishes ``estimate`` (Float64MultiArray, blocks
+    subscribes to ``measurement`` (``y_k``) and ``applied_command`` (the absolute command
+    the plant integrated over substep k; the bundle's trim is subtracted), whose types are
+    the bundle kind's (``msgs_util.wire``: Odometry and WrenchStamped for the UAV,
+    Float64MultiArray for an LTI plant); publishes ``estimate`` (Float64MultiArray, blocks
     ``x_hat`` and ``age``, stamped k h) and ``/diagnostics``.
 
 ``x_hat_0`` (the scenario's, or ``[y_0; 0]``) goes out when ``y_0`` arrives;
@@ -25,8 +26,6 @@ Parameters: the graph's (msgs_util.graph_config).
 
 from __future__ import annotations
 
-from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
 from msgs_util import convert, diagnostics, topics
@@ -44,15 +43,16 @@ class EstimatorNode(GraphNode):
         self.loop = self._make_loop()
         self.estimate_pub = self.create_graph_publisher(Float64MultiArray, topics.ESTIMATE)
         # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
+        wire = self.cfg.wire
         self.create_subscription(
-            Odometry,
+            wire.measurement_type,
             topics.MEASUREMENT,
             self._on_measurement,
             self.qos(topics.MEASUREMENT),
             raw=True,
         )
         self.create_subscription(
-            WrenchStamped,
+            wire.command_type,
             topics.APPLIED_COMMAND,
             self._on_applied,
             self.qos(topics.APPLIED_COMMAND),
@@ -60,20 +60,18 @@ class EstimatorNode(GraphNode):
         )
 
     def _make_loop(self) -> EstimatorLoop:
-        from rompc_core.assembly import loop_parts
-
-        b, sc = self.cfg.bundle, self.cfg.scenario
+        model, sc = self.cfg.model, self.cfg.scenario
         return EstimatorLoop(
-            loop_parts(b).estimator,
+            model.parts.estimator,
             sc.xhat0,
-            b.rom_Cr,
+            model.estimator_output,
             self.cfg.realtime,
             join_in_flight=self.cfg.join_in_flight,
         )
 
     def _on_measurement(self, msg: bytes) -> None:
         try:
-            ns, y = convert.odometry_state(msg)
+            ns, y = self.cfg.wire.measurement_of(msg)
             k = self.accept_step(ns, self.loop.k, "measurement")
         except ConversionError as exc:
             return self.reject(topics.MEASUREMENT, exc)
@@ -81,7 +79,7 @@ class EstimatorNode(GraphNode):
 
     def _on_applied(self, msg: bytes) -> None:
         try:
-            ns, tau = convert.wrench_command(msg)
+            ns, tau = self.cfg.wire.command_of(msg)
             k = self.accept_step(ns, self.loop.k, "applied command")
         except ConversionError as exc:
             return self.reject(topics.APPLIED_COMMAND, exc)

@@ -19,7 +19,9 @@ Faults (docs/graph.md, "Faults"): a QP that fails, or in realtime mode takes lon
 law (``nominal_input`` mode 1, logged); the first QP failing, an infeasible shifted
 plan, or a failure after ``waveoff_after_fallbacks`` fallback plans in a row start the
 wave-off (mode 2, latched, logged once as an error): the climb-out law of
-``rompc_core.waveoff.WaveOff`` at ``waveoff_climb_rate``. ``inject_qp_failures``,
+``rompc_core.waveoff.WaveOff`` at ``waveoff_climb_rate`` (the UAV's: with an LTI plant's
+bundle there is no wave-off, and a failure with no plan to shift stops the node, exit
+3). ``inject_qp_failures``,
 ``inject_qp_overruns`` (MPC steps from t = 0) and ``inject_qp_delay`` inject solver
 faults (``rompc_core.faults.FaultyPlanner``).
 
@@ -49,6 +51,7 @@ from msgs_util.diagnostics import Status
 from msgs_util.graph_config import GraphConfigError, declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, NodeFailure, run_node, summary
 from rompc_core.loops import MPCLoop, Plan, PlannerFailure
+from rompc_core.runtime_model import UAV
 from rompc_core.waveoff import (
     DEFAULT_CLIMB_RATE,
     DEFAULT_MAX_FALLBACKS,
@@ -103,7 +106,6 @@ class MPCNode(GraphNode):
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.qos(topics.CLOCK))
 
     def _make_loop(self) -> MPCLoop:
-        from rompc_core.assembly import loop_parts
         from rompc_core.faults import FaultyPlanner
         from rompc_core.waveoff import WaveOff
 
@@ -132,10 +134,16 @@ class MPCNode(GraphNode):
                 f"parameter 'qp_time_budget' must be a positive number of seconds, got "
                 f"{p['qp_time_budget']}"
             )
-        b = self.cfg.bundle
-        parts = loop_parts(b)
+        b, model = self.cfg.bundle, self.cfg.model
+        parts = model.parts
         try:
-            waveoff = WaveOff.from_planner(parts.planner, b.dt, p["waveoff_climb_rate"])
+            # the wave-off climbs over the glideslope: the UAV's; an LTI plant has none (a
+            # failed first QP is fatal, later ones fly the shifted plan)
+            waveoff = (
+                WaveOff.from_planner(parts.planner, b.dt, p["waveoff_climb_rate"])
+                if model.kind == UAV
+                else None
+            )
             planner = parts.planner
             if p["inject_qp_failures"] or p["inject_qp_overruns"]:
                 planner = FaultyPlanner(

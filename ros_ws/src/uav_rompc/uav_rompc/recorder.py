@@ -6,11 +6,16 @@ per topic hands the serialized CDR bytes, untouched, to the writer. The bag layo
 the publishers' offered QoS) is described in :mod:`uav_rompc.mcap_bag`.
 
 Times of a message
-    ``log_time`` is the receive time on this node's clock (wall clock, or ``/clock``
-    when ``use_sim_time`` is true, as ``ros2 bag record --use-sim-time``).
+    ``log_time`` is the receive time on this node's clock (wall clock), or with
+    ``log_time_from_clock`` the newest ``/clock`` sample recorded so far (0 before the
+    first), as ``ros2 bag record --use-sim-time`` does. Not ``use_sim_time`` itself: rclpy's
+    time source raises on a ``/clock`` stamp with negative seconds, so one forged message
+    on ``/clock`` would stop the recording (seen with ``msgs_util.hostile``); here such a
+    stamp is recorded and not followed.
     ``publish_time`` is the message's own stamp where its type starts with one
     (``header.stamp`` of Odometry, WrenchStamped and DiagnosticArray, ``clock`` of
-    ``/clock``), else the DDS source timestamp of the sample, else the receive time.
+    ``/clock``) and that stamp is a valid time (seconds >= 0, nanoseconds < 1e9), else
+    the DDS source timestamp of the sample, else the receive time.
     ``sequence`` is the publisher's sequence number.
 
 Channels are created at a topic's first message, when its publishers are known, so the
@@ -40,6 +45,8 @@ flush_period : float
     this often (default 0.05), so a recorder killed with SIGKILL leaves a file from which
     ``python -m uav_rompc.mcap_bag recover`` gets back all but the last ``flush_period``
     of messages (``uav_rompc.mcap_bag.recover_bag``).
+log_time_from_clock : bool
+    Log times in run time, the newest ``/clock`` stamp (default false: wall clock).
 overwrite : bool
     Replace an earlier bag in ``output_dir`` (default false: refuse a non-empty directory).
 custom_data : string array
@@ -63,6 +70,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from msgs_util import cdr
 from msgs_util import topics as graph_topics
 from msgs_util.convert import message_class
 from msgs_util.graph_node import profiled
@@ -71,7 +79,6 @@ from uav_rompc.mcap_bag import (
     INFINITE_DURATION,
     BagError,
     BagWriter,
-    cdr_leading_stamp_ns,
     qos_dict,
     stamp_is_first,
     type_description_hash,
@@ -113,6 +120,17 @@ def _key_values(entries: list[str], what: str) -> dict[str, str]:
     return result
 
 
+def valid_stamp_ns(data: bytes) -> int | None:
+    """The leading ``builtin_interfaces/Time`` of a CDR payload in ns, if it is a valid
+    time (``sec >= 0``, ``nanosec < 1e9``: what MCAP's unsigned times and rclpy accept),
+    else None (a forged or corrupt stamp is recorded as it is, never taken as a time)."""
+    try:
+        sec, nanosec = cdr.read_leading_stamp(data)
+    except cdr.CdrError:
+        return None
+    return sec * 1_000_000_000 + nanosec if sec >= 0 and nanosec < 1_000_000_000 else None
+
+
 def default_topic_types() -> dict[str, str]:
     """Return ``msgs_util.topics.TOPIC_TYPES`` (empty if that module does not define it)."""
     return dict(getattr(graph_topics, "TOPIC_TYPES", {}))
@@ -139,6 +157,7 @@ class RecorderNode(Node):
         self.declare_parameter("compression", "zstd")
         self.declare_parameter("flush_period", 0.05)
         self.declare_parameter("overwrite", False)
+        self.declare_parameter("log_time_from_clock", False)
         self.declare_parameter("custom_data", [""])
 
         mode = self.get_parameter("mode").value
@@ -167,6 +186,9 @@ class RecorderNode(Node):
             custom_data=custom,
         )
         self._types: dict[str, str] = {}
+        self._clock_topic = self.resolve_topic_name(graph_topics.CLOCK)
+        self._from_clock = bool(self.get_parameter("log_time_from_clock").value)
+        self._clock_ns = 0  # the newest valid /clock stamp (log_time_from_clock)
         self._stamped: dict[str, bool] = {}
         for name in names:
             resolved = self.resolve_topic_name(name)
@@ -193,9 +215,11 @@ class RecorderNode(Node):
 
     def record(self, topic: str, data: bytes, info: Mapping[str, Any] | None = None) -> None:
         """Write one serialized message of ``topic`` (the subscription callback)."""
-        log_time = self.get_clock().now().nanoseconds
         info = info or {}
-        publish_time = cdr_leading_stamp_ns(data) if self._stamped[topic] else None
+        publish_time = valid_stamp_ns(data) if self._stamped[topic] else None
+        if topic == self._clock_topic and publish_time is not None:
+            self._clock_ns = publish_time
+        log_time = self._clock_ns if self._from_clock else self.get_clock().now().nanoseconds
         if publish_time is None:
             publish_time = info.get("source_timestamp") or log_time
         if not self.bag.has_topic(topic):
