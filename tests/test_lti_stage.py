@@ -270,3 +270,36 @@ def test_the_stage_is_cached_by_model_spec_and_code(tmp_path):
     other = spec_from_dict({**SPEC, "disturbance": {"box": [0.1]}})
     third = build_lti_stage(sys, other, cache=tmp_path, model_key="plate-sha")
     assert third.responses is not None and len(list(tmp_path.glob("lti-*.npz"))) == 2
+
+
+def test_a_plant_with_fewer_states_than_the_uav_has_rigid_body_states(tmp_path):
+    """Two masses on springs (n = 4, the ROM keeps all four): nothing in the runtime
+    assumes the UAV's six rigid-body states (the scenario once required n >= 6)."""
+    import scipy.sparse as sp
+
+    from offline.lti.scenario import fly_lti, scenario_figures
+    from rompc_core.systems import DescriptorSystem
+
+    k, c = 4.0, 2.0
+    a = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-2 * k, k, -c, 0], [k, -k, 0, -c]])
+    sys = DescriptorSystem(
+        E=sp.identity(4, format="csr"), A=sp.csr_matrix(a), B=np.array([[0.0], [0], [1], [0]]),
+        C=np.eye(4)[:2], Bw=np.array([[0.0], [0], [0], [1]]),
+    )  # fmt: skip
+    data = {
+        **SPEC,
+        "inputs": {"box": [3.0]},
+        "outputs": {"noise": [0.001, 0.001], "constrained": [0, 1], "box": [1.0, 1.0]},
+        "disturbance": {"box": [0.05]},
+        "weights": {"outputs": [10.0, 10.0], "inputs": [1.0], "state": 1e-6},
+        "control": {**SPEC["control"], "tau": 300},
+        "scenario": {"steady_input": [1.0], "duration": 10.0},
+    }
+    spec = spec_from_dict(data)
+    st = build_lti_stage(sys, spec)
+    assert st.n == 4
+    b = _bundle(st, spec, tmp_path / "b.npz")
+    fig = scenario_figures(b, fly_lti(b, seed=1))
+    assert fig["plans_ok"] == fig["plans"] == 200
+    assert max(fig["max_abs_output_over_constraint"].values()) < 1.0
+    assert max(fig["max_abs_error_over_bound"].values()) <= 1.0, fig

@@ -45,6 +45,46 @@ def last_statuses(bag: Path) -> dict[str, dict[str, str]]:
     return last
 
 
+def plant_timing(health: dict[str, dict[str, str]]) -> dict:
+    """``latency_ms`` (median, p99, max) and ``deadline_misses`` from the plant's last
+    status in the recording (:func:`last_statuses`), where it has them."""
+    plant, out = health.get("/plant", {}), {}
+    if "latency_ms_median" in plant:
+        out["latency_ms"] = {
+            key: float(plant[f"latency_ms_{key}"]) for key in ("median", "p99", "max")
+        }
+    if "deadline_misses" in plant:
+        out["deadline_misses"] = int(plant["deadline_misses"])
+    return out
+
+
+def timing_line(section: dict) -> str:
+    """The report's sentence on :func:`plant_timing`'s figures."""
+    if "latency_ms" not in section:
+        return "No latency figures in the recording."
+    lat = section["latency_ms"]
+    return (
+        f"Measurement-to-command latency (ms): median {lat['median']:.2f}, p99 "
+        f"{lat['p99']:.2f}, max {lat['max']:.2f}; missed deadlines (one per substep): "
+        f"{section.get('deadline_misses', 'n/a')}."
+    )
+
+
+def save_figure(fig, bag: Path) -> Path:
+    """Write a report figure next to the recording ``bag`` (``<bag>.png``) and close it."""
+    fig.tight_layout()
+    figure = bag.parent / f"{bag.name}.png" if bag.is_dir() else bag.with_suffix(".png")
+    fig.savefig(figure, dpi=110)
+    plt.close(fig)
+    return figure
+
+
+def recording_line(section: dict) -> str:
+    """The report's sentence naming the recording and its message counts."""
+    counts = ", ".join(f"{t} {n}" for t, n in sorted(section["messages"].items()))
+    return f"Recording `{section['mcap_path']}`: {counts} messages."
+
+
 def recorded_result(xi: np.ndarray, u: np.ndarray, b, n_pre: int, waveoff_step: int | None = None):
     """A :class:`~rompc_core.simulator.SimulationResult` of a graph run for
     :func:`~rompc_core.simulator.metrics`: ground truth ``xi`` (one row per substep
@@ -166,13 +206,7 @@ def graph_section(
         **flight_metrics(xi, applied - trim, b, ref.mpc_start, waveoff_step),
         "node_status": health,
     }
-    plant = health.get("/plant", {})
-    if "latency_ms_median" in plant:
-        section["latency_ms"] = {
-            key: float(plant[f"latency_ms_{key}"]) for key in ("median", "p99", "max")
-        }
-    if "deadline_misses" in plant:
-        section["deadline_misses"] = int(plant["deadline_misses"])
+    section.update(plant_timing(health))
     fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
     names = RIGID_STATES + INPUTS
     box = np.concatenate([b.z_box, b.u_box])
@@ -191,18 +225,13 @@ def graph_section(
     for ax in axes[-1]:
         ax.set_xlabel("sim time (s)")
     fig.suptitle(f"Scenario {scenario} on the ROS 2 graph, read back from {mcap_file(bag).name}")
-    fig.tight_layout()
-    figure = bag.parent / f"{bag.name}.png" if bag.is_dir() else bag.with_suffix(".png")
-    fig.savefig(figure, dpi=110)
-    plt.close(fig)
+    figure = save_figure(fig, bag)
     section["figure"] = figure.name
     md = "\n".join(
         [
             f"## Scenario {scenario} on the ROS 2 graph, {mode} (from the MCAP recording)",
             "",
-            f"Recording `{section['mcap_path']}`: "
-            + ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
-            + " messages.",
+            recording_line(section),
             "",
             f"Max |ground truth - reference simulator| over the run: {diff:.3g}"
             + ("." if mode == "lockstep" else " (realtime: not an equivalence)."),
@@ -223,13 +252,7 @@ def graph_section(
             )
             + " (SI).",
             "",
-            (
-                f"Measurement-to-command latency (ms): median {section['latency_ms']['median']:.2f}"
-                f", p99 {section['latency_ms']['p99']:.2f}, max {section['latency_ms']['max']:.2f}"
-                f"; missed 100 Hz deadlines: {section.get('deadline_misses', 'n/a')}."
-                if "latency_ms" in section
-                else "No latency figures in the recording."
-            ),
+            timing_line(section),
             "",
             f"![graph]({figure.name})",
             "",

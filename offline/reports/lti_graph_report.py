@@ -27,7 +27,13 @@ import numpy as np
 
 from msgs_util import convert
 from msgs_util.wire import Wire
-from offline.reports.graph_report import last_statuses
+from offline.reports.graph_report import (
+    last_statuses,
+    plant_timing,
+    recording_line,
+    save_figure,
+    timing_line,
+)
 from rompc_core.lti_bundle import LTIControllerBundle
 from uav_rompc.mcap_bag import mcap_file, read_bag
 
@@ -146,13 +152,7 @@ def lti_graph_section(
     }
     health = last_statuses(bag)
     section["node_status"] = health
-    plant = health.get("/plant", {})
-    if "latency_ms_median" in plant:
-        section["latency_ms"] = {
-            key: float(plant[f"latency_ms_{key}"]) for key in ("median", "p99", "max")
-        }
-    if "deadline_misses" in plant:
-        section["deadline_misses"] = int(plant["deadline_misses"])
+    section.update(plant_timing(health))
     names = list(b.meta["output_names"])
     t = flown.t
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
@@ -173,18 +173,13 @@ def lti_graph_section(
     axes[1].set_ylabel("inputs")
     axes[1].set_xlabel("t (s); dashed: the reference simulator")
     fig.suptitle(f"LTI plant on the ROS 2 graph ({mode}), read back from {mcap_file(bag).name}")
-    fig.tight_layout()
-    figure = bag.parent / f"{bag.name}.png" if bag.is_dir() else bag.with_suffix(".png")
-    fig.savefig(figure, dpi=110)
-    plt.close(fig)
+    figure = save_figure(fig, bag)
     section["figure"] = figure.name
     md = "\n".join(
         [
             f"## The LTI plant on the ROS 2 graph, {mode} (from the MCAP recording)",
             "",
-            f"Recording `{section['mcap_path']}`: "
-            + ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
-            + " messages.",
+            recording_line(section),
             "",
             f"Max |recorded - reference simulator| over ground truth, commands, estimates "
             f"and nominal states: {diff:.3g}"
@@ -196,13 +191,7 @@ def lti_graph_section(
                 f"; plans solved {figures['plans_ok']} of {figures['plans']}."
             ),
             "",
-            (
-                f"Measurement-to-command latency (ms): median {section['latency_ms']['median']:.2f}"
-                f", p99 {section['latency_ms']['p99']:.2f}, max {section['latency_ms']['max']:.2f}"
-                f"; missed deadlines: {section.get('deadline_misses', 'n/a')}."
-                if "latency_ms" in section
-                else "No latency figures in the recording."
-            ),
+            timing_line(section),
             "",
             f"![graph]({figure.name})",
             "",

@@ -91,10 +91,11 @@ class Scenario:
 
     def __post_init__(self) -> None:
         self.xf0 = np.asarray(self.xf0, dtype=float)
-        if self.xf0.ndim != 1 or self.xf0.size < N_RIGID:
+        # any plant: the UAV's (n >= 6 rigid-body states first) or a generic LTI plant's
+        if self.xf0.ndim != 1 or self.xf0.size == 0:
             raise ValueError(f"scenario.xf0 must be a state vector, got shape {self.xf0.shape}")
-        if self.n_rom < N_RIGID:
-            raise ValueError(f"scenario.n_rom must be at least {N_RIGID}, got {self.n_rom}")
+        if isinstance(self.n_rom, bool) or int(self.n_rom) != self.n_rom or self.n_rom < 1:
+            raise ValueError(f"scenario.n_rom must be a positive integer, got {self.n_rom}")
         if (self.xhat0 is None) != (self.xbar0 is None):
             raise ValueError("scenario.xhat0 and scenario.xbar0 must be both given or both None")
         for name in ("xhat0", "xbar0"):
