@@ -77,3 +77,23 @@ def bundle_level1_file(bundle_level1, tmp_path_factory):
     b = bundle_level1
     save_controller_bundle(path, b.arrays, b.meta, b.config)
     return path
+
+
+def bag_with_extra(bag, out, extra: dict, types: dict):
+    """A copy of the recording ``bag`` (a real MCAP bag, written by our writer) with the
+    serialized messages ``extra[topic]`` appended after the recorded ones: recorded
+    garbage, as a realtime recorder hears it from a forger. ``types``: topic -> type of
+    every topic (``msgs_util.wire.topic_types`` keys, relative names made absolute)."""
+    from uav_rompc.mcap_bag import BagWriter, read_bag
+
+    full = {("/" + t).replace("//", "/"): v for t, v in types.items()}
+    writer = BagWriter(out)
+    for topic, msgs in read_bag(bag, decode=False).items():
+        writer.add_topic(topic, full[topic])
+        for m in msgs:
+            writer.write(topic, m.data, m.log_time, m.publish_time, m.sequence)
+    for topic, msgs in extra.items():
+        for data in msgs:
+            writer.write(topic, data, 10**12)
+    writer.close()
+    return out

@@ -64,6 +64,42 @@ def test_report_from_the_recording_matches_the_reference_simulator(flown):
     assert "MCAP" in md and "Converged" in md
 
 
+def test_recorded_garbage_is_counted_and_left_out_of_the_report(flown, tmp_path):
+    """What a realtime recorder would hear from a forger: an Odometry with a NaN, one
+    with a quaternion that is no pitch rotation, a ground truth off the substep grid, a
+    different command for substep 4 and a command with a lateral force. The report
+    leaves them out, counts them, and its figures are those of the clean recording."""
+    from conftest import bag_with_extra
+    from rclpy.serialization import serialize_message
+
+    from msgs_util import convert, topics
+    from offline.reports.graph_report import graph_section
+
+    bundle, bag = flown
+    h = 10_000_000
+    nan = convert.odometry_msg(np.zeros(6), 2 * h)
+    nan.pose.pose.position.z = float("nan")
+    rolled = convert.odometry_msg(np.zeros(6), 3 * h)
+    rolled.pose.pose.orientation.x = 0.3
+    lateral = convert.wrench_msg([100.0, 0.0], 6 * h)
+    lateral.wrench.force.y = 5.0
+    extra = {
+        "/ground_truth": [
+            serialize_message(nan),
+            serialize_message(rolled),
+            convert.odometry_msg(np.zeros(6), 9 * h + 7, raw=True),
+        ],
+        "/command": [convert.wrench_msg([1e4, -1e4], 4 * h, raw=True), serialize_message(lateral)],
+    }
+    dirty = bag_with_extra(bag, tmp_path / "dirty", extra, topics.TOPIC_TYPES)
+    clean, _, _ = graph_section(bag, bundle, "A", DURATION, 0, "off")
+    section, _, _ = graph_section(dirty, bundle, "A", DURATION, 0, "off")
+    assert section["recorded_garbage"] == {"/ground_truth": 3, "/command": 2}
+    assert clean["recorded_garbage"] == {}
+    assert section["equivalence_max_abs_diff"] == 0.0
+    assert section["max_abs"] == clean["max_abs"] and section["min_margin"] == clean["min_margin"]
+
+
 # What the nodes publish in a lockstep run of n substeps from k = 0 (scenario A: the MPC
 # plans from k = 0): the plant n measurements (k < n), n + 1 ground truths and clocks
 # (k <= n), n applied commands; the estimator x_hat_0..x_hat_n; the controller a command

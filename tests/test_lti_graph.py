@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import bag_with_extra
 from test_lti_stage import SPEC, _plate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -219,6 +220,37 @@ def test_the_lti_plant_on_the_graph_under_hostile_traffic_equals_the_reference(
     again, _, _ = lti_graph_section(bag, b, DURATION, SEED, "uniform", "realtime")
     assert again["difference_from_reference"] == 0.0
     assert set(again["missing_substeps"].values()) == {0}
+    # recorded garbage (what a realtime recorder hears from a forger) is counted, not fatal
+    dirty = _with_garbage(bag, tmp_path / "dirty", b)
+    third, _, _ = lti_graph_section(dirty, b, DURATION, SEED, "uniform", "lockstep")
+    assert third["equivalence_max_abs_diff"] == 0.0
+    assert third["recorded_garbage"] == {"/ground_truth": 3, "/estimate": 2}
+
+
+def _with_garbage(bag: Path, out: Path, b) -> Path:
+    """A copy of the recording ``bag`` with five forged messages after the real ones: on
+    ``/ground_truth`` a NaN, one off the substep grid and a different one for substep 7;
+    on ``/estimate`` one of another bundle and a repeat of substep 3 (an estimate of
+    zeros)."""
+    from msgs_util import convert
+    from msgs_util.wire import Wire, topic_types
+
+    wire, h = Wire("lti", 3, 1, b.bundle_id), 10_000_000
+    n = np.asarray(b.rom_A).shape[0]
+    nan = convert.blocks_msg(0, [("y", [0.0, 0.0, 0.0])], b.bundle_id, raw=True)
+    nan = nan[:-8] + np.float64(np.nan).tobytes()  # the last entry of y
+    forged = {
+        "/ground_truth": [
+            nan,
+            wire.measurement_msg(np.zeros(3), 5 * h + 1, raw=True),
+            wire.measurement_msg(np.ones(3), 7 * h, raw=True),
+        ],
+        "/estimate": [
+            convert.estimate_msg(3 * h, np.zeros(n), bundle="0" * 12, raw=True),
+            convert.estimate_msg(3 * h, np.zeros(n), bundle=b.bundle_id, raw=True),
+        ],
+    }
+    return bag_with_extra(bag, out, forged, topic_types("lti"))
 
 
 def test_run_graph_refuses_a_scenario_of_the_other_kind(lti_bundle_file, tmp_path):

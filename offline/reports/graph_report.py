@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from pathlib import Path
 
 import matplotlib
@@ -133,28 +134,53 @@ def flight_metrics(
     return {key: out[key] for key in keys if key in out}
 
 
-def recorded_waveoff(recording: dict, b) -> int | None:
-    """The substep of the first ``nominal_input`` of mode 2 (wave-off), None if there is none."""
-    from msgs_util.convert import nominal_input_of
+def recorded_steps(
+    recording: dict, topic: str, decode, h_ns: int, last: int, garbage: Counter
+) -> dict[int, tuple]:
+    """substep -> decoded values of the messages on ``topic`` (``decode(data)`` gives
+    ``(stamp_ns, *values)``), for the substeps ``0..last``.
+
+    Anyone on the domain can publish, and a realtime recorder records what it hears, so
+    a recording may hold forged or corrupt messages: one that does not decode, whose
+    stamp is off the substep grid or outside the run, or a second, different message
+    for a substep already seen (the first recorded is kept) is counted in
+    ``garbage[topic]`` and left out, never fatal. A repeat with the same content (a
+    lockstep re-send) is not counted. ValueError if no message is left.
+    """
+    from msgs_util.convert import ConversionError
+
+    out: dict[int, tuple] = {}
+    for rec in recording.get(topic, []):
+        try:
+            ns, *values = decode(rec.data)
+        except ConversionError:
+            garbage[topic] += 1
+            continue
+        k, rest = divmod(ns, h_ns)
+        if rest or not 0 <= k <= last:
+            garbage[topic] += 1
+        elif k not in out:
+            out[k] = tuple(values)
+        elif not all(np.array_equal(a, b) for a, b in zip(out[k], values, strict=True)):
+            garbage[topic] += 1
+    if not out:
+        raise ValueError(f"the recording has no valid message on {topic}")
+    return out
+
+
+def recorded_waveoff(inputs: dict[int, tuple]) -> int | None:
+    """The substep of the first ``nominal_input`` of mode 2 (wave-off), None if there is
+    none (``inputs``: :func:`recorded_steps` of ``nominal_input_of``)."""
     from rompc_core.waveoff import WAVEOFF
 
-    m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
-    steps = []
-    for rec in recording.get("/nominal_input", []):
-        ns, _, _, mode = nominal_input_of(rec.data, m, n)
-        if mode == WAVEOFF:
-            steps.append(round(ns / (b.h * 1e9)))
+    steps = [k for k, (_, _, mode) in inputs.items() if mode == WAVEOFF]
     return min(steps) if steps else None
 
 
-def _series(recording: dict, topic: str, convert) -> tuple[np.ndarray, np.ndarray]:
-    rows = [convert(rec.data) for rec in recording.get(topic, [])]
-    if not rows:
-        raise ValueError(f"the recording has no messages on {topic}")
-    stamps = np.array([r[0] for r in rows], dtype=np.int64)
-    values = np.array([r[1] for r in rows])
-    order = np.argsort(stamps, kind="stable")
-    return stamps[order], values[order]
+def _series(steps: dict[int, tuple], h_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(stamps_ns, values)`` of :func:`recorded_steps`' first values, in substep order."""
+    order = sorted(steps)
+    return h_ns * np.array(order, dtype=np.int64), np.array([steps[k][0] for k in order])
 
 
 def graph_section(
@@ -172,22 +198,32 @@ def graph_section(
     ``difference_from_reference``, not as an equivalence (wall-clock timing decides
     which command each substep gets).
     """
-    from msgs_util.convert import odometry_state, wrench_command
+    from msgs_util.convert import nominal_input_of, odometry_state, wrench_command
     from offline.reports.scenario_report import fly
 
     b = load_controller_bundle(bundle_path)
     rec = read_bag(bag, decode=False)
-    t_gt, xi = _series(rec, "/ground_truth", odometry_state)
-    t_cmd, tau = _series(rec, "/command", wrench_command)
-    _, applied = _series(rec, "/applied_command", wrench_command)
+    ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
+    h_ns, last, garbage = round(b.h * 1e9), ref.xi.shape[0] - 1, Counter()
+    m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
+
+    def steps_of(topic, decode):
+        # up to a horizon past the end: the MPC plans ahead, the controller's last
+        # nominal state is one substep past it; what is there is not used
+        slack = b.horizon * b.substeps
+        return recorded_steps(rec, topic, decode, h_ns, last + slack, garbage)
+
+    truth = steps_of("/ground_truth", odometry_state)
+    t_gt, xi = _series(truth, h_ns)
+    t_cmd, tau = _series(steps_of("/command", wrench_command), h_ns)
+    _, applied = _series(steps_of("/applied_command", wrench_command), h_ns)
     trim = b.trim
     u = tau - trim
-    ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
-    waveoff_step = recorded_waveoff(rec, b)
+    waveoff_step = recorded_waveoff(steps_of("/nominal_input", lambda d: nominal_input_of(d, m, n)))
     # the plant publishes the ground truth once per substep from the initial state on,
     # as the simulator records it: sample k of each is the state at substep k
-    n = min(xi.shape[0], ref.xi.shape[0])
-    diff = float(np.max(np.abs(xi[:n] - ref.xi[:n])))
+    k_gt = t_gt // h_ns
+    diff = float(np.max(np.abs(xi - ref.xi[k_gt])))
     counts = {topic: len(msgs) for topic, msgs in rec.items()}
     health = last_statuses(bag)
     section = {
@@ -196,6 +232,7 @@ def graph_section(
         "mcap_path": str(mcap_file(bag)),
         "messages": counts,
         "ground_truth_samples": int(xi.shape[0]),
+        "recorded_garbage": dict(garbage),  # recorded_steps: counted, left out
         ("equivalence_max_abs_diff" if mode == "lockstep" else "difference_from_reference"): diff,
         "max_abs": {
             **{n: float(np.max(np.abs(xi[:, i]))) for i, n in enumerate(RIGID_STATES)},
@@ -214,7 +251,7 @@ def graph_section(
         scale = np.degrees(1.0) if name in ("dtheta", "dtheta_dot") else 1.0
         if i < 6:
             ax.plot(t_gt * 1e-9, xi[:, i] * scale, "k", lw=1.2, label="graph (MCAP)")
-            ax.plot(t_gt[:n] * 1e-9, ref.xi[:n, i] * scale, "r--", lw=0.8, label="reference")
+            ax.plot(t_gt * 1e-9, ref.xi[k_gt, i] * scale, "r--", lw=0.8, label="reference")
         else:
             ax.plot(t_cmd * 1e-9, u[:, i - 6] * scale, "k", lw=1.2, label="graph (MCAP)")
         for sign in (-1, 1):

@@ -16,6 +16,7 @@ it is no topic, and the two are the same draws (the lockstep equivalence checks 
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
@@ -30,23 +31,13 @@ from msgs_util.wire import Wire
 from offline.reports.graph_report import (
     last_statuses,
     plant_timing,
+    recorded_steps,
     recording_line,
     save_figure,
     timing_line,
 )
 from rompc_core.lti_bundle import LTIControllerBundle
 from uav_rompc.mcap_bag import mcap_file, read_bag
-
-
-def _by_step(recording: dict, topic: str, decode, h_ns: int) -> dict[int, tuple]:
-    """substep -> decoded values (the last message of a substep: a repeat is the same)."""
-    out: dict[int, tuple] = {}
-    for rec in recording.get(topic, []):
-        ns, *values = decode(rec.data)
-        out[ns // h_ns] = tuple(values)
-    if not out:
-        raise ValueError(f"the recording has no messages on {topic}")
-    return out
 
 
 def _rows(series: dict[int, tuple], steps: int, topic: str, gaps: dict | None) -> np.ndarray:
@@ -68,23 +59,37 @@ def _rows(series: dict[int, tuple], steps: int, topic: str, gaps: dict | None) -
     return np.array(rows)
 
 
-def recorded_flight(recording: dict, b: LTIControllerBundle, ref, gaps: dict | None = None):
+def recorded_flight(
+    recording: dict,
+    b: LTIControllerBundle,
+    ref,
+    gaps: dict | None = None,
+    garbage: Counter | None = None,
+):
     """The reference ``SimulationResult`` with every recorded signal in place of the
     simulator's: ground truth, applied commands, estimates, nominal states and inputs,
     plans and their verdicts (``d``, ``v`` and the time axis stay the reference's).
-    ``gaps``: fill substeps missing from the recording (:func:`_rows`), else ValueError."""
+    ``gaps``: fill substeps missing from the recording (:func:`_rows`), else ValueError;
+    ``garbage``: counts the recorded messages left out
+    (:func:`offline.reports.graph_report.recorded_steps`)."""
     n, m, p = ref.xhat.shape[1], ref.u.shape[1], ref.xi.shape[1]
-    horizon, h_ns = b.horizon, round(b.h * 1e9)
-    wire = Wire("lti", p, m, b.bundle_id)  # a plant message of another bundle: an error
+    horizon, h_ns, tag = b.horizon, round(b.h * 1e9), b.bundle_id
+    wire = Wire("lti", p, m, tag)  # a message of another bundle is garbage
     steps = ref.u.shape[0]  # substeps flown; the states have one row more
-    truth = _by_step(recording, "/ground_truth", wire.measurement_of, h_ns)
-    applied = _by_step(recording, "/applied_command", wire.command_of, h_ns)
-    est = _by_step(recording, "/estimate", lambda d: convert.estimate_of(d, n), h_ns)
-    nom = _by_step(recording, "/nominal_state", lambda d: convert.nominal_state_of(d, n), h_ns)
-    inputs = _by_step(
-        recording, "/nominal_input", lambda d: convert.nominal_input_of(d, m, n), h_ns
-    )
-    plans = _by_step(recording, "/plan", lambda d: convert.plan_of(d, n, m, horizon), h_ns)
+    garbage = Counter() if garbage is None else garbage
+
+    def steps_of(topic, decode):
+        # up to a horizon past the end: the MPC plans ahead, the controller's last
+        # nominal state is one substep past it; what is there is not used
+        slack = horizon * b.substeps
+        return recorded_steps(recording, topic, decode, h_ns, steps + slack, garbage)
+
+    truth = steps_of("/ground_truth", wire.measurement_of)
+    applied = steps_of("/applied_command", wire.command_of)
+    est = steps_of("/estimate", lambda d: convert.estimate_of(d, n, bundle=tag))
+    nom = steps_of("/nominal_state", lambda d: convert.nominal_state_of(d, n, bundle=tag))
+    inputs = steps_of("/nominal_input", lambda d: convert.nominal_input_of(d, m, n, bundle=tag))
+    plans = steps_of("/plan", lambda d: convert.plan_of(d, n, m, horizon, bundle=tag))
     grid = sorted(k for k in inputs if k < steps)  # the MPC plans ahead of the run's end
     if not grid:
         raise ValueError("the recording has no plan")
@@ -123,7 +128,8 @@ def lti_graph_section(
     rec = read_bag(bag, decode=False)
     ref = fly_lti(b, disturbance=draws, noise=draws, seed=seed, duration=duration)
     gaps: dict | None = None if mode == "lockstep" else {}
-    flown = recorded_flight(rec, b, ref, gaps)
+    garbage: Counter = Counter()
+    flown = recorded_flight(rec, b, ref, gaps, garbage)
     diffs = {
         name: float(np.max(np.abs(getattr(flown, name) - getattr(ref, name))))
         for name in ("xi", "u", "xhat", "xbar", "ubar")
@@ -147,6 +153,7 @@ def lti_graph_section(
         f"{key}_by_signal": diffs,
         "violated": bool(worst > 1.0),
         **({} if gaps is None else {"missing_substeps": gaps}),
+        "recorded_garbage": dict(garbage),
         "error_within_bound": bool(max(figures["max_abs_error_over_bound"].values()) <= 1.0),
         **figures,
     }
