@@ -145,9 +145,7 @@ class PlantNode(GraphNode):
         self.applied_pub = self.create_graph_publisher(wire.command_type, topics.APPLIED_COMMAND)
         self.clock_pub = self.create_graph_publisher(Clock, topics.CLOCK) if self.lockstep else None
         # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
-        self.create_subscription(
-            wire.command_type, topics.COMMAND, self._on_command, self.qos(topics.COMMAND), raw=True
-        )
+        self.create_graph_subscription(wire.command_type, topics.COMMAND, self._on_command)
         self.create_timer(0.05, self._watchdog, clock=self.steady)
         self._tick_timer = None
         # start gate: the other nodes report writers_matched on /diagnostics

@@ -34,6 +34,17 @@ reliable writer owes the reader every sample. With ``wait_for_recorder`` a node 
 holds its statuses until its ``/diagnostics`` writer has all its readers, so the
 recording has every status a node sent.
 
+Supervision (realtime): the loop's streams carry a QoS deadline of
+``msgs_util.qos.DEADLINE_PERIODS`` substeps (:meth:`GraphNode.create_graph_subscription`).
+When a node's reader gets no sample for that long (a frozen or dead writer, a lost
+stream, a blackout), the "requested deadline missed" event counts it
+(``deadline_missed_<topic>`` on ``/diagnostics``, DDS's running total) and the first miss
+of an episode publishes a WARN status at once ("stale input: no ..."), so a frozen plant
+or estimator is reported within three missed periods. DDS arms a reader's deadline with
+its first sample, so nothing is reported before the run starts; after the run ends
+the inputs stop, and the last statuses show that as one last episode
+(``stale_episodes_<topic>``: from a first miss to the next sample).
+
 :func:`run_node` is the body of each node's ``main``: exit code 0 after Ctrl-C
 (SIGINT), an external shutdown or a node that says it is finished; 2 when the node
 cannot start (bad parameter, missing bundle, bundle of another configuration: one
@@ -53,6 +64,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -119,6 +131,11 @@ class GraphNode(Node):
             MATCH_POLL_PERIOD, self._check_writers, clock=self.steady
         )
         self._later: list[tuple] = []  # publish_later: (publisher, encode, args, kwargs)
+        # supervision (realtime, module docstring): per supervised topic
+        self.deadline_missed: dict[str, int] = {}  # DDS's count of missed deadlines
+        self.stale_episodes: dict[str, int] = {}  # episodes: first miss .. next sample
+        self._stale: set[str] = set()  # topics without a sample since their last miss
+        self._stale_reported: set[str] = set()  # went stale since the last status
 
     @property
     def rejected(self) -> int:
@@ -131,8 +148,46 @@ class GraphNode(Node):
         return self.rejections.recent > 0
 
     def qos(self, topic: str) -> QoSProfile:
-        """The profile of this node's readers of a graph topic (VOLATILE)."""
-        return qos.topic_qos(topic, self.cfg.mode)
+        """The profile of this node's readers of a graph topic (VOLATILE; realtime loop
+        streams with their deadline, ``msgs_util.qos`` "Supervision")."""
+        return qos.topic_qos(topic, self.cfg.mode, self.cfg.bundle.h)
+
+    def create_graph_subscription(self, msg_type: type, topic: str, callback, raw: bool = True):
+        """A subscription of a graph topic with this node's reader QoS; on a supervised
+        realtime stream, a missed deadline is counted and reported (module docstring,
+        "Supervision")."""
+        events, on_message = None, callback
+        if qos.supervised(topic, self.cfg.mode):
+            events = SubscriptionEventCallbacks(
+                deadline=lambda info, topic=topic: self._on_deadline_missed(topic, info)
+            )
+            stale = self._stale
+
+            def on_message(msg, topic=topic):
+                stale.discard(topic)  # samples again: the episode is over
+                callback(msg)
+
+        return self.create_subscription(
+            msg_type, topic, on_message, self.qos(topic), raw=raw, event_callbacks=events
+        )
+
+    def _on_deadline_missed(self, topic: str, info) -> None:
+        """No sample on ``topic`` for ``DEADLINE_PERIODS`` substeps: count the miss; the
+        first of an episode (until the next sample) sends a WARN status at once."""
+        if self.finished or self._final:
+            return
+        self.deadline_missed[topic] = int(info.total_count)
+        if topic in self._stale:
+            return
+        self._stale.add(topic)
+        self._stale_reported.add(topic)
+        self.stale_episodes[topic] = self.stale_episodes.get(topic, 0) + 1
+        self.get_logger().warning(
+            f"no '{topic}' for {qos.DEADLINE_PERIODS} substeps (episode "
+            f"{self.stale_episodes[topic]})",
+            throttle_duration_sec=1.0,
+        )
+        self.publish_status()
 
     def create_graph_publisher(self, msg_type: type, topic: str):
         """A publisher of a graph topic with its writer QoS, watched by the start gate.
@@ -140,7 +195,9 @@ class GraphNode(Node):
         ``msgs_util.qos.writer_qos``: reliable writers are TRANSIENT_LOCAL, so a reader
         that matches after the writer counted it (the recorder) still gets every sample.
         """
-        publisher = self.create_publisher(msg_type, topic, qos.writer_qos(topic, self.cfg.mode))
+        publisher = self.create_publisher(
+            msg_type, topic, qos.writer_qos(topic, self.cfg.mode, self.cfg.bundle.h)
+        )
         self._writers[topic] = publisher
         return publisher
 
@@ -215,6 +272,8 @@ class GraphNode(Node):
             "rejected_messages": self.rejected,
             **self.rejections.counters(),
             "refused_publications": self.refused,
+            **{f"deadline_missed_{t.strip('/')}": n for t, n in self.deadline_missed.items()},
+            **{f"stale_episodes_{t.strip('/')}": n for t, n in self.stale_episodes.items()},
         }
 
     def current_step(self) -> int:
@@ -242,6 +301,13 @@ class GraphNode(Node):
             st.level = max(st.level, WARN)
             note = f"rejecting messages ({self.rejections.recent} since the last status)"
             st.message = f"{st.message}; {note}" if st.message else note
+        stale = self._stale | self._stale_reported  # stale now, or since the last status
+        if stale:
+            st.level = max(st.level, WARN)
+            names = ", ".join(sorted(stale))
+            note = f"stale input: no {names} for {qos.DEADLINE_PERIODS} substeps or more"
+            st.message = f"{st.message}; {note}" if st.message else note
+            self._stale_reported = set()
         self._diagnostics.publish(diagnostics_msg(stamp, [st]))
         self.rejections.mark()
         self.statuses_sent += 1

@@ -37,6 +37,15 @@ CLOCK
 DIAGNOSTICS
     ``/diagnostics``: RELIABLE, KEEP_LAST(10), VOLATILE (the ROS default profile).
 
+Supervision (realtime): the loop's 100 Hz streams (:data:`SUPERVISED`: measurement,
+applied command, command, estimate, nominal state) carry a DEADLINE of
+:data:`DEADLINE_PERIODS` substeps, offered by their writer and requested by the
+graph's readers (``topic_qos(topic, "realtime", h)``): a reader that gets no sample for
+that long has a "requested deadline missed" event, which the nodes turn into
+diagnostics (``msgs_util.graph_node``, "Supervision"). A writer's offered deadline must
+not exceed the reader's requested one, or the two do not match; the recorder and
+other listeners request none and match every writer.
+
 ``stream_qos(mode)`` picks the profile of the per-step streams for a run mode;
 ``topic_qos(topic, mode)`` is the graph's readers' profile of each topic of
 :mod:`msgs_util.topics`: ``/clock`` CLOCK, ``/diagnostics`` DIAGNOSTICS, the MPC's
@@ -59,6 +68,7 @@ late, or restarts, must not be handed a backlog of old samples. A VOLATILE reade
 matches a TRANSIENT_LOCAL writer; the time source's BEST_EFFORT ``/clock`` reader too.
 """
 
+from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -97,6 +107,34 @@ REALTIME = _profile(1, ReliabilityPolicy.BEST_EFFORT)
 STATIC = _profile(1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK = _profile(RECORDER_DEPTH, ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS = _profile(10, ReliabilityPolicy.RELIABLE)
+
+
+#: Substeps without a sample before a supervised realtime reader reports it (3 x 10 ms).
+DEADLINE_PERIODS = 3
+#: The realtime streams with a deadline (module docstring, "Supervision").
+SUPERVISED = (
+    topics.MEASUREMENT,
+    topics.APPLIED_COMMAND,
+    topics.COMMAND,
+    topics.ESTIMATE,
+    topics.NOMINAL_STATE,
+)
+
+
+def supervised(topic: str, mode: str) -> bool:
+    """Whether ``topic`` has a deadline in ``mode`` (realtime loop streams)."""
+    return mode == "realtime" and topic in SUPERVISED
+
+
+def _with_deadline(profile: QoSProfile, seconds: float) -> QoSProfile:
+    return QoSProfile(
+        history=profile.history,
+        depth=profile.depth,
+        reliability=profile.reliability,
+        durability=profile.durability,
+        liveliness=profile.liveliness,
+        deadline=Duration(nanoseconds=round(seconds * 1e9)),
+    )
 
 
 def _check_mode(mode: str) -> None:
@@ -157,7 +195,7 @@ def _graph_topic(topic: str) -> str | None:
     return None
 
 
-def topic_qos(topic: str, mode: str) -> QoSProfile:
+def topic_qos(topic: str, mode: str, h: float | None = None) -> QoSProfile:
     """Return the profile of one graph topic in a run mode (module docstring).
 
     Parameters
@@ -166,8 +204,13 @@ def topic_qos(topic: str, mode: str) -> QoSProfile:
         A name of :data:`msgs_util.topics.ALL_TOPICS`.
     mode : {"lockstep", "realtime"}
         Run mode of the graph.
+    h : float, optional
+        The loop's substep (s): with it, a supervised realtime stream gets its deadline
+        of :data:`DEADLINE_PERIODS` substeps (the graph's readers and writers).
     """
     _check_mode(mode)
+    if h is not None and supervised(topic, mode):
+        return _with_deadline(stream_qos(mode), DEADLINE_PERIODS * h)
     if topic == topics.CLOCK:
         return CLOCK
     if topic == topics.DIAGNOSTICS:
@@ -179,14 +222,14 @@ def topic_qos(topic: str, mode: str) -> QoSProfile:
     return stream_qos(mode)
 
 
-def writer_qos(topic: str, mode: str) -> QoSProfile:
+def writer_qos(topic: str, mode: str, h: float | None = None) -> QoSProfile:
     """Return the profile of the graph's writer of ``topic`` in a run mode.
 
-    ``topic_qos(topic, mode)`` with TRANSIENT_LOCAL durability where that is RELIABLE
+    ``topic_qos(topic, mode, h)`` with TRANSIENT_LOCAL durability where that is RELIABLE
     (the lockstep streams, ``/clock``, ``/diagnostics``, the plans): a reader that
     matches late, the recorder, still gets every sample (module docstring).
     """
-    profile = topic_qos(topic, mode)
+    profile = topic_qos(topic, mode, h)
     if profile.reliability != ReliabilityPolicy.RELIABLE:
         return profile
     return _profile(profile.depth, profile.reliability, DurabilityPolicy.TRANSIENT_LOCAL)

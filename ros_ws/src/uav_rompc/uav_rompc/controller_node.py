@@ -47,19 +47,9 @@ class ControllerNode(GraphNode):
         self.command_pub = self.create_graph_publisher(self.cfg.wire.command_type, topics.COMMAND)
         self.nominal_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_STATE)
         # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
-        self.create_subscription(
-            Float64MultiArray,
-            topics.ESTIMATE,
-            self._on_estimate,
-            self.qos(topics.ESTIMATE),
-            raw=True,
-        )
-        self.create_subscription(
-            Float64MultiArray,
-            topics.NOMINAL_INPUT,
-            self._on_nominal_input,
-            self.qos(topics.NOMINAL_INPUT),
-            raw=True,
+        self.create_graph_subscription(Float64MultiArray, topics.ESTIMATE, self._on_estimate)
+        self.create_graph_subscription(
+            Float64MultiArray, topics.NOMINAL_INPUT, self._on_nominal_input
         )
 
     def _make_loop(self) -> ControllerLoop:

@@ -44,20 +44,10 @@ class EstimatorNode(GraphNode):
         self.estimate_pub = self.create_graph_publisher(Float64MultiArray, topics.ESTIMATE)
         # raw: the CDR bytes, read by msgs_util.cdr (no rclpy message objects built)
         wire = self.cfg.wire
-        self.create_subscription(
-            wire.measurement_type,
-            topics.MEASUREMENT,
-            self._on_measurement,
-            self.qos(topics.MEASUREMENT),
-            raw=True,
+        self.create_graph_subscription(
+            wire.measurement_type, topics.MEASUREMENT, self._on_measurement
         )
-        self.create_subscription(
-            wire.command_type,
-            topics.APPLIED_COMMAND,
-            self._on_applied,
-            self.qos(topics.APPLIED_COMMAND),
-            raw=True,
-        )
+        self.create_graph_subscription(wire.command_type, topics.APPLIED_COMMAND, self._on_applied)
 
     def _make_loop(self) -> EstimatorLoop:
         model, sc = self.cfg.model, self.cfg.scenario

@@ -95,12 +95,8 @@ class MPCNode(GraphNode):
         self._last_published: list[Plan] = []
         self.input_pub = self.create_graph_publisher(Float64MultiArray, topics.NOMINAL_INPUT)
         self.plan_pub = self.create_graph_publisher(Float64MultiArray, topics.PLAN)
-        self.nominal_sub = self.create_subscription(
-            Float64MultiArray,
-            topics.NOMINAL_STATE,
-            self._on_nominal_state,
-            self.qos(topics.NOMINAL_STATE),
-            raw=True,  # the CDR bytes, read by msgs_util.cdr
+        self.nominal_sub = self.create_graph_subscription(
+            Float64MultiArray, topics.NOMINAL_STATE, self._on_nominal_state
         )
         if not self.cfg.realtime:
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.qos(topics.CLOCK))

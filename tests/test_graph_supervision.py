@@ -1,0 +1,133 @@
+"""Supervision of the realtime graph (msgs_util.qos, msgs_util.graph_node "Supervision"):
+the loop's streams carry a QoS deadline of three substeps, and a node whose input stops
+says so on /diagnostics at once. A frozen plant (SIGSTOP) is reported by the estimator,
+the MPC and the controller; the flight goes on when it is released (SIGCONT)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+from test_graph_validation import GRAPH_YAML, PLANT_YAML, REALTIME_YAML, _start
+
+pytestmark = [pytest.mark.ros]
+
+SECONDS = 6.0
+FREEZE_AT = 2.5  # s of wall time after the plant's start
+FREEZE_FOR = 0.6  # s: 60 missed substeps
+
+
+def test_supervised_streams_have_a_three_substep_deadline_on_both_ends():
+    from msgs_util import qos, topics
+
+    h = 0.01
+    for topic in qos.SUPERVISED:
+        reader, writer = qos.topic_qos(topic, "realtime", h), qos.writer_qos(topic, "realtime", h)
+        assert reader.deadline.nanoseconds == writer.deadline.nanoseconds == 30_000_000, topic
+    lockstep = qos.topic_qos(topics.MEASUREMENT, "lockstep", h)
+    unsupervised = qos.topic_qos(topics.NOMINAL_INPUT, "realtime", h)
+    for profile in (lockstep, unsupervised, qos.recorder_qos("realtime", topics.MEASUREMENT)):
+        assert profile.deadline.nanoseconds == 0  # none: matches any writer
+
+
+@pytest.mark.timeout(240)
+def test_a_frozen_plant_is_reported_within_three_substeps_and_the_flight_goes_on(
+    bundle_level1_file, tmp_path
+):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from msgs_util import convert, diagnostics, qos, topics
+
+    domain = 1 + (os.getpid() + 23) % 100
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ros = ["--ros-args", "--params-file", str(GRAPH_YAML), "--params-file", str(REALTIME_YAML)]
+    ros += ["-p", f"bundle_path:={bundle_level1_file}", "-p", "mode:=realtime"]
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    listener = rclpy.create_node("supervision_listener", context=context)
+    seen: list[tuple[float, str, int, str, dict]] = []  # wall, node, level, message, values
+
+    def on_diagnostics(msg):
+        try:
+            statuses = diagnostics.diagnostics_of(msg)[1]
+        except convert.ConversionError:
+            return
+        for st in statuses:
+            seen.append((time.monotonic(), st.name.strip("/"), st.level, st.message, st.values))
+
+    listener.create_subscription(
+        DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS
+    )
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    stop = threading.Event()
+    spinner = threading.Thread(
+        target=lambda: [executor.spin_once(timeout_sec=0.02) for _ in iter(stop.is_set, True)]
+    )
+    spinner.start()
+    procs = {}
+    try:
+        for name in ("estimator", "mpc", "controller"):
+            procs[name] = _start(tmp_path, name, env, *ros)
+        plant_args = [*ros, "--params-file", str(PLANT_YAML), "-p", f"duration:={SECONDS}"]
+        plant_args += ["-p", "shutdown_when_done:=true"]
+        procs["plant"] = _start(tmp_path, "plant", env, *plant_args)
+        plant = procs["plant"][0]
+        deadline = time.monotonic() + 120.0
+        log = tmp_path / "plant.log"
+        while "run of scenario" not in log.read_text() and time.monotonic() < deadline:
+            assert plant.poll() is None, log.read_text()
+            time.sleep(0.05)
+        time.sleep(FREEZE_AT)
+        frozen_at = time.monotonic()
+        plant.send_signal(signal.SIGSTOP)
+        time.sleep(FREEZE_FOR)
+        plant.send_signal(signal.SIGCONT)
+        released_at = time.monotonic()
+        assert plant.wait(timeout=120) == 0, log.read_text()[-3000:]
+        codes = {}
+        for name in ("estimator", "mpc", "controller"):
+            procs[name][0].send_signal(signal.SIGINT)
+            codes[name] = procs[name][0].wait(timeout=30)
+    finally:
+        for proc, handle in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            handle.close()
+        stop.set()
+        spinner.join(timeout=5)
+        executor.shutdown()
+        listener.destroy_node()
+        rclpy.shutdown(context=context)
+    assert set(codes.values()) == {0}, codes
+    inputs = {"estimator": "measurement", "mpc": "nominal_state", "controller": "estimate"}
+    latency = {}
+    for node, topic in inputs.items():
+        warned = [
+            (t, v)
+            for t, name, level, message, v in seen
+            if name == node
+            and level == diagnostics.WARN
+            and "stale input: no" in message
+            and topic in message.split("stale input: no")[1]
+            and frozen_at < t < released_at + 0.2
+        ]
+        assert warned, (node, [s[3] for s in seen if s[1] == node])
+        latency[node] = warned[0][0] - frozen_at
+        final = [v for t, name, _, _, v in seen if name == node][-1]
+        # the freeze, and the end of the run once the plant had stopped
+        assert int(final[f"stale_episodes_{topic}"]) >= 2, final
+        assert int(final[f"deadline_missed_{topic}"]) >= int(final[f"stale_episodes_{topic}"])
+    print(f"\nfrozen plant reported after (s): {latency}")
+    # three substeps of 10 ms and the status on its way; generous for a loaded machine
+    assert max(latency.values()) < 0.4, latency
+    plant_final = [v for _, name, _, _, v in seen if name == "plant"][-1]
+    assert plant_final["done"] == "true"
