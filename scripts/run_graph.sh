@@ -414,8 +414,11 @@ start_node() { # start_node EXE [respawn]
     # `trap - INT QUIT`: bash starts background commands with SIGINT and SIGQUIT ignored,
     # which a Python node would inherit (no KeyboardInterrupt, no clean shut-down).
     echo "+ ${cmd[*]} ${args[*]}" >>"$LOG_DIR/$exe.log"
+    # UAV_ROMPC_PARENT_PID: the node gets SIGTERM when this script dies, even by SIGKILL
+    # (msgs_util.graph_node.stop_with_parent), and stops cleanly instead of running on
     (
         trap - INT QUIT
+        export UAV_ROMPC_PARENT_PID=$$
         exec setsid "${cmd[@]}" "${args[@]}" </dev/null >>"$LOG_DIR/$exe.log" 2>&1
     ) &
     PID[$exe]=$!

@@ -199,3 +199,57 @@ def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2
     # measured, not guaranteed: the tube does not cover the held and safe commands; a
     # 4 s outage can leave the approach not yet converged at 20 s, so only this is asserted
     assert not section["violated"], section["min_margin"]
+
+
+def test_killing_the_run_script_stops_every_node_and_finishes_the_bag(bundle_file, tmp_path):
+    """SIGKILL of run_graph.sh itself (no trap can run): every node it started gets
+    SIGTERM from the kernel (msgs_util.graph_node.stop_with_parent) and stops as on
+    Ctrl-C; the recorder finishes the bag, which reads back with every node's final
+    status. Before, the nodes ran on as orphans and the bag was never finished."""
+    from uav_rompc.mcap_bag import read_bag
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 57) % 100))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    cmd = ["bash", str(ROOT / "scripts/run_graph.sh"), "--bundle", str(bundle_file)]
+    cmd += ["--mode", "realtime", "--duration", "120", "--out", str(tmp_path)]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    run = tmp_path / "graph_A_realtime"
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            log = run / "logs" / "plant.log"
+            if log.exists() and " run of scenario A" in log.read_text():
+                break
+            assert proc.poll() is None, proc.communicate()[1][-3000:]
+            time.sleep(0.1)
+        time.sleep(1.0)
+        nodes = {exe: _node_pid(exe, str(tmp_path)) for exe in ("plant", "estimator", "mpc")}
+        nodes |= {exe: _node_pid(exe, str(tmp_path)) for exe in ("controller", "recorder")}
+        assert all(nodes.values()), nodes
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and any(_alive(p) for p in nodes.values()):
+            time.sleep(0.1)
+        left = {exe: pid for exe, pid in nodes.items() if _alive(pid)}
+    finally:
+        for pid in nodes.values() if "nodes" in dir() else []:
+            if pid and _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert not left, f"still running after the script died: {left}"
+    statuses = read_bag(run, topics=["/diagnostics"])["/diagnostics"]  # finished: readable
+    finals = {
+        s.name for rec in statuses for s in rec.message.status
+        if any(kv.key == "final" and kv.value == "true" for kv in s.values)
+    }  # fmt: skip
+    assert finals == {"/plant", "/estimator", "/mpc", "/controller"}, finals
+    assert (run / "metadata.yaml").is_file()
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

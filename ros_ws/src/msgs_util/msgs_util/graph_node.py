@@ -421,6 +421,33 @@ def realtime_setup(name: str) -> None:
         print(f"{name}: scheduling not changed ({exc})", file=sys.stderr, flush=True)
 
 
+#: The run script's pid (``run_graph.sh`` exports it): a node stops when that process dies.
+PARENT_ENV = "UAV_ROMPC_PARENT_PID"
+_PR_SET_PDEATHSIG = 1
+
+
+def stop_with_parent(name: str, signum: int = signal.SIGTERM) -> None:
+    """SIGTERM this process when its parent, the run script named by ``UAV_ROMPC_PARENT_PID``,
+    dies, even by SIGKILL (Linux ``prctl(PR_SET_PDEATHSIG)``): the node then stops as on
+    Ctrl-C, its final status sent, the recorder's bag finished, instead of running on as
+    an orphan. ``signum``: the signal to get (the recorder takes SIGHUP, to outlive the
+    nodes' final statuses). Nothing happens without the variable, or when another
+    process stands between (``ros2 run``)."""
+    want = os.environ.get(PARENT_ENV, "").strip()
+    if not want.isdigit() or not sys.platform.startswith("linux"):
+        return
+    if os.getppid() != int(want):  # a launcher in between (ros2 run), or gone already
+        return
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0) != 0:
+        print(f"{name}: cannot follow the run script ({os.strerror(ctypes.get_errno())})",
+              file=sys.stderr, flush=True)  # fmt: skip
+    elif os.getppid() != int(want):  # it died while the guard was being set
+        os.kill(os.getpid(), signum)
+
+
 class profiled:
     """cProfile of the spinning when ``UAV_ROMPC_PROFILE=DIR``: ``DIR/<name>.prof``."""
 
@@ -470,6 +497,7 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    stop_with_parent(name)
     realtime_setup(name)
     nodes: list[Node] = []
     try:

@@ -60,6 +60,7 @@ import importlib.metadata
 import re
 import signal
 import sys
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -73,7 +74,7 @@ from rclpy.qos import QoSProfile
 from msgs_util import cdr
 from msgs_util import topics as graph_topics
 from msgs_util.convert import message_class
-from msgs_util.graph_node import profiled
+from msgs_util.graph_node import ACK_TIMEOUT, FINISH_GRACE, profiled, stop_with_parent
 from msgs_util.qos import MODES, recorder_qos
 from uav_rompc.mcap_bag import (
     INFINITE_DURATION,
@@ -374,6 +375,25 @@ def spin_draining(node: Node, timeout_sec: float = 0.1) -> None:
             bag.flush_if_due()
 
 
+#: Seconds the recorder records on after the run script died: the nodes, stopped at the
+#: same moment, send their final statuses and get them acknowledged first
+#: (``msgs_util.graph_node``: ``FINISH_GRACE``, then up to ``ACK_TIMEOUT``).
+ORPHAN_GRACE = FINISH_GRACE + ACK_TIMEOUT
+
+
+def follow_the_run_script() -> None:
+    """When the run script dies (``stop_with_parent``: SIGHUP from the kernel), record
+    :data:`ORPHAN_GRACE` s more, then stop as on SIGTERM: the bag is finished."""
+
+    def on_orphaned(_signum: int, _frame: object) -> None:
+        timer = threading.Timer(ORPHAN_GRACE, rclpy.try_shutdown)
+        timer.daemon = True
+        timer.start()
+
+    signal.signal(signal.SIGHUP, on_orphaned)
+    stop_with_parent("recorder", signal.SIGHUP)
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the recorder until SIGINT/SIGTERM, then finish the bag.
 
@@ -381,6 +401,7 @@ def main(args: list[str] | None = None) -> None:
     topic type, output directory not empty, ...).
     """
     rclpy.init(args=args)
+    follow_the_run_script()
     node = None
     try:
         node = RecorderNode()
