@@ -128,6 +128,31 @@ def test_mpc_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
     assert plant["done"] == "true", plant
 
 
+def test_estimator_killed_in_a_lockstep_run_is_respawned_and_the_flight_goes_on(
+    bundle_file, tmp_path
+):
+    """The restarted estimator joins where the plant is: its first message is the
+    plant's re-sent applied command k - 1, then the measurement k, from which it starts
+    at ``[y_k; 0]`` (scenario B's start). Before, it refused that measurement as a future
+    stamp, and the run stalled for good."""
+    from offline.reports.graph_report import graph_section, last_statuses
+
+    duration = 8.0
+    code, stderr, bag, killed = _fly(
+        bundle_file, tmp_path, "lockstep", duration, [(1.0, "estimator")]
+    )
+    assert code == 0, stderr[-3000:]
+    assert [exe for exe, _ in killed] == ["estimator"], stderr[-2000:]
+    assert "respawning it (restart 1)" in stderr
+    statuses = last_statuses(bag)
+    est, plant = statuses["/estimator"], statuses["/plant"]
+    assert plant["done"] == "true", plant
+    assert est["reinitialised"] == "true" and int(est["step"]) == round(duration / 0.01), est
+    section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off")
+    assert section["ground_truth_samples"] == round(duration / 0.01) + 1
+    assert not section["violated"], section["min_margin"]
+
+
 def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2_s(
     bundle_file, tmp_path
 ):

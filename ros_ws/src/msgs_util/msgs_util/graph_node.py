@@ -119,7 +119,7 @@ class GraphNode(Node):
         self.finished = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.writers_matched = False
-        self._joined = False  # join_in_flight: the first message was accepted
+        self._join_step: int | None = None  # join_in_flight: the first accepted message's
         # the plant without the rest of the graph sets this false: its gate is the recorder
         self.wait_for_graph_readers = True
         self.statuses_sent = 0
@@ -331,18 +331,21 @@ class GraphNode(Node):
         ConversionError (``malformed``, ``stale_stamp``, ``future_stamp``).
         """
         k = self.cfg.times.step(ns)
-        if self.cfg.join_in_flight and not self._joined:
+        if self.cfg.join_in_flight and self._join_step is None:
             # started again in flight (run_graph.sh --respawn): the run is wherever the
             # graph is; the first message with a valid stamp says where
-            self._joined = True
+            self._join_step = k
             if self.cfg.realtime:
                 self.anchor.note(k, time.monotonic())
             return k
         ahead = self.future_window if ahead is None else ahead
-        lead = now
+        # joined in flight: the window runs from the join until the node's own substep
+        # gets there (the loop starts at the join's substep, or at a later message's:
+        # a lockstep plant re-sends the applied command k - 1 before the measurement k)
+        lead = now if self._join_step is None else max(now, self._join_step)
         if self.cfg.realtime:
             wall = self.anchor.step(time.monotonic())
-            lead = now if wall is None else max(now, wall)
+            lead = lead if wall is None else max(lead, wall)
         check_step(k, now, behind, ahead + (lead - now), what)
         if self.cfg.realtime:
             self.anchor.note(k, time.monotonic())
