@@ -153,6 +153,30 @@ def test_estimator_killed_in_a_lockstep_run_is_respawned_and_the_flight_goes_on(
     assert not section["violated"], section["min_margin"]
 
 
+def test_controller_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
+    bundle_file, tmp_path
+):
+    """The restarted controller joins at the plant's pending substep: the MPC re-sends its
+    latest plans when the plant repeats the step, and the controller's nominal state
+    there is that plan's, propagated, the very numbers the dead one had: the recorded
+    flight equals the reference."""
+    from offline.reports.graph_report import graph_section, last_statuses
+
+    duration = 8.0
+    code, stderr, bag, killed = _fly(
+        bundle_file, tmp_path, "lockstep", duration, [(1.0, "controller")]
+    )
+    assert code == 0, stderr[-3000:]
+    assert [exe for exe, _ in killed] == ["controller"], stderr[-2000:]
+    assert "respawning it (restart 1)" in stderr
+    statuses = last_statuses(bag)
+    assert statuses["/plant"]["done"] == "true", statuses["/plant"]
+    assert int(statuses["/controller"]["step"]) >= round(duration / 0.01)
+    section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off")
+    assert section["equivalence_max_abs_diff"] == 0.0, section["equivalence_max_abs_diff"]
+    assert not section["violated"], section["min_margin"]
+
+
 def test_estimator_and_mpc_killed_in_a_realtime_run_are_back_to_nominal_within_2_s(
     bundle_file, tmp_path
 ):

@@ -323,7 +323,16 @@ class ControllerLoop:
     deviation from trim; the node adds the trim).
     """
 
-    def __init__(self, nominal, law, scenario, n_pre: int, steps_per_solve: int, realtime: bool):
+    def __init__(
+        self,
+        nominal,
+        law,
+        scenario,
+        n_pre: int,
+        steps_per_solve: int,
+        realtime: bool,
+        join_in_flight: bool = False,
+    ):
         self.nominal = nominal
         self.law = law
         self.n_pre = n_pre
@@ -343,6 +352,12 @@ class ControllerLoop:
         self._plans: dict[int, tuple[np.ndarray, np.ndarray, int]] = {}
         self._sent = -1  # last substep whose x_bar was output
         self._last: list = []
+        # a node started again in flight: its first estimate says where the run is, and
+        # x_bar there comes from the plan of that MPC step (the MPC re-sends its latest
+        # plans when the plant repeats a step), propagated to the substep
+        self.join_in_flight = join_in_flight
+        self.joined = False  # joined a run in flight at a substep > 0
+        self._scenario = scenario
 
     # inputs
     def add_estimate(self, k: int, xhat: np.ndarray) -> list[tuple[str, int, np.ndarray]]:
@@ -352,8 +367,21 @@ class ControllerLoop:
         if k in self._xhat:  # the pending substep again: re-send its nominal state
             self.repeats += 1
             return [("nominal_state", k, self.xbar)] if self._sent >= k else []
+        if self.join_in_flight and self._sent < 0 and not self._xhat and k > self.k:
+            self._join(k)
         self._xhat[k] = xhat
         return self._run()
+
+    def _join(self, k: int) -> None:
+        """Start at substep ``k`` of a run in flight (``join_in_flight``): before the
+        hand-over ``x_bar_k`` is the pre-intercept nominal flown from the scenario's
+        ``x_bar_0``; from it on, the plan's (:meth:`_take_plan`)."""
+        self.joined, self.k = True, k
+        if k < self.n_pre and self.xbar is not None and self.ubar is not None:
+            for _ in range(k):
+                self.xbar = self.nominal.step(self.xbar, self.ubar)
+        elif k >= self.n_pre:
+            self.xbar = None  # from the plan of this MPC step
 
     def add_plan(self, step: int, ubar: np.ndarray, xbar: np.ndarray, mode: int = NOMINAL) -> list:
         """The MPC's ``u_bar``, ``x_bar`` of grid substep ``step`` and its mode (0 plan,
@@ -373,7 +401,10 @@ class ControllerLoop:
                     break
                 self._skip()
                 continue
-            if self.xbar is None:  # initialised from the first measurement
+            if self.xbar is None and self.joined:  # x_bar_k from the plan in use
+                if not self._take_plan(k):
+                    break
+            elif self.xbar is None:  # initialised from the first measurement
                 self.xbar = self._xhat[k].copy()  # x_bar_0 = x_hat_0 = [y_0; 0]
             self._emit_nominal(out)
             if k >= self.n_pre and not self._take_plan(k):

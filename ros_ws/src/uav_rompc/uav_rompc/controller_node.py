@@ -55,7 +55,13 @@ class ControllerNode(GraphNode):
     def _make_loop(self) -> ControllerLoop:
         parts, cfg = self.cfg.model.parts, self.cfg
         return ControllerLoop(
-            parts.nominal, parts.law, cfg.scenario, cfg.n_pre, cfg.steps_per_solve, cfg.realtime
+            parts.nominal,
+            parts.law,
+            cfg.scenario,
+            cfg.n_pre,
+            cfg.steps_per_solve,
+            cfg.realtime,
+            join_in_flight=cfg.join_in_flight,
         )
 
     def _on_estimate(self, msg: bytes) -> None:
