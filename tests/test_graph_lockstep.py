@@ -211,8 +211,10 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
     applied: dict[int, np.ndarray] = {}
     statuses: dict = {}
     listener = _diagnostics_listener(context, statuses)
+    # the graph's writer QoS, its 3-substep deadline included (the plant's reader asks it)
+    h = plant.cfg.bundle.h
     talker = listener.create_publisher(
-        WrenchStamped, topics.COMMAND, qos.writer_qos(topics.COMMAND, "realtime")
+        WrenchStamped, topics.COMMAND, qos.writer_qos(topics.COMMAND, "realtime", h)
     )
     h_ns = plant.cfg.times.h_ns
 
