@@ -77,7 +77,7 @@ class GraphConfig:
     n_pre: int  # substeps before t = 0 (scenario B: 5000)
     steps_per_solve: int  # substeps per MPC step (bundle.substeps)
     diagnostics_period: float
-    trim: np.ndarray  # absolute [T_c0, M_c0] of the glideslope trim (N, N m)
+    trim: np.ndarray  # the UAV: absolute [T_c0, M_c0] of the glideslope trim (N, N m); LTI: 0
     model: Any = None  # rompc_core.runtime_model.RuntimeModel of the bundle
     wire: Wire | None = None  # the plant's topics for the bundle's kind
     wait_for_recorder: bool = False  # every writer waits for the recorder before the run

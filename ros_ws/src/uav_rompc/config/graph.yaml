@@ -1,4 +1,4 @@
-# Parameter file of the uav-rompc node graph: lockstep mode, scenario A.
+# Parameter file of the uav-rompc node graph: lockstep mode, the bundle's default scenario.
 #
 #   plant|estimator|mpc|controller --ros-args --params-file graph.yaml \
 #       [--params-file realtime.yaml] -p bundle_path:=out/controller_bundle.npz
@@ -18,9 +18,11 @@
 #                         exits with an error naming it
 #   expected_config_hash  SHA-256 config hash the bundle must have been built from
 #                         ("" accepts any); report.json has it under meta.bundle_config_hash
-#   scenario              A (paper V.C.1), B (V.C.2, 50 s pre-intercept flight first) or
-#                         state (start at initial_state: dp_x, dp_z, dtheta, dp_x_dot,
-#                         dp_z_dot, dtheta_dot in m, rad, m/s, rad/s, fluid at rest)
+#   scenario              the UAV's bundle: A (paper V.C.1, its default), B (V.C.2, 50 s
+#                         pre-intercept flight first) or state (start at initial_state:
+#                         dp_x, dp_z, dtheta, dp_x_dot, dp_z_dot, dtheta_dot in m, rad,
+#                         m/s, rad/s, fluid at rest); an LTI plant's bundle: spec (its
+#                         default); "" (the default): the bundle's default
 #   mode                  lockstep (the plant steps when the command of the current step
 #                         has arrived) or realtime (wall-clock timers, realtime.yaml)
 #   use_sim_time          (ROS) the nodes keep time by the message stamps; true makes
