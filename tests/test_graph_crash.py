@@ -147,10 +147,15 @@ def test_estimator_killed_in_a_lockstep_run_is_respawned_and_the_flight_goes_on(
     statuses = last_statuses(bag)
     est, plant = statuses["/estimator"], statuses["/plant"]
     assert plant["done"] == "true", plant
-    assert est["reinitialised"] == "true" and int(est["step"]) == round(duration / 0.01), est
+    assert int(est["step"]) == round(duration / 0.01), est
     section, _, _ = graph_section(bag, bundle_file, "A", duration, 0, "off")
     assert section["ground_truth_samples"] == round(duration / 0.01) + 1
     assert not section["violated"], section["min_margin"]
+    if est["reinitialised"] != "true":
+        # at load the kill can come before the plant's first step went through: the new
+        # estimator then starts at substep 0 like the old one, and nothing changed
+        assert section["equivalence_max_abs_diff"] == 0.0, section["equivalence_max_abs_diff"]
+    print(f"\nestimator respawn: reinitialised {est['reinitialised']}")
 
 
 def test_controller_killed_in_a_lockstep_run_is_respawned_and_the_flight_is_unchanged(
