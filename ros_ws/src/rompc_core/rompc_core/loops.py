@@ -58,6 +58,12 @@ Repeats: a message for a substep that was already handled makes a loop return it
 latest output again, so a node re-publishes it; this is how a lockstep graph
 recovers when the plant re-sends the current step after a time-out (a message
 lost at start-up, before discovery had finished).
+
+Joining in flight (a node started again, ``join_in_flight``): the estimator starts from
+``[y_k; 0]`` at its first measurement's substep, the MPC from the controller's nominal
+state at the next grid substep, and the controller at its first estimate's substep with
+the nominal state of the plan in use there (re-sent by the MPC when the plant repeats a
+step) propagated to it: in lockstep the same numbers the old controller had.
 """
 
 from __future__ import annotations
@@ -357,7 +363,6 @@ class ControllerLoop:
         # plans when the plant repeats a step), propagated to the substep
         self.join_in_flight = join_in_flight
         self.joined = False  # joined a run in flight at a substep > 0
-        self._scenario = scenario
 
     # inputs
     def add_estimate(self, k: int, xhat: np.ndarray) -> list[tuple[str, int, np.ndarray]]:
