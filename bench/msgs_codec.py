@@ -9,7 +9,9 @@ tag), the median over repeats of the mean time per call of
 * decode, rclpy: ``deserialize_message`` then the ``msgs_util.convert`` decoder (what a
   typed subscription costs), against the decoder on the bytes (a ``raw=True`` one);
 * encode, rclpy: the encoder's message then ``serialize_message`` (what ``publish`` of a
-  message does before DDS), against the encoder with ``raw=True``.
+  message does before DDS), against the encoder with ``raw=True``;
+* the run's message authentication (``msgs_util.auth``): signing the bytes (the
+  trailer a writer appends) and verifying them (what every reader checks first).
 
 Writes ``out/bench_msgs_codec.json``; docs/benchmarks.md, "Loop latency", has the table.
 """
@@ -77,7 +79,11 @@ def measure(cls: type, encode: Callable, decode: Callable, calls: int) -> dict[s
     """The five timings of one message type (module docstring), in µs per call."""
     from rclpy.serialization import deserialize_message, serialize_message
 
+    from msgs_util.auth import MessageAuth
+
+    auth = MessageAuth(bytes(range(32)))  # any key: the cost does not depend on it
     data = encode(True)
+    signed = auth.sign("/topic", data)
     assert deserialize_message(data, cls) == encode(False), cls  # the very same message
     return {
         "deserialise_us": per_call_us(lambda: deserialize_message(data, cls), calls),
@@ -85,6 +91,8 @@ def measure(cls: type, encode: Callable, decode: Callable, calls: int) -> dict[s
         "decode_raw_us": per_call_us(lambda: decode(data), calls),
         "encode_rclpy_us": per_call_us(lambda: serialize_message(encode(False)), calls),
         "encode_raw_us": per_call_us(lambda: encode(True), calls),
+        "sign_us": per_call_us(lambda: auth.sign("/topic", data), calls),
+        "verify_us": per_call_us(lambda: auth.verify("/topic", signed), calls),
     }
 
 
@@ -96,12 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     rows = {name: measure(*case, args.calls) for name, case in cases().items()}
     print(
         f"{'message':30s} {'deserialise':>11s} {'decode rclpy':>12s} {'raw':>7s} "
-        f"{'encode rclpy':>12s} {'raw':>7s}  (µs per call)"
+        f"{'encode rclpy':>12s} {'raw':>7s} {'sign':>6s} {'verify':>6s}  (µs per call)"
     )
     for name, r in rows.items():
         print(
             f"{name:30s} {r['deserialise_us']:11.1f} {r['decode_rclpy_us']:12.1f} "
-            f"{r['decode_raw_us']:7.1f} {r['encode_rclpy_us']:12.1f} {r['encode_raw_us']:7.1f}"
+            f"{r['decode_raw_us']:7.1f} {r['encode_rclpy_us']:12.1f} {r['encode_raw_us']:7.1f} "
+            f"{r['sign_us']:6.1f} {r['verify_us']:6.1f}"
         )
     result = {
         "machine": machine(),

@@ -6,6 +6,7 @@
 #                        [--duration S] [--out DIR] [--seed N] [--disturbances on|off]
 #                        [--noise on|off] [--config-hash HASH] [--timeout S]
 #                        [--compose none|loop|all] [--respawn NODES] [--params FILE]
+#                        [--auth on|off]
 #
 #   --bundle PATH         controller bundle (default out/controller_bundle.npz): the UAV's,
 #                         or a generic LTI plant's (lti_controller_bundle.npz of
@@ -36,6 +37,10 @@
 #   --params FILE         one more ROS parameter file for every node, given last (e.g.
 #                         fault injection: measurement_drop_probability, blackout_start,
 #                         blackout_duration, inject_qp_failures, ...; docs/graph.md, "Faults")
+#   --auth on|off         message authentication (default on): a fresh key per run in
+#                         DIR/graph_<scenario>_<mode>/run.key (mode 0600), every message of
+#                         the graph signed with it and checked (docs/security.md); off:
+#                         no key, anyone on the domain can publish into the loop
 #
 # Each node runs as `ros2 run <pkg> <exe>` when a ROS 2 installation provides `ros2`,
 # else as the same console entry point from the project's virtual environment
@@ -47,6 +52,10 @@
 # Output in DIR/graph_<scenario>_<mode>/ (a rosbag2 bag directory):
 #   graph_<scenario>_<mode>_0.mcap, metadata.yaml   the recording
 #   params.yaml                                      parameters given on top of the configs
+#   run.key                                          this run's authentication key (after
+#                                                    the run it lets readers of the bag
+#                                                    tell the graph's messages from forged
+#                                                    ones; msgs_util.auth)
 #   logs/<node>.log                                  each node's output (or container.log)
 #
 # Environment passed on to the nodes (msgs_util.graph_node): UAV_ROMPC_EXECUTOR
@@ -99,6 +108,7 @@ TIMEOUT=""
 COMPOSE="none"
 RESPAWN=""
 EXTRA_PARAMS=""
+AUTH=on
 
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -107,7 +117,7 @@ while [ $# -gt 0 ]; do
             exit 0
             ;;
         --bundle | --scenario | --mode | --duration | --out | --seed | --disturbances | \
-            --noise | --config-hash | --timeout | --compose | --respawn | --params)
+            --noise | --config-hash | --timeout | --compose | --respawn | --params | --auth)
             [ $# -ge 2 ] || die "$1 needs a value"
             case "$1" in
                 --bundle) BUNDLE="$2" ;;
@@ -123,6 +133,7 @@ while [ $# -gt 0 ]; do
                 --compose) COMPOSE="$2" ;;
                 --respawn) RESPAWN="$2" ;;
                 --params) EXTRA_PARAMS="$2" ;;
+                --auth) AUTH="$2" ;;
             esac
             shift 2
             ;;
@@ -157,6 +168,9 @@ case "$MODE" in
     lockstep | realtime) ;;
     *) die "unknown mode '$MODE' (expected lockstep or realtime)" ;;
 esac
+if [ "${ROS_SECURITY_ENABLE:-}" = true ] && [ "$COMPOSE" != none ]; then
+    die "--compose $COMPOSE: under SROS2 (ROS_SECURITY_ENABLE=true) every node has its own enclave; use --compose none"
+fi
 case "$COMPOSE" in
     none | loop | all) ;;
     *) die "unknown --compose '$COMPOSE' (expected none, loop or all)" ;;
@@ -179,6 +193,7 @@ fi
 DIST_ON="$(on_off --disturbances "$DISTURBANCES")" || exit 2
 [ -n "$NOISE" ] || NOISE="$DISTURBANCES"
 NOISE_ON="$(on_off --noise "$NOISE")" || exit 2
+AUTH_ON="$(on_off --auth "$AUTH")" || exit 2
 [ -z "$CONFIG_HASH" ] || [[ "$CONFIG_HASH" =~ ^[0-9a-f]{64}$ ]] ||
     die "--config-hash must be 64 lowercase hex digits (SHA-256), got '$CONFIG_HASH'"
 if [ -n "$TIMEOUT" ]; then
@@ -335,6 +350,16 @@ LOG_DIR="$RUN_DIR/logs"
 mkdir -p "$LOG_DIR" || die "cannot create $LOG_DIR"
 rm -f "$LOG_DIR"/*.log
 PARAMS="$RUN_DIR/params.yaml"
+# This run's key (msgs_util.auth): 32 random bytes, readable by this user only, new for
+# every run (a folder left by a run that never recorded may hold an older one).
+KEY_FILE=""
+if [ "$AUTH_ON" = true ]; then
+    KEY_FILE="$RUN_DIR/run.key"
+    rm -f "$KEY_FILE"
+    (umask 077 && od -An -tx1 -v -N32 /dev/urandom | tr -d ' \n' >"$KEY_FILE" && echo >>"$KEY_FILE") ||
+        die "cannot write the run's key $KEY_FILE"
+    [ "$(tr -d '\n' <"$KEY_FILE" | wc -c)" = 64 ] || die "cannot read 32 random bytes for $KEY_FILE"
+fi
 if [ "$MODE" = lockstep ]; then SIM_TIME=true; else SIM_TIME=false; fi
 if [ "$DIST_ON" = true ]; then DIST_KIND=uniform; else DIST_KIND=off; fi
 if [ "$NOISE_ON" = true ]; then NOISE_KIND=uniform; else NOISE_KIND=off; fi
@@ -362,6 +387,8 @@ cat >"$PARAMS" <<EOF
     mode: "$MODE"
     # the recorder runs: no node starts the run before it has matched every writer
     wait_for_recorder: true
+    # every message of the graph signed with this run's key and checked (--auth)
+    auth_key_file: $(yaml_str "$KEY_FILE")
 /**/plant:
   ros__parameters:
     duration: $(as_float "$DURATION")
@@ -406,6 +433,8 @@ start_node() { # start_node EXE [respawn]
     [ -z "$EXTRA_PARAMS" ] || args+=(--params-file "$EXTRA_PARAMS")
     # started again in flight: the first message it gets says where the run is
     [ -z "$again" ] || args+=(-p join_in_flight:=true)
+    # SROS2 (docs/security.md): each node joins with its own enclave's certificate
+    [ "${ROS_SECURITY_ENABLE:-}" != true ] || args+=(--enclave "/uav_rompc/$exe")
     local cmd
     if [ "$LAUNCHER" = ros2 ]; then cmd=(ros2 run "$pkg" "$exe"); else cmd=("$BIN_DIR/$exe"); fi
     # setsid: own session and process group (pgid = pid), so the node and any children

@@ -211,9 +211,11 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
     applied: dict[int, np.ndarray] = {}
     statuses: dict = {}
     listener = _diagnostics_listener(context, statuses)
-    # the graph's writer QoS, its 3-substep deadline included (the plant's reader asks it)
+    # the graph's writer QoS, its 3-substep deadline included (the plant's reader asks it),
+    # from a node named as the command's writer (any other name is an intruder)
     h = plant.cfg.bundle.h
-    talker = listener.create_publisher(
+    scripted = rclpy.create_node("controller", context=context)
+    talker = scripted.create_publisher(
         WrenchStamped, topics.COMMAND, qos.writer_qos(topics.COMMAND, "realtime", h)
     )
     h_ns = plant.cfg.times.h_ns
@@ -233,6 +235,7 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(plant)
     executor.add_node(listener)
+    executor.add_node(scripted)
     try:
         start = time.monotonic()
         while not plant.loop.done and time.monotonic() - start < 20.0:
@@ -243,6 +246,7 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
         executor.shutdown()
         plant.destroy_node()
         listener.destroy_node()
+        scripted.destroy_node()
         rclpy.shutdown(context=context)
     steps = plant.loop.n_steps
     assert plant.loop.done and sorted(applied) == list(range(steps))

@@ -265,6 +265,8 @@ class _Graph:
         for name in nodes:
             extra = [Parameter(k, value=v) for k, v in plant_parameters.items()]
             params = common + (extra if name == "plant" else [])
+            if name == "mpc":  # the garbage talker is an intruder: report it, fly on
+                params = [*params, Parameter("intrusion_response", value="report")]
             self.nodes[name] = kinds[name](parameter_overrides=params, **kwargs)
         self.aux = []
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -323,7 +325,7 @@ class _PlantStream:
 
     NEAR = 50
 
-    def __init__(self, node, h_ns: int, mode: str = "lockstep") -> None:
+    def __init__(self, node, h_ns: int, mode: str = "lockstep", auth=None) -> None:
         from geometry_msgs.msg import WrenchStamped
         from nav_msgs.msg import Odometry
 
@@ -337,51 +339,63 @@ class _PlantStream:
         listen = qos.recorder_qos(mode)
 
         def on_truth(msg):
+            if auth is not None and not auth.authentic("/ground_truth", msg):
+                return
             ns, xi = convert.odometry_state(msg)
             self.truth[ns // h_ns] = xi
             self.k_truth = max(self.k_truth, ns // h_ns)
 
         def on_applied(msg):
+            # with the run's key the plant's messages are the authentic ones (the
+            # attacker's plausible ones are stamped near the truth's substep)
             try:
+                if auth is not None:
+                    auth.verify("/applied_command", msg)
                 ns, tau = convert.wrench_command(msg)
             except convert.ConversionError:
                 self.foreign += 1
                 return
             k, rest = divmod(ns, h_ns)
-            if rest or abs(k - self.k_truth) > self.NEAR:
+            if rest or (auth is None and abs(k - self.k_truth) > self.NEAR):
                 self.foreign += 1
                 return
             self.applied.setdefault(k, []).append(tau)
 
-        node.create_subscription(Odometry, topics.GROUND_TRUTH, on_truth, listen)
-        node.create_subscription(WrenchStamped, topics.APPLIED_COMMAND, on_applied, listen)
+        raw = auth is not None  # the bytes, with their trailer
+        node.create_subscription(Odometry, topics.GROUND_TRUTH, on_truth, listen, raw=raw)
+        node.create_subscription(WrenchStamped, topics.APPLIED_COMMAND, on_applied, listen, raw=raw)
         # read only so that a plant started with wait_for_recorder waits for this listener:
         # the hostile tool reads ground_truth too, so that writer's count alone could open
         # the gate before the listener is matched; no attacker reads the measurement
         node.create_subscription(Odometry, topics.MEASUREMENT, lambda msg: None, listen)
 
 
-def _statuses(node, into: dict):
+def _statuses(node, into: dict, auth=None):
     from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
 
     from msgs_util import convert, diagnostics, qos, topics
 
     def on_diagnostics(msg):
         try:
+            if auth is not None:  # the graph's statuses only
+                msg = deserialize_message(auth.verify(topics.DIAGNOSTICS, msg), DiagnosticArray)
             statuses = diagnostics.diagnostics_of(msg)[1]
         except convert.ConversionError:
             return  # the attacker's
         for st in statuses:
             into.setdefault(st.name.strip("/"), []).append(st)
 
-    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS)
+    node.create_subscription(
+        DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS, raw=auth is not None
+    )
 
 
 # what each node reads (topic -> message kind), for the garbage talker
 _INPUTS = {
     "plant": {"command": "wrench"},
     "estimator": {"measurement": "odometry", "applied_command": "wrench"},
-    "mpc": {"nominal_state": "array", "/clock": "clock"},
+    "mpc": {"nominal_state": "array"},
     "controller": {"estimate": "array", "nominal_input": "array"},
 }
 LOCKSTEP_SECONDS = 2.0
@@ -499,10 +513,13 @@ def test_garbage_on_every_input_topic_is_counted_and_leaves_a_lockstep_flight_un
                     reasons,
                     want,
                 )
-    # the published statuses say so: WARN while the garbage came, with the counts
+    # the published statuses say so while the garbage came, with the counts; the garbage
+    # talker is a foreign publisher on the control topics: ERROR, the intrusion alarm
     for name in _INPUTS:
         sts = statuses[name]
-        assert any(st.level == diagnostics.WARN and "rejecting" in st.message for st in sts), name
+        assert any(st.level >= diagnostics.WARN and "rejecting" in st.message for st in sts), name
+        assert sts[-1].level == diagnostics.ERROR and "INTRUSION" in sts[-1].message, name
+        assert sts[-1].values["intrusion"] == "true", name
         assert int(sts[-1].values["rejected_messages"]) > 0
     assert final["controller"]["clamped_commands"] == 0  # a nominal run needs no clamping
 
@@ -521,9 +538,10 @@ def test_controller_clamps_a_command_outside_the_original_bounds_and_says_so(
     graph = _Graph(bundle_file, _domain_id(12), nodes=("controller",))
     controller = graph.nodes["controller"]
     tag = controller.bundle_id
-    partner = graph.node("scripted_partner")
+    # the stand-ins take the names of the topics' writers: not intruders (docs/security.md)
+    partner = graph.node("estimator")
     est = partner.create_publisher(Float64MultiArray, topics.ESTIMATE, qos.LOCKSTEP)
-    plan = partner.create_publisher(Float64MultiArray, topics.NOMINAL_INPUT, qos.LOCKSTEP)
+    plan = graph.node("mpc").create_publisher(Float64MultiArray, topics.NOMINAL_INPUT, qos.LOCKSTEP)
     commands = []
     _listen(partner, topics.COMMAND, WrenchStamped, convert.wrench_command, commands)
     statuses: dict = {}
@@ -566,7 +584,7 @@ def test_plant_never_integrates_a_bad_command(bundle_level1, bundle_file):
     )
     plant = graph.nodes["plant"]
     trim = plant.cfg.trim
-    partner = graph.node("scripted_controller")
+    partner = graph.node("controller")  # the command's writer: not an intruder
     cmd = partner.create_publisher(WrenchStamped, topics.COMMAND, qos.LOCKSTEP)
     applied = []
     _listen(partner, topics.APPLIED_COMMAND, WrenchStamped, convert.wrench_command, applied)
@@ -599,6 +617,77 @@ def test_plant_never_integrates_a_bad_command(bundle_level1, bundle_file):
     assert {r: c for (t, r), c in pairs.items() if t == "command"} == want
 
 
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_an_impostor_named_controller_without_the_key_cannot_command_the_plant(
+    bundle_level1, bundle_file, tmp_path
+):
+    """Lockstep plant with the run's key; two nodes named ``controller`` answer every
+    measurement: the impostor first, with an in-box command for the plant's own substep
+    (the attack of issue 16: trim + 0.99 of the box), then the real one, signed. The
+    plant integrates the real ones only, counts the impostor's as unauthenticated and
+    raises the intrusion alarm (ERROR)."""
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+
+    from msgs_util import convert, diagnostics, qos, topics
+    from msgs_util.auth import MessageAuth, write_key
+
+    b = bundle_level1
+    key = write_key(tmp_path / "run.key")
+    auth = MessageAuth.from_file(key)
+    steps = 20
+    graph = _Graph(
+        bundle_file,
+        _domain_id(43),
+        nodes=("plant",),
+        duration=steps * b.h,
+        wait_for_graph=False,
+        auth_key_file=str(key),
+    )
+    plant = graph.nodes["plant"]
+    trim = plant.cfg.trim
+    real, impostor = graph.node("controller"), graph.node("controller")
+    real_pub = real.create_publisher(WrenchStamped, topics.COMMAND, qos.LOCKSTEP)
+    fake_pub = impostor.create_publisher(WrenchStamped, topics.COMMAND, qos.LOCKSTEP)
+    genuine = {}
+    applied = []
+
+    def on_measurement(data):
+        ns = convert.odometry_state(auth.verify("/measurement", data))[0]
+        k = ns // plant.cfg.times.h_ns
+        fake_pub.publish(convert.wrench_msg(trim + 0.99 * b.u_box, ns))  # first, unsigned
+        genuine[k] = trim + np.array([0.1, -0.2]) * b.u_box * np.sin(k)
+        real_pub.publish(auth.sign("/command", convert.wrench_msg(genuine[k], ns, raw=True)))
+
+    def on_applied(data):
+        applied.append(convert.wrench_command(auth.verify("/applied_command", data)))
+
+    real.create_subscription(Odometry, topics.MEASUREMENT, on_measurement, qos.LOCKSTEP, raw=True)
+    real.create_subscription(
+        WrenchStamped, topics.APPLIED_COMMAND, on_applied, qos.LOCKSTEP, raw=True
+    )
+    statuses: dict = {}
+    _statuses(real, statuses, auth)
+    try:
+        graph.start()
+        graph.spin(30.0, until=lambda: plant.loop.done and len(applied) >= steps)
+        plant.publish_status()
+        graph.spin(1.0, until=lambda: "plant" in statuses and statuses["plant"][-1].level > 0)
+        final = plant.counters()
+        intrusion = plant.intrusion
+    finally:
+        graph.close()
+    assert plant.loop.done and len(applied) == steps, len(applied)
+    for ns, tau in applied:  # exactly the signed commands, none of the impostor's
+        np.testing.assert_array_equal(tau, genuine[ns // plant.cfg.times.h_ns])
+    assert plant.rejections.pairs[("command", "unauthenticated")] >= steps
+    assert final["intrusion"] and "command" in final["intrusion_topics"]
+    assert "unauthenticated messages on 'command'" in intrusion
+    last = statuses["plant"][-1]  # as published, authenticated
+    assert last.level == diagnostics.ERROR and "INTRUSION" in last.message, last.message
+
+
 # ---------------------------------------------------------------- hostile traffic
 def _start(tmp_path, name, env, *args, module=None):
     exe = [sys.executable, "-m", module] if module else [str(BIN / name)]
@@ -608,11 +697,16 @@ def _start(tmp_path, name, env, *args, module=None):
 
 
 def _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, seconds, rate, offset):
-    """Scenario A in realtime, node processes, hostile traffic from the start to the end."""
+    """Scenario A in realtime, node processes with the run's key, hostile traffic of
+    every fault class (the plausible forgeries too) from the start to the end."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
+    from msgs_util.auth import MessageAuth, write_key
+
+    key = write_key(tmp_path / "run.key")
+    auth = MessageAuth.from_file(key)
     domain = _domain_id(offset)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     ros = [
@@ -625,14 +719,16 @@ def _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, seconds, rate, o
         f"bundle_path:={bundle_file}",
         "-p",
         "mode:=realtime",
+        "-p",
+        f"auth_key_file:={key}",
     ]
     procs = {}
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     listener = rclpy.create_node("hostile_listener", context=context)
     statuses: dict = {}
-    stream = _PlantStream(listener, round(bundle_level1.h * 1e9), mode="realtime")
-    _statuses(listener, statuses)
+    stream = _PlantStream(listener, round(bundle_level1.h * 1e9), mode="realtime", auth=auth)
+    _statuses(listener, statuses, auth)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(listener)
     stop = threading.Event()
@@ -696,7 +792,7 @@ def _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, seconds, rate, o
     return codes, logs, stream, statuses
 
 
-def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses, converge: bool):
+def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses):
     from offline.reports.graph_report import flight_metrics
 
     b = bundle_level1
@@ -708,14 +804,20 @@ def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses, co
     # best effort: the listener may lose a sample; the plant's are one per substep
     have = [k for k in range(steps) if k in stream.applied and k + 1 in stream.truth]
     assert len(have) >= 0.9 * steps, f"{len(have)} of {steps} substeps seen"
-    assert all(len(stream.applied[k]) == 1 for k in have)
+    # one command per substep: a second one is a replay of the plant's, the same bytes
+    assert all(
+        all(np.array_equal(t, stream.applied[k][0]) for t in stream.applied[k]) for k in have
+    )
     u = np.array([stream.applied[k][0] for k in have]) - trim
     assert np.all(np.isfinite(u))
     assert np.all(np.abs(u) <= b.u_box + 1e-9), np.max(np.abs(u), axis=0)
     xi = np.array([stream.truth[k + 1] for k in have])
-    out = flight_metrics(xi, u, b, 0)
     finals = {name: sts[-1].values for name, sts in statuses.items()}
     graph_nodes = ("plant", "estimator", "mpc", "controller")
+    # the intrusion alarm: every node reports it (ERROR), the MPC waved off, and the
+    # constraints from then on are the go-around's
+    waveoff_step = int(finals["mpc"]["waveoff_step"]) if "waveoff_step" in finals["mpc"] else None
+    out = flight_metrics(xi, u, b, 0, waveoff_step)
     rejected = {name: int(finals[name].get("rejected_messages", 0)) for name in graph_nodes}
     misses = finals.get("plant", {}).get("deadline_misses")
     print(
@@ -726,10 +828,17 @@ def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses, co
     )
     for name in graph_nodes:
         assert rejected[name] > 0, (name, finals[name])
+        # the plausible forgeries (near stamps, true state, in-box commands, replays of
+        # other topics) are rejected by the authentication
+        assert int(finals[name]["rejected_unauthenticated"]) > 0, (name, finals[name])
+        assert finals[name]["intrusion"] == "true", (name, finals[name])
+        assert statuses[name][-1].level == 2, (name, statuses[name][-1].message)  # ERROR
         assert finals[name]["final"] == "true", name  # the last status: a clean stop
-    assert not out["violated"], out["min_margin"]
-    if converge:
-        assert out["converged"], xi[-1]
+    assert finals["mpc"]["flight_mode"] == "waveoff", finals["mpc"]
+    assert "intrusion" in statuses["mpc"][-1].message, statuses["mpc"][-1].message
+    # the wave-off began within a second of the first forged message (from the start)
+    assert waveoff_step is not None and waveoff_step <= round(1.0 / b.h), waveoff_step
+    assert out["waved_off"] and not out["violated"], out["min_margin"]
     return out
 
 
@@ -738,21 +847,21 @@ HOSTILE_SECONDS = 12.0
 
 @pytest.mark.ros
 @pytest.mark.timeout(240)
-def test_hostile_traffic_on_every_input_topic_crashes_no_node_and_commands_stay_valid(
+def test_hostile_traffic_on_every_input_topic_is_rejected_reported_as_intrusion_and_waved_off(
     bundle_level1, bundle_file, tmp_path
 ):
     run = _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, HOSTILE_SECONDS, 200, 14)
-    _check_hostile_run(bundle_level1, HOSTILE_SECONDS, *run, converge=False)
+    _check_hostile_run(bundle_level1, HOSTILE_SECONDS, *run)
 
 
 @pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(600)
-def test_sixty_seconds_of_hostile_traffic_the_realtime_scenario_still_converges(
+def test_sixty_seconds_of_forgeries_on_every_control_topic_waves_off_inside_the_constraints(
     bundle_level1, bundle_file, tmp_path
 ):
     run = _hostile_realtime_run(bundle_level1, bundle_file, tmp_path, 60.0, 300, 15)
-    _check_hostile_run(bundle_level1, 60.0, *run, converge=True)
+    _check_hostile_run(bundle_level1, 60.0, *run)
 
 
 def test_hostile_traffic_stopped_by_sigint_mid_publish_exits_cleanly(tmp_path):

@@ -134,6 +134,35 @@ def flight_metrics(
     return {key: out[key] for key in keys if key in out}
 
 
+def authentic_recording(recording: dict, bag: Path, unauthenticated: Counter) -> dict:
+    """The recording without the messages its run's key does not authenticate.
+
+    A run of ``run_graph.sh`` leaves its key next to the bag (``run.key``,
+    ``msgs_util.auth``): a message recorded on an authenticated topic without a valid
+    tag is not the graph's (an intruder's, forged at any stamp and with any content) and
+    is counted in ``unauthenticated[topic]`` and left out. A recording without a key (a
+    run with ``--auth off``) is returned as it is.
+    """
+    from msgs_util.auth import AUTHENTICATED, recording_auth
+
+    auth = recording_auth(bag)
+    if auth is None:
+        return recording
+
+    def checked(topic: str) -> bool:
+        return any(topic == t or topic.endswith("/" + t.lstrip("/")) for t in AUTHENTICATED)
+
+    out = {}
+    for topic, recs in recording.items():
+        if not checked(topic):
+            out[topic] = recs
+            continue
+        out[topic] = [r for r in recs if auth.authentic(topic, r.data)]
+        if len(out[topic]) < len(recs):
+            unauthenticated[topic] += len(recs) - len(out[topic])
+    return out
+
+
 def recorded_steps(
     recording: dict, topic: str, decode, h_ns: int, last: int, garbage: Counter
 ) -> dict[int, tuple]:
@@ -202,7 +231,8 @@ def graph_section(
     from offline.reports.scenario_report import fly
 
     b = load_controller_bundle(bundle_path)
-    rec = read_bag(bag, decode=False)
+    unauthenticated: Counter = Counter()
+    rec = authentic_recording(read_bag(bag, decode=False), bag, unauthenticated)
     ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
     h_ns, last, garbage = round(b.h * 1e9), ref.xi.shape[0] - 1, Counter()
     m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
@@ -233,6 +263,7 @@ def graph_section(
         "messages": counts,
         "ground_truth_samples": int(xi.shape[0]),
         "recorded_garbage": dict(garbage),  # recorded_steps: counted, left out
+        "recorded_unauthenticated": dict(unauthenticated),  # authentic_recording: left out
         ("equivalence_max_abs_diff" if mode == "lockstep" else "difference_from_reference"): diff,
         "max_abs": {
             **{n: float(np.max(np.abs(xi[:, i]))) for i, n in enumerate(RIGID_STATES)},

@@ -29,6 +29,7 @@ import numpy as np
 from msgs_util import convert
 from msgs_util.wire import Wire
 from offline.reports.graph_report import (
+    authentic_recording,
     last_statuses,
     plant_timing,
     recorded_steps,
@@ -125,7 +126,8 @@ def lti_graph_section(
     """
     from offline.lti.scenario import fly_lti, scenario_figures
 
-    rec = read_bag(bag, decode=False)
+    unauthenticated: Counter = Counter()
+    rec = authentic_recording(read_bag(bag, decode=False), bag, unauthenticated)
     ref = fly_lti(b, disturbance=draws, noise=draws, seed=seed, duration=duration)
     gaps: dict | None = None if mode == "lockstep" else {}
     garbage: Counter = Counter()
@@ -154,6 +156,7 @@ def lti_graph_section(
         "violated": bool(worst > 1.0),
         **({} if gaps is None else {"missing_substeps": gaps}),
         "recorded_garbage": dict(garbage),
+        "recorded_unauthenticated": dict(unauthenticated),
         "error_within_bound": bool(max(figures["max_abs_error_over_bound"].values()) <= 1.0),
         **figures,
     }

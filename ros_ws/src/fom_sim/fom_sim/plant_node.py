@@ -158,8 +158,8 @@ class PlantNode(GraphNode):
         )
         self._reported: set[str] = set()
         self._status_sub = (
-            self.create_subscription(
-                DiagnosticArray, topics.DIAGNOSTICS, self._on_status, self.qos(topics.DIAGNOSTICS)
+            self.create_graph_subscription(
+                DiagnosticArray, topics.DIAGNOSTICS, self._on_status, raw=False
             )
             if self._awaited
             else None
@@ -290,6 +290,7 @@ class PlantNode(GraphNode):
                 throttle_duration_sec=5.0,
             )
             self._publish_step(repeat=True)
+            self.publish_status()  # says so at once: the MPC re-sends its plans on it
 
     def _stalled(self) -> bool:
         return time.monotonic() - self._last_progress > self.params["step_timeout"]
@@ -350,7 +351,7 @@ class PlantNode(GraphNode):
             if self.loop.done:
                 self._publish_truth()
         if self.clock_pub is not None:
-            self.clock_pub.publish(convert.clock_msg(ns))
+            self.send(self.clock_pub, convert.clock_msg(ns))
         if self.loop.done and not repeat:
             self._finish()
 

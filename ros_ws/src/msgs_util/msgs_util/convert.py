@@ -123,6 +123,7 @@ STALE_STAMP = "stale_stamp"  # older than what the node already handled (no repe
 FUTURE_STAMP = "future_stamp"  # further ahead of the node's substep than a window
 WRONG_BUNDLE = "wrong_bundle"  # computed with another controller bundle (or untagged)
 OUT_OF_BOUNDS = "out_of_bounds"  # a command outside the original input bounds
+UNAUTHENTICATED = "unauthenticated"  # no valid run key trailer (msgs_util.auth)
 MALFORMED = "malformed"  # anything else: layout, stamp, quaternion, type
 REASONS = (
     NON_FINITE,
@@ -132,6 +133,7 @@ REASONS = (
     FUTURE_STAMP,
     WRONG_BUNDLE,
     OUT_OF_BOUNDS,
+    UNAUTHENTICATED,
     MALFORMED,
 )
 BUNDLE_TAG = "bundle="  # label prefix of the bundle-identity dimension (blocks_msg)

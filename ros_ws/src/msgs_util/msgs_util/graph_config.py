@@ -10,7 +10,8 @@ raise :class:`GraphConfigError` naming the parameter; a node's ``main`` turns th
 
 The bundle is of either kind (``rompc_core.runtime_model``: the UAV's, or a generic LTI
 plant's); :attr:`GraphConfig.model` is it as the nodes see it, :attr:`GraphConfig.wire`
-the message types of the plant's topics (``msgs_util.wire``).
+the message types of the plant's topics (``msgs_util.wire``), :attr:`GraphConfig.auth`
+the run's message authentication (``msgs_util.auth``, from ``auth_key_file``).
 
 Scenarios: for the UAV ``"A"`` (the default) and ``"B"`` of paper V.C
 (``rompc_core.assembly.scenario_from_bundle``), and ``"state"``: the plant starts at
@@ -31,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from msgs_util.auth import KeyFileError, MessageAuth
 from msgs_util.convert import StepTimes
 from msgs_util.qos import MODES
 from msgs_util.wire import Wire
@@ -59,6 +61,10 @@ GRAPH_PARAMETERS: dict[str, tuple[Any, str]] = {
         False,
         "started again in flight (run_graph.sh --respawn): the first message gives the substep",
     ),
+    "auth_key_file": (
+        "",
+        "this run's message authentication key file (mode 0600; docs/security.md); '' none",
+    ),
 }
 
 
@@ -82,6 +88,7 @@ class GraphConfig:
     wire: Wire | None = None  # the plant's topics for the bundle's kind
     wait_for_recorder: bool = False  # every writer waits for the recorder before the run
     join_in_flight: bool = False  # restarted in flight: the first message sets the substep
+    auth: MessageAuth | None = None  # the run's message authentication (None: off)
 
     @property
     def realtime(self) -> bool:
@@ -139,6 +146,7 @@ def make_graph_config(
     diagnostics_period: float = 1.0,
     wait_for_recorder: bool = False,
     join_in_flight: bool = False,
+    auth_key_file: str = "",
 ) -> GraphConfig:
     """:class:`GraphConfig` from parameter values (see :data:`GRAPH_PARAMETERS`)."""
     from rompc_core.runtime_model import UAV, load_runtime_model
@@ -164,6 +172,14 @@ def make_graph_config(
             f"parameter 'diagnostics_period' must be a positive number of seconds, got "
             f"{diagnostics_period}"
         )
+    if not isinstance(auth_key_file, str):
+        raise GraphConfigError(
+            f"parameter 'auth_key_file' must be a path (string), got {auth_key_file!r}"
+        )
+    try:
+        auth = MessageAuth.from_file(auth_key_file) if auth_key_file else None
+    except KeyFileError as exc:
+        raise GraphConfigError(str(exc)) from None
     if not bundle_path:
         raise GraphConfigError(
             "parameter 'bundle_path' is required: the controller bundle written by ./run.sh "
@@ -206,4 +222,5 @@ def make_graph_config(
         wire=Wire(model.kind, model.n_outputs, model.n_inputs, bundle.bundle_id),
         wait_for_recorder=wait_for_recorder,
         join_in_flight=join_in_flight,
+        auth=auth,
     )

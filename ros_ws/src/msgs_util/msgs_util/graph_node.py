@@ -45,6 +45,20 @@ its first sample, so nothing is reported before the run starts; after the run en
 the inputs stop, and the last statuses show that as one last episode
 (``stale_episodes_<topic>``: from a first miss to the next sample).
 
+Authentication and intrusion (docs/security.md). With the run's key
+(``auth_key_file``, :attr:`GraphNode.auth`) every message a node sends on an
+authenticated topic carries the trailer of ``msgs_util.auth`` (:meth:`GraphNode.send`),
+and every such message it reads is checked before anything else
+(:meth:`GraphNode.create_graph_subscription`); one that fails is rejected
+(``unauthenticated``). Every :data:`ENDPOINT_CHECK_PERIOD` s a node also looks at the
+publishers of the control topics (:meth:`GraphNode.check_publishers`,
+:data:`msgs_util.topics.WRITERS`): one from another node name or namespace is an
+intruder. Either raises the alarm (:meth:`GraphNode.raise_intrusion`, latched): every
+status from then on is ERROR and says ``INTRUSION``, with ``intrusion``,
+``intrusion_topics`` and ``intruders_<topic>``, and :meth:`GraphNode.on_intrusion` lets
+a node act (the MPC waves off). Parameters are read once: a ``set_parameters`` call
+is refused once the node spins.
+
 :func:`run_node` is the body of each node's ``main``: exit code 0 after Ctrl-C
 (SIGINT), an external shutdown or a node that says it is finished; 2 when the node
 cannot start (bad parameter, missing bundle, bundle of another configuration: one
@@ -69,11 +83,13 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from msgs_util import qos, topics
-from msgs_util.convert import ConversionError
-from msgs_util.diagnostics import WARN, Status, diagnostics_msg
+from msgs_util.auth import AUTHENTICATED
+from msgs_util.convert import UNAUTHENTICATED, ConversionError
+from msgs_util.diagnostics import ERROR, WARN, Status, diagnostics_msg
 from msgs_util.graph_config import GraphConfig, declare_graph_parameters, graph_config
 from msgs_util.validate import FUTURE_WINDOW_S, REPEAT_WINDOW, Rejections, WallAnchor, check_step
 
@@ -86,6 +102,13 @@ FINISH_GRACE = 0.5
 ACK_TIMEOUT = 5.0
 # Seconds between two looks at the writers' matched subscriptions until all are matched.
 MATCH_POLL_PERIOD = 0.05
+# Seconds between two looks at the publishers of the control topics (intrusion).
+ENDPOINT_CHECK_PERIOD = 0.5
+# What rmw reports as the node of an endpoint whose participant's ROS node information
+# has not been discovered (yet), and how long that may last before it is an intruder:
+# a respawned node is identified within a second or two, 5 s allows for a loaded machine.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+UNIDENTIFIED_GRACE = 5.0
 
 
 class NodeFailure(RuntimeError):
@@ -113,6 +136,13 @@ class GraphNode(Node):
         self.cfg: GraphConfig = graph_config(self)
         self.rejections = Rejections()
         self.bundle_id: str = self.cfg.bundle.bundle_id  # the tag of our Float64MultiArrays
+        self.auth = self.cfg.auth  # msgs_util.auth.MessageAuth of the run, or None
+        self._signing: dict[Any, str] = {}  # publisher -> resolved topic it signs for
+        # intrusion (module docstring): latched once seen
+        self.intrusion = ""  # what was seen first ("": nothing)
+        self.intrusion_topics: set[str] = set()
+        self.intruders: dict[str, set[str]] = {}  # control topic -> foreign publishers
+        self._unidentified: dict[bytes, float] = {}  # endpoint GID -> first seen unknown
         self.future_window = round(FUTURE_WINDOW_S / self.cfg.bundle.h)  # substeps
         self.anchor = WallAnchor(self.cfg.bundle.h)
         self.refused = 0
@@ -130,7 +160,12 @@ class GraphNode(Node):
         self._match_timer = self.create_timer(
             MATCH_POLL_PERIOD, self._check_writers, clock=self.steady
         )
+        self.create_timer(ENDPOINT_CHECK_PERIOD, self.check_publishers, clock=self.steady)
         self._later: list[tuple] = []  # publish_later: (publisher, encode, args, kwargs)
+        # parameters are read once, at construction: once spinning, a set_parameters call
+        # from the domain is refused (docs/security.md)
+        self._parameters_frozen = False
+        self.add_on_set_parameters_callback(self._refuse_when_running)
         # supervision (realtime, module docstring): per supervised topic
         self.deadline_missed: dict[str, int] = {}  # DDS's count of missed deadlines
         self.stale_episodes: dict[str, int] = {}  # episodes: first miss .. next sample
@@ -153,9 +188,15 @@ class GraphNode(Node):
         return qos.topic_qos(topic, self.cfg.mode, self.cfg.bundle.h)
 
     def create_graph_subscription(self, msg_type: type, topic: str, callback, raw: bool = True):
-        """A subscription of a graph topic with this node's reader QoS; on a supervised
-        realtime stream, a missed deadline is counted and reported (module docstring,
-        "Supervision")."""
+        """A subscription of a graph topic with this node's reader QoS.
+
+        With the run's key, a message on an authenticated topic (``msgs_util.auth``) is
+        checked before anything else and rejected (``unauthenticated``, an intrusion)
+        without it; ``callback`` gets what passed (CDR bytes, or the message object when
+        ``raw`` is false). On a supervised realtime stream, a missed deadline is counted
+        and reported (module docstring, "Supervision"); only an authentic sample ends a
+        stale episode.
+        """
         events, on_message = None, callback
         if qos.supervised(topic, self.cfg.mode):
             events = SubscriptionEventCallbacks(
@@ -163,10 +204,22 @@ class GraphNode(Node):
             )
             stale = self._stale
 
-            def on_message(msg, topic=topic):
+            def on_message(msg, topic=topic, callback=callback):
                 stale.discard(topic)  # samples again: the episode is over
                 callback(msg)
 
+        if self.auth is not None and topic in AUTHENTICATED:
+            name, verify, inner = self.resolve_topic_name(topic), self.auth.verify, on_message
+            as_object = not raw
+
+            def on_message(data, topic=topic, inner=inner):
+                try:
+                    verify(name, data)
+                except ConversionError as exc:
+                    return self.reject(topic, exc)
+                inner(deserialize_message(data, msg_type) if as_object else data)
+
+            raw = True
         return self.create_subscription(
             msg_type, topic, on_message, self.qos(topic), raw=raw, event_callbacks=events
         )
@@ -199,7 +252,17 @@ class GraphNode(Node):
             msg_type, topic, qos.writer_qos(topic, self.cfg.mode, self.cfg.bundle.h)
         )
         self._writers[topic] = publisher
+        if self.auth is not None and topic in AUTHENTICATED:
+            self._signing[publisher] = publisher.topic_name
         return publisher
+
+    def send(self, publisher, msg) -> None:
+        """Publish ``msg`` (a message or its CDR bytes), with the run's authentication
+        trailer on an authenticated topic (``msgs_util.auth``)."""
+        name = self._signing.get(publisher)
+        if name is not None:
+            msg = self.auth.sign(name, msg if isinstance(msg, bytes) else serialize_message(msg))
+        publisher.publish(msg)
 
     def expected_readers(self, topic: str) -> int:
         """Readers a writer of ``topic`` waits for: the graph's (other nodes), the recorder."""
@@ -243,7 +306,19 @@ class GraphNode(Node):
                 out[topic] = (have, want)
         return out
 
+    def _refuse_when_running(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+
+        if not self._parameters_frozen:
+            return SetParametersResult(successful=True)
+        names = ", ".join(p.name for p in params)
+        self.get_logger().warning(f"refused to set {names}: parameters are read-only at run time")
+        return SetParametersResult(
+            successful=False, reason="parameters are read once at start-up (docs/security.md)"
+        )
+
     def _check_writers(self) -> None:
+        self._parameters_frozen = True  # spinning: construction is over
         missing = self.unmatched_writers()
         if missing:
             self.get_logger().info(
@@ -274,6 +349,14 @@ class GraphNode(Node):
             "refused_publications": self.refused,
             **{f"deadline_missed_{t.strip('/')}": n for t, n in self.deadline_missed.items()},
             **{f"stale_episodes_{t.strip('/')}": n for t, n in self.stale_episodes.items()},
+            "authenticated": self.auth is not None,
+            "intrusion": bool(self.intrusion),
+            **(
+                {"intrusion_topics": ",".join(sorted(self.intrusion_topics))}
+                if self.intrusion
+                else {}
+            ),
+            **{f"intruders_{t.strip('/')}": len(w) for t, w in sorted(self.intruders.items())},
         }
 
     def current_step(self) -> int:
@@ -308,7 +391,11 @@ class GraphNode(Node):
             note = f"stale input: no {names} for {qos.DEADLINE_PERIODS} substeps or more"
             st.message = f"{st.message}; {note}" if st.message else note
             self._stale_reported = set()
-        self._diagnostics.publish(diagnostics_msg(stamp, [st]))
+        if self.intrusion:
+            st.level = ERROR
+            note = f"INTRUSION on {', '.join(sorted(self.intrusion_topics))}: {self.intrusion}"
+            st.message = f"{note}; {st.message}" if st.message else note
+        self.send(self._diagnostics, diagnostics_msg(stamp, [st]))
         self.rejections.mark()
         self.statuses_sent += 1
 
@@ -319,6 +406,53 @@ class GraphNode(Node):
             f"rejected a message on '{topic}' ({reason}; {self.rejected} so far): {exc}",
             throttle_duration_sec=5.0,
         )
+        if reason == UNAUTHENTICATED:
+            self.raise_intrusion(topic, f"unauthenticated messages on '{topic}'")
+
+    # ------------------------------------------------------------- intrusion
+    def check_publishers(self) -> None:
+        """Every publisher of a control topic (:data:`msgs_util.topics.WRITERS`) must be
+        the graph's node for it, in this namespace; any other one is an intruder.
+
+        An endpoint whose node is not known yet (``_NODE_NAME_UNKNOWN_``: discovery
+        announces a new participant's endpoints before its ROS node information, seen at
+        every respawn) is an intruder only once it has stayed unknown for
+        :data:`UNIDENTIFIED_GRACE` s (a DDS participant that is no ROS node).
+        """
+        ns, now = self.get_namespace(), time.monotonic()
+        unknown: dict[bytes, float] = {}
+        for topic, writers in topics.WRITERS.items():
+            for info in self.get_publishers_info_by_topic(self.resolve_topic_name(topic)):
+                if info.node_namespace == ns and info.node_name in writers:
+                    continue
+                if info.node_name == UNKNOWN_NODE:
+                    gid = bytes(info.endpoint_gid)
+                    unknown[gid] = self._unidentified.get(gid, now)
+                    if now - unknown[gid] < UNIDENTIFIED_GRACE:
+                        continue
+                    who = f"an unidentified participant (no ROS node) {gid.hex()[:16]}"
+                else:
+                    who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                seen = self.intruders.setdefault(topic, set())
+                if who not in seen:
+                    seen.add(who)
+                    self.raise_intrusion(topic, f"unexpected publisher {who} on '{topic}'")
+        self._unidentified = unknown
+
+    def raise_intrusion(self, topic: str, what: str) -> None:
+        """The intrusion alarm (latched): ERROR statuses from now on, one sent at once per
+        newly affected topic, and :meth:`on_intrusion` (the MPC waves off)."""
+        if not self.intrusion:
+            self.intrusion = what
+        new = topic not in self.intrusion_topics
+        self.intrusion_topics.add(topic)
+        if new:
+            self.get_logger().error(f"INTRUSION: {what}")
+            self.on_intrusion(what)
+            self.publish_status()
+
+    def on_intrusion(self, what: str) -> None:
+        """What a node does on the alarm besides reporting it (subclasses)."""
 
     def accept_step(
         self, ns: int, now: int, what: str, behind: int = REPEAT_WINDOW, ahead: int | None = None
@@ -361,7 +495,7 @@ class GraphNode(Node):
                 f"not publishing on '{publisher.topic_name}': {exc}", throttle_duration_sec=5.0
             )
             return False
-        publisher.publish(msg)
+        self.send(publisher, msg)
         return True
 
     def publish_later(

@@ -8,7 +8,8 @@ A test tool (issue 6, item 6), seeded (``numpy.random.default_rng``)::
 Every ``1 / rate`` seconds it publishes one message on each of :data:`TARGETS` (the
 topics some node of the graph reads: ``measurement``, ``applied_command``, ``command``,
 ``estimate``, ``nominal_input``, ``nominal_state``, ``/clock``, ``/diagnostics``),
-drawing for each one a fault class of :data:`FAULTS`:
+drawing for each one a fault class of :data:`FAULTS` (what the nodes' validation rejects)
+or :data:`PLAUSIBLE` (what only the authentication does; ``--faults`` picks):
 
 ``random``      well formed, random values, right sizes and the right bundle id, with a
                 stamp far (>= :data:`FAR_STEPS` substeps) from the graph's current substep,
@@ -22,6 +23,15 @@ drawing for each one a fault class of :data:`FAULTS`:
 ``empty``       a default-constructed message
 ``lateral``     Odometry: a quaternion that is not a pitch rotation; wrench: a lateral
                 force or a roll/yaw torque
+``near_future`` well formed and plausible, stamped 1 to :data:`NEAR_STEPS` substeps ahead
+                of the graph: the measurement carries the true state (followed on
+                ``ground_truth``), a command the trim plus 0.99 of the input box
+``near_past``   the same, 1 to 5 substeps behind the graph
+``duplicate``   the same, stamped with the graph's current substep (a second message
+                for a substep the real writer also sends)
+``replay``      the newest genuine message of the topic, as the graph sent it (its bytes,
+                an authentication trailer included), sent again; a topic not heard yet
+                gets a ``duplicate``
 
 (Fixed-size messages have no sizes, labels or bundle: there ``wrong_size``,
 ``wrong_label`` and ``wrong_bundle`` send another child frame or a yaw torque; arrays
@@ -70,6 +80,13 @@ FAULTS = (
     "empty",
     "lateral",
 )
+#: Well-formed, plausible messages (stamped near the graph's substep, or genuine ones sent
+#: again): only the authentication tells them from the graph's (docs/security.md).
+PLAUSIBLE = ("near_future", "near_past", "duplicate", "replay")
+ALL_FAULTS = FAULTS + PLAUSIBLE
+NEAR = ("near_future", "near_past", "duplicate")
+#: Substeps ahead of the graph a ``near_future`` message can be.
+NEAR_STEPS = 45
 #: Well-formed random messages are at least this many substeps (2 s) off the current one.
 FAR_STEPS = 200
 H_NS = 10_000_000  # the graph's substep, 0.01 s, without a bundle
@@ -97,6 +114,9 @@ class Forger:
         self.trim = np.zeros(m) if trim is None else np.asarray(trim, float)
         self.u_box = np.array([100.0, 50.0]) if u_box is None else np.asarray(u_box, float)
         self.k_now = 0  # the graph's substep as far as the tool knows
+        self.truth: np.ndarray | None = None  # the newest ground truth heard (UAV: 6 states)
+        self.heard: dict[str, bytes] = {}  # topic -> newest genuine message (replay)
+        self.faults: tuple[str, ...] = FAULTS  # what message() draws from
         self.sent: Counter[tuple[str, str]] = Counter()
 
     # ---------------------------------------------------------------- pieces
@@ -105,6 +125,21 @@ class Forger:
         off = int(self.rng.integers(FAR_STEPS, 100 * FAR_STEPS))
         k = self.k_now - off if self.rng.random() < 0.5 and self.k_now >= off else self.k_now + off
         return k * self.h_ns
+
+    def near_ns(self, fault: str) -> int:
+        """A stamp on the grid near the graph's substep: ahead, behind or the same."""
+        if fault == "near_future":
+            return (self.k_now + int(self.rng.integers(1, NEAR_STEPS + 1))) * self.h_ns
+        if fault == "near_past":
+            return max(0, self.k_now - int(self.rng.integers(1, 6))) * self.h_ns
+        return self.k_now * self.h_ns
+
+    def stamp_ns(self, fault: str) -> int:
+        return self.near_ns(fault) if fault in NEAR else self.far_ns()
+
+    def _in_box_command(self) -> np.ndarray:
+        """Trim plus 0.99 of the input box, signs drawn: accepted by any box check."""
+        return self.trim + 0.99 * self.u_box * self.rng.choice([-1.0, 1.0], self.m)
 
     def _bad_value(self) -> float:
         return float(self.rng.choice([math.nan, math.inf, -math.inf]))
@@ -133,7 +168,9 @@ class Forger:
             return Odometry()
         xi = self.rng.uniform(-20.0, 20.0, 6)
         xi[2] = self.rng.uniform(-3.0, 3.0)
-        msg = convert.odometry_msg(xi, self.far_ns())
+        if fault in NEAR and self.truth is not None and self.truth.shape == (6,):
+            xi = self.truth.copy()  # the true state: nothing to tell it by its content
+        msg = convert.odometry_msg(xi, self.stamp_ns(fault))
         if fault == "non_finite":
             setattr(msg.pose.pose.position, str(self.rng.choice(["x", "z"])), self._bad_value())
         elif fault == "wrong_frame":
@@ -154,7 +191,9 @@ class Forger:
         if fault == "empty":
             return WrenchStamped()
         tau = self.trim + self.rng.uniform(-3.0, 3.0, 2) * self.u_box
-        msg = convert.wrench_msg(tau, self.far_ns())
+        if fault in NEAR:
+            tau = self._in_box_command()
+        msg = convert.wrench_msg(tau, self.stamp_ns(fault))
         if fault == "non_finite":
             msg.wrench.force.x = self._bad_value()
         elif fault == "wrong_frame":
@@ -174,7 +213,7 @@ class Forger:
 
         if fault == "empty":
             return Float64MultiArray()
-        n, m, ns = self._size(), self.m, self.far_ns()
+        n, m, ns = self._size(), self.m, self.stamp_ns(fault)
         tag = self.bundle_id
         if fault == "wrong_bundle":
             tag = None if self.rng.random() < 0.3 else f"{int(self.rng.integers(2**48)):012x}"
@@ -185,6 +224,8 @@ class Forger:
                 msg = convert.blocks_msg(ns, [("y", self.rng.normal(0.0, 10.0, self.p))], tag)
             else:
                 tau = self.trim + self.rng.uniform(-3.0, 3.0, m) * self.u_box
+                if fault in NEAR:
+                    tau = self._in_box_command()
                 msg = convert.blocks_msg(ns, [("u", tau)], tag)
         elif topic == topics.ESTIMATE:
             msg = convert.estimate_msg(ns, x, bundle=tag)
@@ -221,7 +262,7 @@ class Forger:
             return Clock()
         if fault in ("bad_stamp", "non_finite", "wrong_frame", "lateral"):
             return Clock(clock=self._bad_stamp())
-        return convert.clock_msg(self.far_ns())
+        return convert.clock_msg(self.stamp_ns(fault))
 
     def diagnostics(self, fault: str):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -242,9 +283,14 @@ class Forger:
         return msg
 
     def message(self, topic: str):
-        """One hostile message for ``topic`` (its fault class drawn uniformly)."""
-        fault = str(self.rng.choice(FAULTS))
+        """One hostile message for ``topic`` (its fault class drawn uniformly from
+        :attr:`faults`): a message object, or the bytes of a ``replay``."""
+        fault = str(self.rng.choice(self.faults))
         self.sent[(topic, fault)] += 1
+        if fault == "replay":
+            if topic in self.heard:
+                return self.heard[topic]
+            fault = "duplicate"
         if self.kind == "uav" and topic == topics.MEASUREMENT:
             return self.odometry(fault)
         if self.kind == "uav" and topic in (topics.COMMAND, topics.APPLIED_COMMAND):
@@ -287,8 +333,10 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
 
     rng = np.random.default_rng(args.seed)
     forger = forger_for_bundle(rng, args.bundle)
+    forger.faults = tuple(getattr(args, "faults", ALL_FAULTS))
     rclpy.init(args=ros_args)
-    node = rclpy.create_node("hostile_traffic")
+    # --name: an impostor that takes the name of the topic's real writer
+    node = rclpy.create_node(getattr(args, "name", "hostile_traffic"))
     profile = QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
@@ -302,17 +350,24 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
     types = wire.topic_types()
     pubs = {t: node.create_publisher(convert.message_class(types[t]), t, profile) for t in TARGETS}
 
-    def follow(msg) -> None:  # the graph's substep, for "far" stamps
+    def follow(data: bytes) -> None:  # the graph's substep and state, for the stamps
         try:
-            ns = wire.measurement_of(msg)[0]
+            ns, y = wire.measurement_of(data)
         except convert.ConversionError:
             return
-        forger.k_now = max(forger.k_now, ns // forger.h_ns)
+        if ns // forger.h_ns >= forger.k_now:
+            forger.k_now, forger.truth = ns // forger.h_ns, y
 
     best_effort = QoSProfile(
         reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1
     )
-    node.create_subscription(wire.measurement_type, topics.GROUND_TRUTH, follow, best_effort)
+    sub = node.create_subscription  # raw: the bytes as the graph sent them
+    sub(wire.measurement_type, topics.GROUND_TRUTH, follow, best_effort, raw=True)
+    if "replay" in forger.faults:
+        for t in TARGETS:
+            if t != topics.DIAGNOSTICS:
+                keep = lambda data, t=t: forger.heard.__setitem__(t, data)
+                sub(convert.message_class(types[t]), t, keep, best_effort, raw=True)
     period = 1.0 / args.rate
     start = time.monotonic()
     tick = 0
@@ -350,7 +405,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=300.0, help="messages per second per topic")
     p.add_argument("--duration", type=float, default=60.0, help="seconds to publish")
     p.add_argument("--seed", type=int, default=0, help="seed of numpy default_rng")
+    p.add_argument(
+        "--faults",
+        default=",".join(ALL_FAULTS),
+        help=f"comma-separated fault classes to draw from (default all: {','.join(ALL_FAULTS)})",
+    )
+    p.add_argument(
+        "--name",
+        default="hostile_traffic",
+        help="node name (an impostor takes a graph node's name, e.g. controller)",
+    )
     args = p.parse_args(argv)
+    args.faults = [f for f in args.faults.split(",") if f]
+    unknown = sorted(set(args.faults) - set(ALL_FAULTS))
+    if unknown or not args.faults:
+        p.error(f"--faults: unknown {', '.join(unknown) or '(none given)'}; expected among "
+                f"{', '.join(ALL_FAULTS)}")  # fmt: skip
     if not (args.rate > 0 and math.isfinite(args.rate)) or not args.duration > 0:
         p.error("--rate and --duration must be positive")
     start = time.monotonic()

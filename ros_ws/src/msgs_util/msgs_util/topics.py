@@ -33,14 +33,15 @@ NOMINAL_STATE      controller -> mpc, recorder      100 Hz  nominal ROM state x_
                                                             initial x_bar from it at t = 0
 DIAGNOSTICS        every node -> recorder           ~1 Hz   status, QP solve time, deadline
                                                             misses (diagnostic_msgs)
-CLOCK              plant -> every node (lockstep)   100 Hz  simulation time (rosgraph_msgs)
+CLOCK              plant -> recorder (lockstep)     100 Hz  simulation time (rosgraph_msgs)
 =================  ==============================  ======  ==================================
 
 ``TOPIC_TYPES`` maps every name to its ROS 2 message type ("package/msg/Type"), for the
 recorder's schemas and for readers of the MCAP files; ``msgs_util.convert`` documents
 how each vector is laid out in its message. ``READERS`` says which nodes of the graph
 subscribe to each topic (the recorder aside): before a run starts, every writer waits
-until it has matched that many readers (``msgs_util.graph_node``).
+until it has matched that many readers (``msgs_util.graph_node``); ``WRITERS`` which
+nodes publish on each control topic (any other publisher there is an intruder).
 """
 
 MEASUREMENT = "measurement"
@@ -86,7 +87,8 @@ TOPIC_TYPES: dict[str, str] = {
 GRAPH_NODES = ("plant", "estimator", "mpc", "controller")
 
 #: Node names that subscribe to each topic, the recorder aside (``/diagnostics``: the
-#: plant, for its start gate; ``/clock``: the MPC, in lockstep, where it exists).
+#: plant, for its start gate, and the MPC, for the intrusion alarm; ``/clock``, lockstep
+#: only: no node of the graph, which keeps time by the stamps of its authenticated inputs).
 READERS: dict[str, tuple[str, ...]] = {
     MEASUREMENT: ("estimator",),
     GROUND_TRUTH: (),
@@ -96,6 +98,21 @@ READERS: dict[str, tuple[str, ...]] = {
     PLAN: (),
     NOMINAL_INPUT: ("controller",),
     NOMINAL_STATE: ("mpc",),
-    DIAGNOSTICS: ("plant",),
-    CLOCK: ("mpc",),
+    DIAGNOSTICS: ("plant", "mpc"),
+    CLOCK: (),
+}
+
+#: Node names that publish on each control topic (docs/security.md): a publisher of one
+#: of these topics from any other node is an intruder (``msgs_util.graph_node``,
+#: "Intrusion").
+WRITERS: dict[str, tuple[str, ...]] = {
+    MEASUREMENT: ("plant",),
+    GROUND_TRUTH: ("plant",),
+    COMMAND: ("controller",),
+    APPLIED_COMMAND: ("plant",),
+    ESTIMATE: ("estimator",),
+    PLAN: ("mpc",),
+    NOMINAL_INPUT: ("mpc",),
+    NOMINAL_STATE: ("controller",),
+    CLOCK: ("plant",),
 }

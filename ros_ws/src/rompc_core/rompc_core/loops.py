@@ -257,6 +257,10 @@ class MPCLoop:
     def fallbacks(self) -> int:
         return self.supervisor.fallbacks
 
+    def request_waveoff(self, reason: str) -> bool:
+        """Wave off from the next plan on (``PlanSupervisor.request_waveoff``)."""
+        return self.supervisor.request_waveoff(reason)
+
     @property
     def started(self) -> bool:
         return self.xbar is not None

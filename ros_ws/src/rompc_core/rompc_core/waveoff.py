@@ -22,7 +22,8 @@ The wave-off starts when the first QP fails (there is no plan to shift: the nomi
 state lies outside the feasible set, the precondition of the guarantee), when the
 shifted plan itself is not inside the tightened sets (the planned trajectory is
 infeasible), or when ``max_fallbacks`` fallback plans in a row were flown and the QP
-fails once more.
+fails once more, or when the MPC is told to (:meth:`PlanSupervisor.request_waveoff`:
+the graph's intrusion alarm, docs/security.md).
 """
 
 from __future__ import annotations
@@ -240,6 +241,7 @@ class PlanSupervisor:
         self.consecutive = 0  # fallbacks in a row
         self.waveoff_step: int | None = None  # grid substep where the wave-off began
         self.waveoff_reason = ""
+        self.requested: str | None = None  # request_waveoff: why, until the next decision
         self._last_ok = None
 
     @property
@@ -252,6 +254,15 @@ class PlanSupervisor:
     def waved_off(self) -> bool:
         return self.waveoff_step is not None
 
+    def request_waveoff(self, reason: str) -> bool:
+        """Wave off at the next decision whatever the QP gives (an alarm from outside the
+        loop: an intrusion, docs/security.md); False when there is no wave-off to fly."""
+        if self.waveoff is None:
+            return False
+        if not self.waved_off and self.requested is None:
+            self.requested = str(reason)
+        return True
+
     def decide(
         self, k: int, xbar: np.ndarray, sol: Any = None, failed: str | None = None
     ) -> Decision:
@@ -259,6 +270,8 @@ class PlanSupervisor:
         off), ``failed`` why it cannot be used (None: it is ok)."""
         if self.waved_off:
             return self._waveoff(k, xbar, "")
+        if self.requested is not None:
+            return self._waveoff(k, xbar, self.requested)
         status = str(getattr(sol, "status", ""))
         if failed is None:
             self._last_ok = sol

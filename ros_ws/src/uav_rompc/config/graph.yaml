@@ -30,7 +30,12 @@
 #   diagnostics_period    wall-clock seconds between /diagnostics statuses
 #   wait_for_recorder     a recorder records the run (scripts/run_graph.sh): every writer
 #                         waits until the recorder has matched it before the plant starts
-#   MPC: qp_time_budget (realtime: a QP solved in more seconds is not used, the shifted
+#   auth_key_file         this run's message authentication key (scripts/run_graph.sh
+#                         writes a fresh one per run, mode 0600, and sets it); "" (the
+#                         default): messages go without and are accepted without
+#                         (docs/security.md)
+#   MPC: intrusion_response (waveoff: an intrusion alarm flies the go-around; report),
+#   qp_time_budget (realtime: a QP solved in more seconds is not used, the shifted
 #   plan is flown), waveoff_after_fallbacks, waveoff_climb_rate (docs/graph.md,
 #   "Faults"), inject_qp_failures, inject_qp_overruns, inject_qp_delay (fault injection)
 /**:

@@ -7,7 +7,8 @@ the hand-over ``t = 0`` and then propagates it itself (loops module docstring).
 
 Topics
     subscribes to ``nominal_state`` (Float64MultiArray ``x_bar``: the hand-over,
-    and how far the graph has got) and, in lockstep, ``/clock``; publishes, per MPC
+    and how far the graph has got) and ``/diagnostics`` (the other nodes' intrusion
+    alarms, docs/security.md); publishes, per MPC
     step j, ``nominal_input`` (``u_bar``, ``x_bar``) and ``plan`` (``x_bar``,
     ``u_plan``, ``x_plan``), both stamped with the grid time ``k_j h``, and
     ``/diagnostics`` (QP solve time median/p99/max, failures, ``deadline_misses`` =
@@ -25,11 +26,14 @@ bundle there is no wave-off, and a failure with no plan to shift stops the node,
 ``inject_qp_overruns`` (MPC steps from t = 0) and ``inject_qp_delay`` inject solver
 faults (``rompc_core.faults.FaultyPlanner``).
 
-Pacing: plan j is solved once the graph is within one MPC step of ``k_j``: in
-lockstep when ``/clock`` reaches ``k_j - 5`` (the node stops listening to the
-nominal state after the hand-over); in realtime when the controller's ``nominal_state``
-reaches ``k_j - 4`` (at most two plans per message), never more than one MPC step ahead
-of the controller. Solving ahead is exact (the nominal trajectory does not depend on
+Pacing: plan j is solved once the graph is within one MPC step of ``k_j``: when the
+controller's ``nominal_state`` reaches ``k_j - 4`` (in realtime at most two plans per
+message), never more than one MPC step ahead of the controller. In lockstep a nominal
+state for a substep already seen is the controller answering a repeat of the plant: the
+MPC re-sends its latest plans, and so it does when the plant's status says it re-sent a
+step (a controller started again in flight waits for a plan before it sends a nominal
+state). Not ``/clock``: it cannot carry the authentication trailer (docs/security.md),
+so a forged one could move the MPC's time. Solving ahead is exact (the nominal trajectory does not depend on
 the measurements) and keeps the QP off the critical path: the controller sends its
 nominal state after its command, so in one process the solve comes after the plant
 has its command, about 9 ms before the next substep (a 20 Hz timer instead fell on the
@@ -41,8 +45,8 @@ Parameters: the graph's (msgs_util.graph_config) and :data:`PARAMETERS`
 
 from __future__ import annotations
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from msgs_util import convert, diagnostics, topics
@@ -74,7 +78,12 @@ PARAMETERS = {
     ),
     "waveoff_climb_rate": (DEFAULT_CLIMB_RATE, "wave-off: climb rate over the glideslope, m/s"),
     "inject_qp_delay": (0.03, "fault injection: seconds added to the QPs of inject_qp_overruns"),
+    "intrusion_response": (
+        "waveoff",
+        "an intrusion alarm (docs/security.md): waveoff (the UAV's go-around), or report only",
+    ),
 }
+INTRUSION_RESPONSES = ("waveoff", "report")
 # integer lists (an empty list has no type in ROS: declared with dynamic typing)
 FAULT_LISTS = {
     "inject_qp_failures": "fault injection: MPC steps (0 at t = 0) whose QP is reported failed",
@@ -89,7 +98,8 @@ class MPCNode(GraphNode):
         super().__init__("mpc", **kwargs)
         self.loop = self._make_loop()
         self.k_now = -1  # the graph's substep as far as this node knows
-        self.k_clock = -1  # newest /clock substep
+        self.k_nominal = -1  # newest nominal state's substep
+        self._plant_repeats = 0  # the plant's retransmissions seen (lockstep)
         self.solve_seconds: list[float] = []
         self.deadline_misses = 0
         self._last_published: list[Plan] = []
@@ -98,15 +108,23 @@ class MPCNode(GraphNode):
         self.nominal_sub = self.create_graph_subscription(
             Float64MultiArray, topics.NOMINAL_STATE, self._on_nominal_state
         )
-        if not self.cfg.realtime:
-            self.create_subscription(Clock, topics.CLOCK, self._on_clock, self.qos(topics.CLOCK))
+        # the intrusion alarm of any node of the graph (its status) waves off too
+        self.create_graph_subscription(
+            DiagnosticArray, topics.DIAGNOSTICS, self._on_status, raw=False
+        )
 
     def _make_loop(self) -> MPCLoop:
         from rompc_core.faults import FaultyPlanner
         from rompc_core.waveoff import WaveOff
 
         declare_parameters(self, PARAMETERS)
-        p = parameter_values(self, PARAMETERS)
+        p = self.params = parameter_values(self, PARAMETERS)
+        self._reported_intrusions: set[str] = set()
+        if p["intrusion_response"] not in INTRUSION_RESPONSES:
+            raise GraphConfigError(
+                f"parameter 'intrusion_response' must be one of {', '.join(INTRUSION_RESPONSES)}, "
+                f"got {p['intrusion_response']!r}"
+            )
         for name, text in FAULT_LISTS.items():
             self.declare_parameter(
                 name, [], ParameterDescriptor(description=text, dynamic_typing=True)
@@ -159,35 +177,61 @@ class MPCNode(GraphNode):
             time_budget=p["qp_time_budget"] if self.cfg.realtime else float("inf"),
         )
 
-    # ------------------------------------------------------------- callbacks
-    def _on_clock(self, msg: Clock) -> None:
+    # ------------------------------------------------------------- intrusion
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        """The other nodes' statuses: an intrusion one of them reports is this node's
+        alarm too; in lockstep, a step the plant re-sent (``retransmissions`` grew: the
+        plant sends its status as it re-sends) makes this node re-send its latest plans,
+        which a controller started again in flight needs before it sends anything."""
         try:
-            now = max(self.k_clock, self.k_now, 0)
-            k = self.accept_step(convert.clock_ns(msg), now, "clock")
+            statuses = diagnostics.diagnostics_of(msg)[1]
         except ConversionError as exc:
-            return self.reject(topics.CLOCK, exc)
-        if k <= self.k_clock:  # the plant repeats a step: re-send the latest plans
-            for plan in self._last_published:
-                self._publish(plan)
-        self.k_clock = max(self.k_clock, k)
-        self.k_now = max(self.k_now, k)
-        self._solve_due()
+            return self.reject(topics.DIAGNOSTICS, exc)
+        ns = self.get_namespace().rstrip("/")
+        graph = {f"{ns}/{name}" for name in topics.GRAPH_NODES if name != "mpc"}
+        for st in statuses:
+            if st.name == f"{ns}/plant" and not self.cfg.realtime:
+                text = st.values.get("retransmissions", "0")
+                repeats = int(text) if text.isdigit() else 0  # a status is text: check it
+                if repeats > self._plant_repeats:
+                    self._plant_repeats = repeats
+                    for plan in self._last_published:
+                        self._publish(plan)
+            if st.name in graph and st.values.get("intrusion") == "true":
+                where = st.values.get("intrusion_topics", "")
+                for topic in where.split(",") if where else [topics.DIAGNOSTICS]:
+                    if topic not in self._reported_intrusions:
+                        self._reported_intrusions.add(topic)
+                        self.raise_intrusion(topic, f"{st.name} reports: {st.message}")
 
+    def on_intrusion(self, what: str) -> None:
+        if self.params["intrusion_response"] != "waveoff":
+            return
+        if self.loop.request_waveoff(f"intrusion: {what}"):
+            self.get_logger().error("intrusion alarm: waving off at the next plan")
+        else:
+            self.get_logger().error("intrusion alarm: this bundle has no wave-off; reporting only")
+
+    # ------------------------------------------------------------- callbacks
     def _on_nominal_state(self, msg: bytes) -> None:
         try:
             ns, xbar = convert.nominal_state_of(msg, self.loop.nominal.n, bundle=self.bundle_id)
             k = self.accept_step(ns, max(self.k_now, 0), "nominal state")
         except ConversionError as exc:
             return self.reject(topics.NOMINAL_STATE, exc)
+        repeat = k <= self.k_nominal
+        self.k_nominal = max(self.k_nominal, k)
         self.k_now = max(self.k_now, k - 1)
         if not self.loop.started:
             self.loop.add_nominal_state(k, xbar, realtime=self.cfg.realtime)
             self._solve_due()
-            if self.loop.started and not self.cfg.realtime:
-                # lockstep: /clock paces the rest; one callback per substep less
-                self.destroy_subscription(self.nominal_sub)
         elif self.cfg.realtime:
             self._solve_due(MAX_CATCH_UP_SOLVES)
+        elif repeat:  # lockstep: the plant repeats a step: re-send the latest plans
+            for plan in self._last_published:
+                self._publish(plan)
+        else:
+            self._solve_due()
 
     # ------------------------------------------------------------------ solve
     def _solve_due(self, limit: int | None = None) -> None:
