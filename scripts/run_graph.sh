@@ -61,12 +61,16 @@
 # Environment passed on to the nodes (msgs_util.graph_node): UAV_ROMPC_EXECUTOR
 # (events, the default, or single), UAV_ROMPC_PROFILE=DIR (cProfile of each process
 # into DIR/<name>.prof), UAV_ROMPC_CPUS / UAV_ROMPC_RT_PRIORITY (CPU affinity,
-# SCHED_FIFO; optional, never fatal).
+# SCHED_FIFO; optional, never fatal). In realtime mode UAV_ROMPC_RT_PRIORITY defaults to
+# 50 (set it empty to run the nodes at normal priority).
 #
 # The run ends when the plant exits with status 0 (it flies `duration` and quits). Then
 # the other nodes get SIGINT, the recorder last so that it finishes the file. Any node
 # exiting before that, a time-out, or Ctrl-C stops every node this script started (their
-# whole process groups: SIGINT, then SIGTERM, then SIGKILL) before the script exits.
+# whole process groups: SIGINT, then SIGTERM, then SIGKILL) before the script exits. The
+# recorder exiting before the end does not stop the flight: it goes on unrecorded, the
+# unfinished bag is recovered into DIR/graph_<scenario>_<mode>_recovered at the end, and
+# the script exits 1 (the recording is incomplete).
 #
 # Exit status: 0 run complete and recorded; 1 a node failed or the run timed out;
 # 2 bad arguments or input (nothing was started); 130/143 interrupted.
@@ -361,6 +365,12 @@ if [ "$AUTH_ON" = true ]; then
     [ "$(tr -d '\n' <"$KEY_FILE" | wc -c)" = 64 ] || die "cannot read 32 random bytes for $KEY_FILE"
 fi
 if [ "$MODE" = lockstep ]; then SIM_TIME=true; else SIM_TIME=false; fi
+# Realtime: the graph's node processes (not the recorder) ask for SCHED_FIFO 50 unless the
+# environment says otherwise (UAV_ROMPC_RT_PRIORITY= or another priority); refused
+# without the privilege, which each node notes in its log (docs/graph.md, "Realtime
+# mode": with two busy loops on both cores, five processes at SCHED_FIFO 50 had 0
+# deadline misses and p99 1.5 ms, without it 31 misses and p99 8.1 ms).
+if [ "$MODE" = realtime ]; then export UAV_ROMPC_RT_PRIORITY="${UAV_ROMPC_RT_PRIORITY-50}"; fi
 if [ "$DIST_ON" = true ]; then DIST_KIND=uniform; else DIST_KIND=off; fi
 if [ "$NOISE_ON" = true ]; then NOISE_KIND=uniform; else NOISE_KIND=off; fi
 yaml_str() { # a double-quoted YAML string
@@ -415,6 +425,7 @@ EOF
 # Starting and stopping
 # ---------------------------------------------------------------------------------------
 declare -A PID=()
+RECORDER_LOST="" # set when the recorder exits before the end (the flight goes on)
 declare -A EXIT_STATUS=()
 STARTED=() # in start order
 STOPPING=0
@@ -579,6 +590,13 @@ while :; do
         if [ "$exe" = "$FINISHER" ] && [ "$STATUS" = 0 ]; then
             break 2
         fi
+        if [ "$exe" = recorder ]; then
+            # the flight is not aborted for its recording: it goes on, unrecorded from here,
+            # and the bag is recovered at the end (docs/graph.md, "Crashed nodes")
+            RECORDER_LOST="status $STATUS, $((SECONDS - START_TIME)) s into the run"
+            note "the recorder exited ($RECORDER_LOST): the flight goes on, unrecorded from here; the bag is recovered at the end"
+            continue
+        fi
         if [ -n "${RESPAWNS[$exe]:-}" ]; then
             RESPAWNS[$exe]=$((RESPAWNS[$exe] + 1))
             note "node '$exe' exited with status $STATUS before the run ended; respawning it (restart ${RESPAWNS[$exe]})"
@@ -598,6 +616,16 @@ done
 
 note "the plant finished; stopping the other nodes"
 stop_all
+if [ -n "$RECORDER_LOST" ]; then
+    echo "$PROG: error: the flight is complete but its recording is not: the recorder exited ($RECORDER_LOST)" >&2
+    tail_log recorder
+    if [ -x "$ROOT/.venv/bin/python" ] && "$ROOT/.venv/bin/python" -m uav_rompc.mcap_bag recover "$RUN_DIR" >&2; then
+        note "what the recorder had written is in ${RUN_DIR}_recovered"
+    else
+        echo "$PROG: recover what it had written with: python -m uav_rompc.mcap_bag recover $RUN_DIR" >&2
+    fi
+    exit 1
+fi
 if [ "${EXIT_STATUS[recorder]:-?}" != 0 ]; then
     echo "$PROG: error: the recorder exited with status ${EXIT_STATUS[recorder]:-?} while finishing the bag" >&2
     tail_log recorder

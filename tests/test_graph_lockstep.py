@@ -265,7 +265,9 @@ def test_realtime_plant_holds_a_command_for_command_timeout_then_applies_the_saf
     assert plant.safe_command_steps == flown_safe >= steps - k_stop - 20
     final = statuses["/plant"][-1]
     assert final.number("safe_command_steps") == flown_safe
-    assert final.level == diagnostics.WARN
+    # the stopped controller's writer lost its liveliness (0.5 s after its last write: in
+    # one process Fast DDS asserts it by the writes alone, as for a dead process): ERROR
+    assert final.level == diagnostics.ERROR and "no live writer of command" in final.message
 
 
 def test_realtime_graph_publishes_latency_and_deadline_misses_on_diagnostics(bundle_path):

@@ -1,7 +1,9 @@
 """Supervision of the realtime graph (msgs_util.qos, msgs_util.graph_node "Supervision"):
 the loop's streams carry a QoS deadline of three substeps, and a node whose input stops
 says so on /diagnostics at once. A frozen plant (SIGSTOP) is reported by the estimator,
-the MPC and the controller; the flight goes on when it is released (SIGCONT)."""
+the MPC and the controller as a stale input (WARN, within three substeps), and by the
+estimator, which reads the plant's streams, as a writer that lost its liveliness (ERROR,
+after the 0.5 s lease); the flight goes on when it is released (SIGCONT)."""
 
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ pytestmark = [pytest.mark.ros]
 
 SECONDS = 6.0
 FREEZE_AT = 2.5  # s of wall time after the plant's start
-FREEZE_FOR = 0.6  # s: 60 missed substeps
+FREEZE_FOR = 1.2  # s: 120 missed substeps, longer than the 0.5 s liveliness lease
 
 
 def test_supervised_streams_have_a_three_substep_deadline_on_both_ends():
@@ -27,10 +29,14 @@ def test_supervised_streams_have_a_three_substep_deadline_on_both_ends():
     for topic in qos.SUPERVISED:
         reader, writer = qos.topic_qos(topic, "realtime", h), qos.writer_qos(topic, "realtime", h)
         assert reader.deadline.nanoseconds == writer.deadline.nanoseconds == 30_000_000, topic
+        lease = reader.liveliness_lease_duration.nanoseconds
+        assert lease == writer.liveliness_lease_duration.nanoseconds == 500_000_000, topic
+        assert reader.depth == qos.SUPERVISED_DEPTH > 1, topic  # a burst keeps the real one
     lockstep = qos.topic_qos(topics.MEASUREMENT, "lockstep", h)
     unsupervised = qos.topic_qos(topics.NOMINAL_INPUT, "realtime", h)
     for profile in (lockstep, unsupervised, qos.recorder_qos("realtime", topics.MEASUREMENT)):
         assert profile.deadline.nanoseconds == 0  # none: matches any writer
+        assert profile.liveliness_lease_duration.nanoseconds == 0  # infinite
 
 
 @pytest.mark.timeout(240)
@@ -126,6 +132,23 @@ def test_a_frozen_plant_is_reported_within_three_substeps_and_the_flight_goes_on
         # the freeze, and the end of the run once the plant had stopped
         assert int(final[f"stale_episodes_{topic}"]) >= 2, final
         assert int(final[f"deadline_missed_{topic}"]) >= int(final[f"stale_episodes_{topic}"])
+        if node != "estimator":
+            continue  # its input's writer (the estimator, the controller) is alive: WARN
+        # the frozen process stops asserting its liveliness (0.5 s lease): ERROR, then
+        # back once it is released
+        dead = [
+            (t, v)
+            for t, name, level, message, v in seen
+            if name == node
+            and level == diagnostics.ERROR
+            and "no live writer of" in message
+            and topic in message
+            and frozen_at + 0.3 < t < released_at + 0.5
+        ]
+        assert dead, (node, [(round(s[0] - frozen_at, 2), s[3]) for s in seen if s[1] == node])
+        assert int(dead[0][1][f"writers_not_alive_{topic}"]) >= 1
+        after = [s for s in seen if s[1] == node and s[0] > released_at + 0.5]
+        assert after and "no live writer" not in after[0][3], after[:1]  # alive again
     print(f"\nfrozen plant reported after (s): {latency}")
     # three substeps of 10 ms and the status on its way; generous for a loaded machine
     assert max(latency.values()) < 0.4, latency

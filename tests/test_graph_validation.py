@@ -53,14 +53,17 @@ def test_check_step_names_stale_and_future_stamps_and_accepts_the_window():
     assert future.value.reason == FUTURE_STAMP
 
 
-def test_wall_anchor_counts_substeps_from_the_first_accepted_message():
+def test_wall_anchor_follows_the_fastest_delivery_seen():
     from msgs_util.validate import WallAnchor
 
     anchor = WallAnchor(0.01)
-    assert anchor.step(5.0) is None
-    anchor.note(3, 100.0)
-    anchor.note(99, 100.5)  # only the first one anchors
-    assert anchor.step(100.0) == 3 and anchor.step(100.255) == 28 and anchor.step(90.0) == 3
+    assert anchor.step(5.0) is None and not anchor.anchored
+    anchor.note(3, 100.02)  # substep 3 came 20 ms late
+    assert anchor.step(100.02) == 3 and anchor.step(100.275) == 28
+    anchor.note(10, 100.07)  # substep 10 came at its time: the run is further along
+    assert anchor.step(100.07) == 10 and anchor.step(100.275) == 30
+    anchor.note(20, 100.5)  # a late one changes nothing
+    assert anchor.step(100.275) == 30 and anchor.step(90.0) == 0
 
 
 def test_input_box_leaves_a_command_inside_bit_for_bit_and_clamps_only_outside():
@@ -222,6 +225,53 @@ def test_every_hostile_message_is_rejected_by_the_decoders_with_its_reason(bundl
                     with pytest.raises(ConversionError) as exc:
                         check_step(times.step(decode(msg)), k_now, 1, 50, topic)
                     assert exc.value.reason in _EXPECTED[kind][fault], (topic, fault, exc.value)
+
+
+def test_plausible_forgeries_pass_the_window_only_one_substep_ahead_and_never_the_key(
+    bundle_file, tmp_path
+):
+    """Near-future, near-past and duplicate messages with well-formed content (the true
+    state, in-box commands): without the key the rate window stops every one more than a
+    substep ahead (the issue's attack was 45 ahead) and the old ones; one substep ahead
+    or the current substep pass it (nothing tells them from the real sample). The
+    authentication rejects all of them."""
+    from rclpy.serialization import serialize_message
+
+    from msgs_util import convert
+    from msgs_util.auth import MessageAuth, write_key
+    from msgs_util.convert import ConversionError, StepTimes
+    from msgs_util.hostile import NEAR_STEPS, forger_for_bundle
+    from msgs_util.validate import REPEAT_WINDOW, STREAM_AHEAD, check_step
+
+    auth = MessageAuth.from_file(write_key(tmp_path / "run.key"))
+    forger = forger_for_bundle(np.random.default_rng(5), str(bundle_file))
+    times = StepTimes(forger.h_ns * 1e-9)
+    k_now = forger.k_now = 700
+    forger.truth = np.array([0.5, -4.0, 0.02, 0.1, 0.3, -0.01])
+    offsets, passed = set(), set()
+    for fault in ("near_future", "near_past", "duplicate"):
+        for _ in range(300):
+            for topic, msg, decode in (
+                ("/measurement", forger.odometry(fault), convert.odometry_state),
+                ("/command", forger.wrench(fault), convert.wrench_command),
+            ):
+                ns, value = decode(msg)  # well formed: every decoder takes it
+                if topic == "/measurement":
+                    np.testing.assert_array_equal(value, forger.truth)
+                else:
+                    assert np.all(np.abs(value - forger.trim) <= forger.u_box)
+                k = times.step(ns)
+                offsets.add(k - k_now)
+                try:
+                    check_step(k, k_now, REPEAT_WINDOW, STREAM_AHEAD, topic)
+                    passed.add(k - k_now)
+                except ConversionError as exc:
+                    assert exc.reason in ("future_stamp", "stale_stamp"), exc
+                with pytest.raises(ConversionError) as info:
+                    auth.verify(topic, serialize_message(msg))
+                assert info.value.reason == "unauthenticated"
+    assert offsets == set(range(-5, NEAR_STEPS + 1))  # every stamp the tool sends
+    assert passed == {-1, 0, 1}  # a repeat, the current substep, the next one
 
 
 # --------------------------------------------------------- in-process graph tests

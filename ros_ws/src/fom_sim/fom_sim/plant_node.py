@@ -225,8 +225,8 @@ class PlantNode(GraphNode):
             ns, tau = self.cfg.wire.command_of(msg)
             # the plant is the clock: no command can be for a later substep than its own
             # (lockstep: one substep old is a repeat, ignored below; realtime: a late
-            # command is still the newest one to hold, unless older than the window)
-            behind = self.future_window if self.cfg.realtime else 1
+            # command is still the newest one to hold, unless older than command_timeout)
+            behind = self._hold_steps if self.cfg.realtime else 1
             k = check_step(self.cfg.times.step(ns), self.loop.k, behind, 0, "command")
             if not self.box.contains(tau - self.cfg.trim, self.box_tol):
                 raise ConversionError(

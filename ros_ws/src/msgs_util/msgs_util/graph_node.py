@@ -43,7 +43,13 @@ of an episode publishes a WARN status at once ("stale input: no ..."), so a froz
 or estimator is reported within three missed periods. DDS arms a reader's deadline with
 its first sample, so nothing is reported before the run starts; after the run ends
 the inputs stop, and the last statuses show that as one last episode
-(``stale_episodes_<topic>``: from a first miss to the next sample).
+(``stale_episodes_<topic>``: from a first miss to the next sample). A supervised topic
+whose writers all lost their DDS liveliness (``msgs_util.qos.LIVELINESS_LEASE_S``: a
+frozen or killed process; ``writers_not_alive_<topic>``) turns the status to ERROR ("lost
+input") at once, until a live writer comes again: a stale stream is WARN (a writer
+alive but late), a dead writer ERROR. A writer that ends normally (the plant at the end
+of the run) is removed, not "not alive". The plant flies its safe command meanwhile
+(``fom_sim.plant_node``, ``command_timeout``).
 
 Authentication and intrusion (docs/security.md). With the run's key
 (``auth_key_file``, :attr:`GraphNode.auth`) every message a node sends on an
@@ -91,7 +97,14 @@ from msgs_util.auth import AUTHENTICATED
 from msgs_util.convert import UNAUTHENTICATED, ConversionError
 from msgs_util.diagnostics import ERROR, WARN, Status, diagnostics_msg
 from msgs_util.graph_config import GraphConfig, declare_graph_parameters, graph_config
-from msgs_util.validate import FUTURE_WINDOW_S, REPEAT_WINDOW, Rejections, WallAnchor, check_step
+from msgs_util.validate import (
+    REPEAT_WINDOW,
+    STARTUP_WINDOW_S,
+    STREAM_AHEAD,
+    Rejections,
+    WallAnchor,
+    check_step,
+)
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED = 0, 2, 3
 # Seconds a finished node keeps spinning, so that reliable readers (the recorder)
@@ -143,7 +156,8 @@ class GraphNode(Node):
         self.intrusion_topics: set[str] = set()
         self.intruders: dict[str, set[str]] = {}  # control topic -> foreign publishers
         self._unidentified: dict[bytes, float] = {}  # endpoint GID -> first seen unknown
-        self.future_window = round(FUTURE_WINDOW_S / self.cfg.bundle.h)  # substeps
+        self.startup_window = round(STARTUP_WINDOW_S / self.cfg.bundle.h)  # substeps
+        self._accepted_any = False  # accept_step: the start-up window until then
         self.anchor = WallAnchor(self.cfg.bundle.h)
         self.refused = 0
         self.finished = False
@@ -171,6 +185,10 @@ class GraphNode(Node):
         self.stale_episodes: dict[str, int] = {}  # episodes: first miss .. next sample
         self._stale: set[str] = set()  # topics without a sample since their last miss
         self._stale_reported: set[str] = set()  # went stale since the last status
+        self._dead_writers: set[str] = set()  # topics whose writers all lost liveliness
+        self.writers_not_alive: dict[str, int] = {}  # DDS's count per supervised topic
+        # the graph nodes of this process (run_nodes: several when composed)
+        self.colocated: set[str] = {name}
 
     @property
     def rejected(self) -> int:
@@ -200,7 +218,8 @@ class GraphNode(Node):
         events, on_message = None, callback
         if qos.supervised(topic, self.cfg.mode):
             events = SubscriptionEventCallbacks(
-                deadline=lambda info, topic=topic: self._on_deadline_missed(topic, info)
+                deadline=lambda info, topic=topic: self._on_deadline_missed(topic, info),
+                liveliness=lambda info, topic=topic: self._on_liveliness(topic, info),
             )
             stale = self._stale
 
@@ -241,6 +260,25 @@ class GraphNode(Node):
             throttle_duration_sec=1.0,
         )
         self.publish_status()
+
+    def _on_liveliness(self, topic: str, info) -> None:
+        """A writer of ``topic`` lost (or regained) its liveliness: with none alive the
+        status is ERROR at once ("no live writer"), until one is alive again."""
+        if self.finished or self._final or set(topics.WRITERS.get(topic, ())) <= self.colocated:
+            # a writer in this very process: Fast DDS asserts an in-process writer's
+            # AUTOMATIC liveliness only by its writes (measured: lost 0.5 s after the last
+            # one, while the participant asserts a remote writer's all along), and a
+            # frozen process could not report it anyway
+            return
+        self.writers_not_alive[topic] = int(info.not_alive_count)
+        dead = info.alive_count == 0 and info.not_alive_count > 0
+        if dead and topic not in self._dead_writers:
+            self._dead_writers.add(topic)
+            self.get_logger().error(f"no live writer of '{topic}' (liveliness lost)")
+            self.publish_status()
+        elif not dead and topic in self._dead_writers:
+            self._dead_writers.discard(topic)
+            self.get_logger().info(f"a live writer of '{topic}' again")
 
     def create_graph_publisher(self, msg_type: type, topic: str):
         """A publisher of a graph topic with its writer QoS, watched by the start gate.
@@ -349,6 +387,7 @@ class GraphNode(Node):
             "refused_publications": self.refused,
             **{f"deadline_missed_{t.strip('/')}": n for t, n in self.deadline_missed.items()},
             **{f"stale_episodes_{t.strip('/')}": n for t, n in self.stale_episodes.items()},
+            **{f"writers_not_alive_{t.strip('/')}": n for t, n in self.writers_not_alive.items()},
             "authenticated": self.auth is not None,
             "intrusion": bool(self.intrusion),
             **(
@@ -391,6 +430,11 @@ class GraphNode(Node):
             note = f"stale input: no {names} for {qos.DEADLINE_PERIODS} substeps or more"
             st.message = f"{st.message}; {note}" if st.message else note
             self._stale_reported = set()
+        if self._dead_writers:
+            st.level = ERROR
+            names = ", ".join(sorted(self._dead_writers))
+            note = f"lost input: no live writer of {names} (liveliness lost)"
+            st.message = f"{note}; {st.message}" if st.message else note
         if self.intrusion:
             st.level = ERROR
             note = f"INTRUSION on {', '.join(sorted(self.intrusion_topics))}: {self.intrusion}"
@@ -455,24 +499,35 @@ class GraphNode(Node):
         """What a node does on the alarm besides reporting it (subclasses)."""
 
     def accept_step(
-        self, ns: int, now: int, what: str, behind: int = REPEAT_WINDOW, ahead: int | None = None
+        self,
+        ns: int,
+        now: int,
+        what: str,
+        behind: int = REPEAT_WINDOW,
+        ahead: int = STREAM_AHEAD,
+        anchor: bool = True,
     ) -> int:
         """The substep of stamp ``ns``, if within the window around ``now`` (module docstring).
 
         ``now``: the node's own substep; ``behind``: how far back a legitimate repeat can
-        be; ``ahead``: substeps ahead (default :data:`FUTURE_WINDOW_S`), measured in
-        realtime from the later of ``now`` and the wall-clock substep. Raises
-        ConversionError (``malformed``, ``stale_stamp``, ``future_stamp``).
+        be; ``ahead``: substeps ahead (a 100 Hz stream: :data:`STREAM_AHEAD`; plans: one
+        MPC step), measured in realtime from the later of ``now`` and the wall-clock
+        substep, and :data:`STARTUP_WINDOW_S` until the first message was accepted;
+        ``anchor``: the message is of a stream sent at its own substep, which sets the
+        wall anchor (not the plans, solved ahead). Raises ConversionError (``malformed``,
+        ``stale_stamp``, ``future_stamp``).
         """
         k = self.cfg.times.step(ns)
         if self.cfg.join_in_flight and self._join_step is None:
             # started again in flight (run_graph.sh --respawn): the run is wherever the
             # graph is; the first message with a valid stamp says where
             self._join_step = k
-            if self.cfg.realtime:
+            self._accepted_any = True
+            if self.cfg.realtime and anchor:
                 self.anchor.note(k, time.monotonic())
             return k
-        ahead = self.future_window if ahead is None else ahead
+        started = self._accepted_any and (self.anchor.anchored or not self.cfg.realtime)
+        ahead = ahead if started else max(ahead, self.startup_window)
         # joined in flight: the window runs from the join until the node's own substep
         # gets there (the loop starts at the join's substep, or at a later message's:
         # a lockstep plant re-sends the applied command k - 1 before the measurement k)
@@ -481,7 +536,8 @@ class GraphNode(Node):
             wall = self.anchor.step(time.monotonic())
             lead = lead if wall is None else max(lead, wall)
         check_step(k, now, behind, ahead + (lead - now), what)
-        if self.cfg.realtime:
+        self._accepted_any = True
+        if self.cfg.realtime and anchor:
             self.anchor.note(k, time.monotonic())
         return k
 
@@ -648,6 +704,8 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
                 node.destroy_node()
             return EXIT_BAD_INPUT
         graph = [n for n in nodes if isinstance(n, GraphNode)]
+        for node in graph:
+            node.colocated = {n.get_name() for n in graph}
         for node in nodes:
             executor.add_node(node)
         code = EXIT_OK

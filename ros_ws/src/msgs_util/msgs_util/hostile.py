@@ -39,7 +39,8 @@ have no frame: there ``wrong_frame`` and ``lateral`` send a wrong ``data_offset`
 an LTI plant's bundle the plant's topics are arrays too (``msgs_util.wire``): blocks
 ``y`` and ``u``, tagged as the others.
 
-Writers are RELIABLE, VOLATILE, KEEP_LAST(10), with a 1 ms offered deadline: they match
+Writers are RELIABLE, VOLATILE, KEEP_LAST(10), with a 1 ms offered deadline and a 0.1 s
+liveliness lease: they match
 the lockstep (reliable) and the realtime (best-effort, deadline-supervised) readers. What validation can and cannot catch: docs/graph.md,
 "Input validation". Without ``--bundle`` the tool does not know the sizes, the trim or
 the bundle id; the ``random`` arrays then have random sizes.
@@ -327,7 +328,13 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
     """Publish for ``args.duration`` s at ``args.rate`` Hz per topic; the counts sent."""
     import rclpy
     from rclpy.duration import Duration
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
 
     from msgs_util import convert
 
@@ -342,9 +349,12 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
         durability=DurabilityPolicy.VOLATILE,
         history=HistoryPolicy.KEEP_LAST,
         depth=10,
-        # an offered deadline shorter than any reader's requested one: an attacker
-        # matches the supervised realtime streams too (msgs_util.qos, "Supervision")
+        # an offered deadline and liveliness lease shorter than any reader's requested
+        # ones: an attacker matches the supervised realtime streams too (msgs_util.qos,
+        # "Supervision")
         deadline=Duration(nanoseconds=1_000_000),
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(nanoseconds=100_000_000),
     )
     wire = Wire(forger.kind, forger.p, forger.m)  # any tag: it only follows the stamps
     types = wire.topic_types()

@@ -25,7 +25,8 @@ REALTIME
     The same streams in realtime mode. Like ``qos_profile_sensor_data``: BEST_EFFORT,
     VOLATILE, but KEEP_LAST(1), because a controller running on wall-clock timers
     wants the newest sample and never a backlog; a late or lost sample is what the
-    latency and deadline-miss figures measure.
+    latency and deadline-miss figures measure. The graph's own readers of the loop's
+    streams keep KEEP_LAST(:data:`SUPERVISED_DEPTH`) ("Supervision" below).
 STATIC
     Data published once and needed by nodes that start later (bundle metadata,
     constraint sets): RELIABLE, KEEP_LAST(1), TRANSIENT_LOCAL (latched).
@@ -39,12 +40,18 @@ DIAGNOSTICS
 
 Supervision (realtime): the loop's 100 Hz streams (:data:`SUPERVISED`: measurement,
 applied command, command, estimate, nominal state) carry a DEADLINE of
-:data:`DEADLINE_PERIODS` substeps, offered by their writer and requested by the
-graph's readers (``topic_qos(topic, "realtime", h)``): a reader that gets no sample for
-that long has a "requested deadline missed" event, which the nodes turn into
-diagnostics (``msgs_util.graph_node``, "Supervision"). A writer's offered deadline must
-not exceed the reader's requested one, or the two do not match; the recorder and
-other listeners request none and match every writer.
+:data:`DEADLINE_PERIODS` substeps and an AUTOMATIC liveliness lease of
+:data:`LIVELINESS_LEASE_S`, offered by their writer and requested by the graph's
+readers (``topic_qos(topic, "realtime", h)``): a reader that gets no sample for that
+long has a "requested deadline missed" event, one whose writer's process stops
+asserting its liveliness (frozen, killed) a "liveliness changed" event, which the nodes
+turn into diagnostics (``msgs_util.graph_node``, "Supervision"). A writer's offered
+deadline and lease must not exceed the reader's requested ones, or the two do not
+match; the recorder and other listeners request none and match every writer. Their
+queues are KEEP_LAST(:data:`SUPERVISED_DEPTH`), not 1: the readers take every sample as
+it comes (event-driven callbacks, not timers), so a deeper queue adds no backlog in a
+working graph, and a burst of other samples (a flood) no longer pushes the real one out
+before it is taken.
 
 ``stream_qos(mode)`` picks the profile of the per-step streams for a run mode;
 ``topic_qos(topic, mode)`` is the graph's readers' profile of each topic of
@@ -111,6 +118,12 @@ DIAGNOSTICS = _profile(10, ReliabilityPolicy.RELIABLE)
 
 #: Substeps without a sample before a supervised realtime reader reports it (3 x 10 ms).
 DEADLINE_PERIODS = 3
+#: Seconds a supervised writer's process may be silent to DDS (frozen, killed) before its
+#: readers see it not alive (AUTOMATIC liveliness: asserted by the participant itself).
+LIVELINESS_LEASE_S = 0.5
+#: Queue depth of the supervised realtime readers: the real sample survives a burst of
+#: this many minus one other samples between two takes (a flood, docs/security.md).
+SUPERVISED_DEPTH = 8
 #: The realtime streams with a deadline (module docstring, "Supervision").
 SUPERVISED = (
     topics.MEASUREMENT,
@@ -126,13 +139,16 @@ def supervised(topic: str, mode: str) -> bool:
     return mode == "realtime" and topic in SUPERVISED
 
 
-def _with_deadline(profile: QoSProfile, seconds: float) -> QoSProfile:
+def _supervised(seconds: float) -> QoSProfile:
+    """REALTIME with the deadline, the liveliness lease and a queue that keeps the real
+    sample through a burst (module docstring, "Supervision")."""
     return QoSProfile(
-        history=profile.history,
-        depth=profile.depth,
-        reliability=profile.reliability,
-        durability=profile.durability,
-        liveliness=profile.liveliness,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SUPERVISED_DEPTH,
+        reliability=REALTIME.reliability,
+        durability=REALTIME.durability,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(nanoseconds=round(LIVELINESS_LEASE_S * 1e9)),
         deadline=Duration(nanoseconds=round(seconds * 1e9)),
     )
 
@@ -210,7 +226,7 @@ def topic_qos(topic: str, mode: str, h: float | None = None) -> QoSProfile:
     """
     _check_mode(mode)
     if h is not None and supervised(topic, mode):
-        return _with_deadline(stream_qos(mode), DEADLINE_PERIODS * h)
+        return _supervised(DEADLINE_PERIODS * h)
     if topic == topics.CLOCK:
         return CLOCK
     if topic == topics.DIAGNOSTICS:

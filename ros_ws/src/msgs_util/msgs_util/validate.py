@@ -10,12 +10,18 @@ keeps the counts:
   (``rompc_core.loops``: a lockstep plant that re-sends its current step makes the
   nodes re-send their latest output; those repeats are at most one substep behind, one
   MPC step for plans). A stamp more than ``ahead`` substeps ahead is in the future
-  (``future_stamp``); the window (:data:`FUTURE_WINDOW_S`) is wider than anything a
-  working graph sends early (the MPC solves at most one or two MPC steps ahead).
+  (``future_stamp``). The window comes from the rates (:data:`STREAM_AHEAD`): a 100 Hz
+  stream is never more than its next substep ahead of its reader, the MPC's plans never
+  more than one MPC step (it solves plan j once the controller's nominal state reaches
+  ``k_j - 4``); until a node has accepted its first message (and in realtime has its
+  wall anchor) the window is :data:`STARTUP_WINDOW_S`, since the first samples of a
+  best-effort stream can be lost to discovery.
 * :class:`WallAnchor`: in realtime mode a node's own substep can fall behind (a
-  stalled process, KEEP_LAST(1) readers that lost samples); then legitimate messages
-  are far "ahead" of it. The anchor turns wall time into the run's substep from the
-  first accepted message, and the window is measured from the later of the two.
+  stalled process, KEEP_LAST(1) readers that lost samples, a blackout); then legitimate
+  messages are "ahead" of it. The anchor turns wall time into the latest substep the
+  run can be at, from the fastest delivery seen (``min(wall - k h)`` over the accepted
+  messages of the node's 100 Hz inputs), and the window is measured from the later of
+  the two.
 * :class:`InputBox`: the original input bounds ``|u_i| <= u_box_i`` of the command
   deviation (the bundle's ``u_box``; the MPC plans in the tightened ``u_tight``).
 * :class:`Rejections`: the counts per topic and per reason that the nodes publish on
@@ -32,8 +38,11 @@ from msgs_util.convert import FUTURE_STAMP, REASONS, STALE_STAMP, ConversionErro
 
 #: Substeps a legitimate repeat can be behind the node's own substep (100 Hz topics).
 REPEAT_WINDOW = 1
-#: Seconds of run time a message may be ahead of the node's substep.
-FUTURE_WINDOW_S = 0.5
+#: Substeps a message of a 100 Hz stream may be ahead of the node's substep (and of its
+#: wall anchor in realtime): the next one.
+STREAM_AHEAD = 1
+#: Seconds a message may be ahead before the node accepted its first one (start-up).
+STARTUP_WINDOW_S = 0.5
 
 
 def check_step(k: int, now: int, behind: int, ahead: int, what: str) -> int:
@@ -54,23 +63,34 @@ def check_step(k: int, now: int, behind: int, ahead: int, what: str) -> int:
 
 
 class WallAnchor:
-    """Realtime: the run's substep from wall time, anchored at the first accepted message."""
+    """Realtime: the latest substep the run can be at by wall time (module docstring).
+
+    ``offset = min(wall - k h)`` over the noted messages: the plant publishes substep k no
+    earlier than ``k h`` after its start, so no genuine message is ahead of
+    ``floor((wall - offset) / h)`` by more than a sample's jitter below the fastest
+    delivery seen.
+    """
 
     def __init__(self, h: float) -> None:
         self.h = float(h)
-        self._anchor: tuple[int, float] | None = None
+        self._offset: float | None = None
 
     def note(self, k: int, wall: float) -> None:
         """A message for substep ``k`` was accepted at wall time ``wall`` (s, monotonic)."""
-        if self._anchor is None:
-            self._anchor = (int(k), float(wall))
+        offset = float(wall) - int(k) * self.h
+        if self._offset is None or offset < self._offset:
+            self._offset = offset
+
+    @property
+    def anchored(self) -> bool:
+        return self._offset is not None
 
     def step(self, wall: float) -> int | None:
-        """The substep the run is at by now (None before the first accepted message)."""
-        if self._anchor is None:
+        """The substep the run is at by now (None before the first noted message)."""
+        if self._offset is None:
             return None
-        k0, t0 = self._anchor
-        return k0 + max(0, math.floor((wall - t0) / self.h))
+        # 1e-6: (wall - offset) / h of the message that set the offset is k, not k - ulp
+        return max(0, math.floor((wall - self._offset) / self.h + 1e-6))
 
 
 class InputBox:

@@ -77,7 +77,14 @@ class ControllerNode(GraphNode):
             ns, ubar, xbar, mode = convert.nominal_input_of(
                 msg, self.m, self.n, bundle=self.bundle_id
             )
-            k = self.accept_step(ns, self.loop.k, "nominal input", behind=self._plan_slack())
+            k = self.accept_step(
+                ns,
+                self.loop.k,
+                "nominal input",
+                behind=self._plan_slack(),
+                ahead=self.cfg.steps_per_solve,  # solved at most one MPC step ahead
+                anchor=False,
+            )
         except ConversionError as exc:
             return self.reject(topics.NOMINAL_INPUT, exc)
         was = self.loop.mode

@@ -216,7 +216,7 @@ class MPCNode(GraphNode):
     def _on_nominal_state(self, msg: bytes) -> None:
         try:
             ns, xbar = convert.nominal_state_of(msg, self.loop.nominal.n, bundle=self.bundle_id)
-            k = self.accept_step(ns, max(self.k_now, 0), "nominal state")
+            k = self.accept_step(ns, max(self.k_nominal, 0), "nominal state")
         except ConversionError as exc:
             return self.reject(topics.NOMINAL_STATE, exc)
         repeat = k <= self.k_nominal
