@@ -39,6 +39,17 @@ def test_supervised_streams_have_a_three_substep_deadline_on_both_ends():
         assert profile.liveliness_lease_duration.nanoseconds == 0  # infinite
 
 
+def _reports(seen, node: str, level: int, text: str, topic: str, t0: float, t1: float):
+    """``(time, values)`` of the statuses of ``node`` at ``level`` whose message says
+    ``text`` about ``topic``, sent between ``t0`` and ``t1``."""
+    return [
+        (t, v)
+        for t, name, lv, message, v in seen
+        if name == node and lv == level and text in message
+        and topic in message.split(text)[1] and t0 < t < t1
+    ]  # fmt: skip
+
+
 @pytest.mark.timeout(240)
 def test_a_frozen_plant_is_reported_within_three_substeps_and_the_flight_goes_on(
     bundle_level1_file, tmp_path
@@ -117,15 +128,9 @@ def test_a_frozen_plant_is_reported_within_three_substeps_and_the_flight_goes_on
     inputs = {"estimator": "measurement", "mpc": "nominal_state", "controller": "estimate"}
     latency = {}
     for node, topic in inputs.items():
-        warned = [
-            (t, v)
-            for t, name, level, message, v in seen
-            if name == node
-            and level == diagnostics.WARN
-            and "stale input: no" in message
-            and topic in message.split("stale input: no")[1]
-            and frozen_at < t < released_at + 0.2
-        ]
+        warned = _reports(
+            seen, node, diagnostics.WARN, "stale input: no", topic, frozen_at, released_at + 0.2
+        )
         assert warned, (node, [s[3] for s in seen if s[1] == node])
         latency[node] = warned[0][0] - frozen_at
         final = [v for t, name, _, _, v in seen if name == node][-1]
@@ -136,15 +141,10 @@ def test_a_frozen_plant_is_reported_within_three_substeps_and_the_flight_goes_on
             continue  # its input's writer (the estimator, the controller) is alive: WARN
         # the frozen process stops asserting its liveliness (0.5 s lease): ERROR, then
         # back once it is released
-        dead = [
-            (t, v)
-            for t, name, level, message, v in seen
-            if name == node
-            and level == diagnostics.ERROR
-            and "no live writer of" in message
-            and topic in message
-            and frozen_at + 0.3 < t < released_at + 0.5
-        ]
+        dead = _reports(
+            seen, node, diagnostics.ERROR, "no live writer of", topic, frozen_at + 0.3,
+            released_at + 0.5,
+        )  # fmt: skip
         assert dead, (node, [(round(s[0] - frozen_at, 2), s[3]) for s in seen if s[1] == node])
         assert int(dead[0][1][f"writers_not_alive_{topic}"]) >= 1
         after = [s for s in seen if s[1] == node and s[0] > released_at + 0.5]
