@@ -86,16 +86,19 @@ def load_key(path: str | Path, what: str = "parameter 'auth_key_file'") -> bytes
     path = Path(path)
     try:
         info = path.stat()
-        text = path.read_text(encoding="ascii").strip()
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise KeyFileError(f"{what}: cannot read the key file {path} ({exc})") from None
-    if not stat.S_ISREG(info.st_mode):
+    if not stat.S_ISREG(info.st_mode):  # checked before reading: a FIFO would block
         raise KeyFileError(f"{what}: {path} is not a regular file")
     if info.st_mode & 0o077:
         raise KeyFileError(
             f"{what}: the key file {path} can be read by others (mode "
             f"{stat.filemode(info.st_mode)}); it must be readable by its owner only (chmod 600)"
         )
+    try:
+        text = path.read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise KeyFileError(f"{what}: cannot read the key file {path} ({exc})") from None
     try:
         key = bytes.fromhex(text)
     except ValueError:

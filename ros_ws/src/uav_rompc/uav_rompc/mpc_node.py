@@ -119,7 +119,6 @@ class MPCNode(GraphNode):
 
         declare_parameters(self, PARAMETERS)
         p = self.params = parameter_values(self, PARAMETERS)
-        self._reported_intrusions: set[str] = set()
         if p["intrusion_response"] not in INTRUSION_RESPONSES:
             raise GraphConfigError(
                 f"parameter 'intrusion_response' must be one of {', '.join(INTRUSION_RESPONSES)}, "
@@ -200,9 +199,8 @@ class MPCNode(GraphNode):
             if st.name in graph and st.values.get("intrusion") == "true":
                 where = st.values.get("intrusion_topics", "")
                 for topic in where.split(",") if where else [topics.DIAGNOSTICS]:
-                    if topic not in self._reported_intrusions:
-                        self._reported_intrusions.add(topic)
-                        self.raise_intrusion(topic, f"{st.name} reports: {st.message}")
+                    # raise_intrusion acts once per topic
+                    self.raise_intrusion(topic, f"{st.name} reports: {st.message}")
 
     def on_intrusion(self, what: str) -> None:
         if self.params["intrusion_response"] != "waveoff":
