@@ -16,6 +16,8 @@ import numpy as np
 
 from offline.aero_model import AeroVehicleModel
 from offline.artifacts import code_digest, config_hash
+from offline.synthesis.gain_design import parameter_names
+from offline.synthesis.gain_stage import build_gain_stage
 from offline.synthesis.handover import steady_flight_first_term
 from offline.synthesis.rom_stage import ROMStage
 from offline.synthesis.settings import SynthesisConfig
@@ -99,13 +101,20 @@ def build_controller_stage(
     seconds: dict[str, float] = {}
     cs, cons = config.control, config.constraints
     h = cs.substep
-    rom, g = stage.rom, stage.gains
+    rom = stage.rom
     n, m = rom.Br.shape
 
     t0 = time.perf_counter()
     log.info("controller: fluid kernel of the backward-Euler FOM at h = %g s", h)
     kernel = fluid_kernel(stage.fom, h, model.fluid_order, max_lags=cs.substeps * cs.tau)
     seconds["fluid_kernel"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    gstage = build_gain_stage(
+        model, stage, config, kernel, cache, progress=_progress("gain design", "step")
+    )
+    g = gstage.gains
+    seconds["gain_design"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     sc_b, free_b = _scenario_b(model, stage, kernel)
@@ -187,6 +196,9 @@ def build_controller_stage(
     ]
     tightening = {
         "rows": rows,
+        "gain_design": cs.gain_design,
+        "a_eps_spectral_abscissa": float(np.max(gstage.a_eps_eigs.real)),
+        "design": _design_summary(gstage, tight.names),
         "tau": cs.tau,
         "fluid_lags": tight.fluid_lags,
         "fluid_kernel_truncation": tight.fluid_truncation,
@@ -265,6 +277,26 @@ def build_controller_stage(
     return ControllerStage(b, tightening, seconds, cached=False)
 
 
+def _design_summary(gstage, names) -> dict | None:
+    """The optimised design's figures for the report (None for LQR gains)."""
+    d = gstage.design
+    if d is None:
+        return None
+    return {
+        "objective": d.objective,
+        "objective_lqr": d.objective_lqr,
+        "bound_without_first_term": dict(zip(names, map(float, d.bound), strict=True)),
+        "bound_lqr_without_first_term": dict(zip(names, map(float, d.bound_lqr), strict=True)),
+        "theta": dict(zip(parameter_names(), map(float, d.theta), strict=True)),
+        "history": d.history,
+        "seconds": d.seconds,
+        "model_evaluations": d.model_evaluations,
+        "kernel_realisation_order": d.realisation_order,
+        "kernel_realisation_error": d.realisation_error,
+        "cached": gstage.cached,
+    }
+
+
 def _copy(src: Path, dest: Path) -> None:
     from rompc_core.files import atomic_path
 
@@ -272,14 +304,14 @@ def _copy(src: Path, dest: Path) -> None:
         tmp.write_bytes(Path(src).read_bytes())
 
 
-def _progress(desc: str):
+def _progress(desc: str, unit: str = "LP"):
     from tqdm import tqdm
 
     bar: dict = {}
 
     def update(done: int, total: int) -> None:
         if "bar" not in bar:
-            bar["bar"] = tqdm(total=total, desc=desc, unit="LP", mininterval=1.0)
+            bar["bar"] = tqdm(total=total, desc=desc, unit=unit, mininterval=1.0)
         bar["bar"].update(done - bar["bar"].n)
         if done >= total:
             bar["bar"].close()

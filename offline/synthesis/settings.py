@@ -16,6 +16,8 @@ from rompc_core.vehicle import RIGID_STATES
 
 # solvers of the error-bound LPs (offline.synthesis.tightening.RPartLP)
 LP_SOLVERS = ("banded", "ipm", "simplex")
+# designs of K and L: the paper's LQR, or optimised for the tightening (gain_design.py)
+GAIN_DESIGNS = ("lqr", "optimised")
 
 
 @dataclass(frozen=True)
@@ -54,10 +56,26 @@ class ControlSettings:
     q_fluid: float = 1e-3
     r_thrust: float = 1.0
     r_moment: float = 1.0
+    # K and L (offline.synthesis.gain_design): "lqr" (paper V.B) or "optimised" (the
+    # trust-region search that lowers the sum of normalised bounds from the LQR design)
+    gain_design: str = "lqr"
+    gain_iterations: int = 4  # trust-region steps, each with one exact bound (40 LPs)
+    gain_trust_radius: float = 1.0  # in the log weights (a factor e) and 0.1 1/s shifts
+    gain_max_row_increase: float = 0.05  # no row more than this above its LQR bound
+    gain_evaluations: int = 300  # model evaluations per trust-region step
 
     def __post_init__(self) -> None:
         check_positive("control", self, ("dt", "q_fluid", "r_thrust", "r_moment"))
-        for name in ("substeps", "horizon", "tau"):
+        check_positive("control", self, ("gain_trust_radius",))
+        if self.gain_design not in GAIN_DESIGNS:
+            raise ValueError(
+                f"control.gain_design must be one of {GAIN_DESIGNS}, got {self.gain_design!r}"
+            )
+        if not 0.0 <= self.gain_max_row_increase < 1.0:
+            raise ValueError(
+                f"control.gain_max_row_increase must be in [0, 1), got {self.gain_max_row_increase}"
+            )
+        for name in ("substeps", "horizon", "tau", "gain_iterations", "gain_evaluations"):
             if getattr(self, name) < 1:
                 raise ValueError(f"control.{name} must be a positive integer")
         for name in RIGID_STATES:

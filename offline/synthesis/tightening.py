@@ -473,11 +473,15 @@ def r_part_lp(
     return value, x
 
 
-def _output_bounds(args) -> tuple[int, np.ndarray]:
-    """Worker: one LP per offset in ``coeffs`` (offsets x J x (n + m)) for one output."""
-    o, coeffs, ad, bd, r_box, solver = args
+def _output_bounds(args) -> tuple[int, np.ndarray, np.ndarray | None]:
+    """Worker: one LP per offset in ``coeffs`` (offsets x J x (n + m)) for one output;
+    the maximising sequences too when asked (the gain design's model, offline.synthesis.
+    gain_design)."""
+    o, coeffs, ad, bd, r_box, solver, keep = args
     lp = RPartLP(ad, bd, r_box, coeffs.shape[1], solver=solver)
-    return o, np.array([lp.maximise(c)[0] for c in coeffs])
+    solved = [lp.maximise(c) for c in coeffs]
+    maximisers = np.array([x for _, x, _ in solved]) if keep else None
+    return o, np.array([b for b, _, _ in solved]), maximisers
 
 
 def check_bounds(result: TighteningResult) -> None:
@@ -507,6 +511,8 @@ class TighteningResult:
     fluid_lags: int
     fluid_truncation: float
     seconds: dict = field(default_factory=dict)
+    # (outputs, offsets, J, n + m) maximising nominal sequences, if asked for
+    maximisers: np.ndarray | None = None
 
     @property
     def difference(self) -> np.ndarray:
@@ -617,11 +623,13 @@ def bounds_from_responses(
     intersample: bool = True,
     progress=None,
     first_term: np.ndarray | None = None,
+    keep_maximisers: bool = False,
 ) -> TighteningResult:
     """The bounds of the module docstring for the response rows ``rows`` (constrained
     outputs, then inputs): the omega part in closed form, the r part by one LP per
     output and substep offset over nominal sequences with the ROM's ``head_box.size``
-    leading states in ``head_box``, the tail in its l1 box and the inputs in ``u_box``."""
+    leading states in ``head_box``, the tail in its l1 box and the inputs in ``u_box``.
+    ``keep_maximisers``: also return each LP's maximising sequence (in time order)."""
     t2 = time.perf_counter()
     rows = np.asarray(rows)
     n_out = rows.size
@@ -631,23 +639,27 @@ def bounds_from_responses(
     # per output: coefficients in time order for every offset, (substeps, tau, n + m)
     offsets = substeps if intersample else 1
     jobs = [
-        (i, np.ascontiguousarray(resp.c_r[:offsets, ::-1, o, :]), ad, bd, r_box, lp_solver)
+        (
+            i, np.ascontiguousarray(resp.c_r[:offsets, ::-1, o, :]), ad, bd, r_box, lp_solver,
+            keep_maximisers,
+        )
         for i, o in enumerate(rows)
-    ]
+    ]  # fmt: skip
     per_offset = np.zeros((n_out, offsets))
+    maximisers = [None] * n_out
     if workers > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-            for done, (i, b) in enumerate(pool.map(_output_bounds, jobs), start=1):
-                per_offset[i] = b
+            for done, (i, b, x) in enumerate(pool.map(_output_bounds, jobs), start=1):
+                per_offset[i], maximisers[i] = b, x
                 if progress is not None:  # in LPs: one per offset of each output
                     progress(done * offsets, n_out * offsets)
     else:
         for done, job in enumerate(jobs, start=1):
-            i, b = _output_bounds(job)
-            per_offset[i] = b
+            i, b, x = _output_bounds(job)
+            per_offset[i], maximisers[i] = b, x
             if progress is not None:
                 progress(done * offsets, n_out * offsets)
     t3 = time.perf_counter()
@@ -665,4 +677,5 @@ def bounds_from_responses(
         fluid_lags=resp.fluid_lags,
         fluid_truncation=resp.fluid_truncation,
         seconds={"lps": t3 - t2},
+        maximisers=np.array(maximisers) if keep_maximisers else None,
     )
