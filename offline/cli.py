@@ -12,6 +12,7 @@ Exit codes: 0 success, 2 invalid input, 3 a numerical stage failed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import sys
@@ -78,11 +79,12 @@ def _take_code_digests() -> None:
     modules imported now): the caches are keyed by the code this job runs."""
     from offline.cfd.build import source_digest
     from offline.lti import stage as lti_stage
-    from offline.synthesis import controller_stage, rom_stage
+    from offline.synthesis import controller_stage, gain_stage, rom_stage
 
     source_digest()
     code_digest(*lti_stage.SOURCES)
     code_digest(*rom_stage.SOURCES)
+    code_digest(*gain_stage.SOURCES)
     code_digest(*controller_stage.SOURCES)
 
 
@@ -113,11 +115,17 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     t_ctrl = time.perf_counter()
     ctrl = build_controller_stage(model, rom_stage, synthesis, cache, out_bundle=out / BUNDLE_NAME)
-    tight_section, tight_md = tightening_report(ctrl.tightening)
+    lqr = _lqr_stage(model, rom_stage, synthesis, cache, out)
+    tight_section, tight_md = tightening_report(
+        ctrl.tightening, lqr=None if lqr is None else lqr.tightening
+    )
     tight_section["seconds_stage"] = time.perf_counter() - t_ctrl
     tight_section["cached"] = ctrl.cached
     t_sc = time.perf_counter()
-    sc_section, sc_md = scenario_report(ctrl.bundle, out, seed=args.seed)
+    sc_section, sc_md = scenario_report(
+        ctrl.bundle, out, seed=args.seed, lqr=None if lqr is None else lqr.bundle
+    )
+    _settling_target(tight_section, sc_section)
     handover_section, handover_md = handover_report(ctrl.bundle)
     stage_seconds = {
         "cfd": cfd_section.get("seconds"),
@@ -162,6 +170,44 @@ def cmd_run(args: argparse.Namespace) -> int:
         "wrote %s and %s (%.1f s)", out / "report.md", out / "report.json", time.perf_counter() - t0
     )
     return 0
+
+
+LQR_BUNDLE_NAME = "controller_bundle_lqr.npz"
+# issue 17: the optimised gains may settle at most this much slower than LQR's
+TARGET_SETTLING_RATIO = 1.5
+
+
+def _lqr_stage(model, rom_stage, synthesis, cache: Path | None, out: Path):
+    """With optimised gains, the controller stage of the LQR gains too (its own bundle,
+    ``out/controller_bundle_lqr.npz``): the report sets the two side by side."""
+    if synthesis.control.gain_design == "lqr":
+        (out / LQR_BUNDLE_NAME).unlink(missing_ok=True)  # not this run's
+        return None
+    from offline.synthesis.controller_stage import build_controller_stage
+
+    lqr = dataclasses.replace(
+        synthesis, control=dataclasses.replace(synthesis.control, gain_design="lqr")
+    )
+    return build_controller_stage(model, rom_stage, lqr, cache, out_bundle=out / LQR_BUNDLE_NAME)
+
+
+def _settling_target(tight_section: dict, sc_section: dict) -> None:
+    """The settling-time target of the gain design (undisturbed A and B, against LQR)."""
+    ratios = {}
+    for key in ("A", "B"):
+        t, t_lqr = sc_section[key]["settling_time_s"], sc_section[key].get("settling_time_lqr_s")
+        if t_lqr is None:
+            continue
+        ratios[key] = None if t is None else t / t_lqr
+    targets = tight_section["targets"]
+    if not ratios or targets is None:
+        return
+    targets["settling_ratio"] = ratios
+    targets["settling_ratio_target"] = TARGET_SETTLING_RATIO
+    ok = all(r is not None and r <= TARGET_SETTLING_RATIO for r in ratios.values())
+    converged = all(sc_section[k]["converged"] for k in sc_section)
+    targets["scenarios_converged"] = converged
+    targets["met"] = bool(targets["met"] and ok and converged)
 
 
 def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):

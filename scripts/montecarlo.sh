@@ -4,9 +4,12 @@
 # (the offline pipeline, cached by its inputs and the code that produced them), then fly
 # 1,108 runs of each of scenarios A and B on a dask LocalCluster and check the
 # guarantee. Writes montecarlo.json/.md/_margins.png into out/ (another folder with
-# --out DIR); the other arguments go to `python -m offline.cli montecarlo`, e.g.
+# --out DIR); --gains lqr|optimised builds the bundle with that gain design
+# (control.gain_design, docs/synthesis.md §7; default: the configuration's, LQR); the
+# other arguments go to `python -m offline.cli montecarlo`, e.g.
 #   scripts/montecarlo.sh --workers 8
 #   scripts/montecarlo.sh --scheduler tcp://10.0.0.5:8786
+#   scripts/montecarlo.sh --gains optimised --out out/mc_optimised
 # Exit code: 0 when the guarantee held in every run, 1 when it did not, 2 for bad input.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,7 +19,24 @@ export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 cd "$ROOT"
 
 OUT="out"
-args=("$@")
+GAINS=()
+args=()
+while [ $# -gt 0 ]; do
+    case "$1" in
+    --gains | --gains=*)
+        if [ "$1" = --gains ]; then value="${2:-}" && shift; else value="${1#--gains=}"; fi
+        case "$value" in
+        lqr | optimised) GAINS=(--set "control.gain_design=$value") ;;
+        *)
+            echo "montecarlo.sh: --gains expects lqr or optimised, got '$value'" >&2
+            exit 2
+            ;;
+        esac
+        ;;
+    *) args+=("$1") ;;
+    esac
+    shift
+done
 for ((i = 0; i < ${#args[@]}; i++)); do
     case "${args[$i]}" in
     --out) OUT="${args[$((i + 1))]:-out}" ;;
@@ -29,5 +49,5 @@ for ((i = 0; i < ${#args[@]}; i++)); do
     esac
 done
 
-python -m offline.cli run --out "$OUT" --quick
-python -m offline.cli montecarlo --bundle "$OUT/controller_bundle.npz" --out "$OUT" "$@"
+python -m offline.cli run --out "$OUT" --quick "${GAINS[@]}"
+python -m offline.cli montecarlo --bundle "$OUT/controller_bundle.npz" --out "$OUT" "${args[@]}"

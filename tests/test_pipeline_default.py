@@ -65,6 +65,22 @@ def test_scenarios_converge_inside_the_constraints_and_the_bounds(report, run):
     assert (report[1] / s["figure"]).stat().st_size > 0
 
 
+def test_the_default_gains_are_lqr_and_the_table_sets_them_beside_the_paper(report):
+    """The default design is LQR (the optimised one misses issue 17's targets on this
+    model: docs/synthesis.md §7); the three-way table then has the paper's and LQR's."""
+    t = report[0]["tightening"]
+    assert t["gain_design"] == "lqr" and t["targets"] is None and t["design"] is None
+    assert [r["difference"] for r in t["rows_lqr"]] == [r["difference"] for r in t["rows"]]
+    total = sum(r["difference"] / r["original"] for r in t["rows"])
+    assert t["sum_normalised_difference"] == pytest.approx(total, rel=1e-12)
+    assert t["sum_normalised_difference_lqr"] == t["sum_normalised_difference"]
+    assert t["sum_normalised_difference_paper"] == pytest.approx(2.876, abs=5e-4)
+    assert t["a_eps_spectral_abscissa"] == report[0]["rom"]["a_eps_spectral_abscissa"]
+    assert "### Error bounds by gain design" in (report[1] / "report.md").read_text()
+    for key in ("A", "B"):  # settled inside the converged ball well before the end
+        assert 0.0 < report[0]["scenarios"][key]["settling_time_s"] < 35.0
+
+
 def golden_figures(r: dict) -> dict:
     """The figures of a report that define the default job's behaviour."""
     cfd, rom = r["cfd"], r["rom"]

@@ -15,7 +15,7 @@ from offline.reports.scenario_plots import plot_scenario
 from offline.synthesis.handover import handover_certificate
 from rompc_core.assembly import loop_parts, scenario_from_bundle
 from rompc_core.controller_bundle import ControllerBundle
-from rompc_core.simulator import SimulationResult, metrics, simulate
+from rompc_core.simulator import CONVERGENCE_BALL, SimulationResult, metrics, simulate
 from rompc_core.vehicle import INPUTS, RIGID_STATES
 from rompc_core.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
 
@@ -40,6 +40,19 @@ def plan_violation(result: SimulationResult, b: ControllerBundle) -> float:
     z = np.abs(result.x_plan[keep, 1:, : len(RIGID_STATES)]) - b.z_tight
     u = np.abs(result.u_plan[keep]) - b.u_tight
     return float(max(z.max(), u.max()))
+
+
+def settling_time(result: SimulationResult, ball: np.ndarray = CONVERGENCE_BALL) -> float | None:
+    """Seconds after the MPC takes over (t = 0) from which every rigid-body state stays
+    inside ``ball`` (the "converged" ball of :func:`rompc_core.simulator.metrics`) to the
+    end of the run; None when the last sample is outside."""
+    k0 = result.mpc_start
+    outside = np.any(np.abs(result.xi[k0:]) > np.asarray(ball), axis=1)
+    if outside[-1]:
+        return None
+    last = np.flatnonzero(outside)
+    k = k0 if last.size == 0 else k0 + int(last[-1]) + 1
+    return float(result.t[k] - result.t[k0])
 
 
 def fly(
@@ -86,8 +99,14 @@ def fly(
 
 
 def scenario_report(
-    b: ControllerBundle, out_dir: Path, seed: int = 0, duration: float = 40.0
+    b: ControllerBundle,
+    out_dir: Path,
+    seed: int = 0,
+    duration: float = 40.0,
+    lqr: ControllerBundle | None = None,
 ) -> tuple[dict, str]:
+    """The four runs on ``b``; with ``lqr`` (the bundle of the LQR gains, when ``b`` has
+    optimised ones) each run is flown on it too, for the settling times side by side."""
     constraints = named(np.concatenate([b.z_box, b.u_box]))
     tightened = named(np.concatenate([b.z_tight, b.u_tight]))
     bounds = named(b.error_bound)
@@ -104,9 +123,11 @@ def scenario_report(
         "",
         (
             "| run | converged | violated | smallest margin (SI: m, rad, m/s, rad/s, N, N m) | "
-            "max error / bound (every substep) | plans in tightened sets | QP median ms | wall s |"
+            "max error / bound (every substep) | plans in tightened sets | settling s"
+            + (" (LQR gains)" if lqr is not None else "")
+            + " | QP median ms | wall s |"
         ),
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for idx, (key, disturbed) in enumerate(RUNS):
         t0 = time.perf_counter()
@@ -127,8 +148,13 @@ def scenario_report(
                 "max": float(np.max(solve_ms)),
             },
             "wall_seconds": wall,
+            "settling_time_s": settling_time(res),
             "figure": f"scenario_{key}.png",
         }
+        if lqr is not None:
+            ref = fly(lqr, key[0], "uniform" if disturbed else "off", duration, seed + idx)
+            entry["settling_time_lqr_s"] = settling_time(ref)
+            entry["converged_lqr"] = metrics(ref, constraints=constraints)["converged"]
         section[key] = entry
         plot_scenario(
             res,
@@ -146,13 +172,23 @@ def scenario_report(
             f"| {key} | {'yes' if m['converged'] else 'NO'} | "
             f"{'YES' if m['violated'] else 'no'} | {worst}: {m['min_margin'][worst]:.3g} | "
             f"{ratio[0]}: {ratio[1]:.2f} | {'yes' if viol <= 1e-7 else f'NO ({viol:.2e})'} | "
-            f"{entry['qp_ms']['median']:.2f} | {wall:.1f} |"
+            f"{_settling_cell(entry)} | {entry['qp_ms']['median']:.2f} | {wall:.1f} |"
         )
         log.info("scenario %s: converged %s, violated %s", key, m["converged"], m["violated"])
     lines.append("")
     for key, _ in RUNS:
         lines += [f"![Scenario {key}]({section[key]['figure']})", ""]
     return section, "\n".join(lines)
+
+
+def _settling_cell(entry: dict) -> str:
+    def fmt(t: float | None) -> str:
+        return "never" if t is None else f"{t:.1f}"
+
+    cell = fmt(entry["settling_time_s"])
+    if "settling_time_lqr_s" in entry:
+        cell += f" ({fmt(entry['settling_time_lqr_s'])})"
+    return cell
 
 
 def handover_report(b: ControllerBundle) -> tuple[dict, str]:

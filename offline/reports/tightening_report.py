@@ -16,8 +16,59 @@ UNITS = {
 }
 
 
-def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[dict, str]:
+# paper Table 1, "Difference (Error Bounds)" (SI); its original constraints are ours
+PAPER_DIFFERENCE = {
+    "dp_x": 21.1,
+    "dp_z": 2.0,
+    "dtheta": float(np.radians(2.0)),
+    "dp_x_dot": 6.8,
+    "dp_z_dot": 1.0,
+    "dtheta_dot": float(np.radians(6.7)),
+    "dT_c": 67.2,
+    "dM_c": 8.6,
+}
+# issue 17's targets for the optimised gains against LQR
+TARGET_SUM_REDUCTION = 0.40
+TARGET_MAX_ROW_INCREASE = 0.05
+
+
+def sum_normalised(rows: list[dict], key: str = "difference") -> float:
+    """``sum_i Delta_i / b_i`` over the rows (the gain design's objective, unweighted)."""
+    return float(sum(r[key] / r["original"] for r in rows))
+
+
+def gain_comparison(rows: list[dict], rows_lqr: list[dict]) -> dict:
+    """The paper's, LQR's and these rows' bounds side by side, with the targets."""
+    ours, lqr = sum_normalised(rows), sum_normalised(rows_lqr)
+    paper = float(sum(PAPER_DIFFERENCE[r["name"]] / r["original"] for r in rows))
+    change = {
+        r["name"]: r["difference"] / q["difference"] - 1.0
+        for r, q in zip(rows, rows_lqr, strict=True)
+    }
+    reduction = 1.0 - ours / lqr
+    worst = max(change.values())
+    return {
+        "sum_normalised_difference": ours,
+        "sum_normalised_difference_lqr": lqr,
+        "sum_normalised_difference_paper": paper,
+        "change_per_row": change,
+        "targets": {
+            "sum_reduction": reduction,
+            "sum_reduction_target": TARGET_SUM_REDUCTION,
+            "max_row_increase": worst,
+            "max_row_increase_target": TARGET_MAX_ROW_INCREASE,
+            "met": bool(
+                reduction >= TARGET_SUM_REDUCTION and worst <= TARGET_MAX_ROW_INCREASE + 1e-12
+            ),
+        },
+    }
+
+
+def tightening_report(tightening: dict, lqr: dict | None = None) -> tuple[dict, str]:
+    """The section and its Markdown; ``lqr``: the LQR design's ``tightening`` when these
+    rows come from optimised gains (else the rows are LQR's own)."""
     rows = tightening["rows"]
+    rows_lqr = (lqr or tightening)["rows"]
     section = {
         "rows": [
             {
@@ -37,6 +88,26 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
             }
             for r in rows
         ],
+        "gain_design": tightening.get("gain_design", "lqr"),
+        "rows_lqr": [
+            {
+                k: r[k]
+                for k in ("name", "original", "tightened", "difference", "pct_from_disturbance")
+            }
+            for r in rows_lqr
+        ],
+        "rows_paper": [
+            {
+                "name": r["name"],
+                "original": r["original"],
+                "difference": PAPER_DIFFERENCE[r["name"]],
+            }
+            for r in rows
+        ],
+        **gain_comparison(rows, rows_lqr),
+        **({} if lqr is not None else {"targets": None}),
+        "a_eps_spectral_abscissa": tightening.get("a_eps_spectral_abscissa"),
+        "design": tightening.get("design"),
         "tau": tightening["tau"],
         "fluid_lags": tightening["fluid_lags"],
         "fluid_kernel_truncation": tightening["fluid_kernel_truncation"],
@@ -108,5 +179,58 @@ def tightening_report(tightening: dict, terminal: dict | None = None) -> tuple[d
             f"steps, invariance certificate slack {tightening['terminal_certificate_slack']:.1e}."
         ),
         "",
+        *_three_way(section, fmt),
     ]
     return section, "\n".join(lines)
+
+
+def _three_way(section: dict, fmt) -> list[str]:
+    """Table 1 three ways: the paper's, LQR's and the design in use (issue 17)."""
+    rows, lqr, paper = section["rows"], section["rows_lqr"], section["rows_paper"]
+    design = section["gain_design"]
+    tg = section["targets"]
+    head = f"| row | original | paper | LQR | {design} | change |"
+    lines = [
+        "### Error bounds by gain design",
+        "",
+        (
+            f"Gains in use: **{design}** (`control.gain_design`). The paper's bounds are for "
+            "its own aircraft and gains (Table 1); LQR is the paper's design on our model."
+        ),
+        "",
+        head,
+        "|---|---|---|---|---|---|",
+    ]
+    for r, q, pp in zip(rows, lqr, paper, strict=True):
+        name = r["name"]
+        lines.append(
+            f"| {name} | {fmt(name, r['original'])} | {fmt(name, pp['difference'])} | "
+            f"{fmt(name, q['difference'])} | {fmt(name, r['difference'])} | "
+            f"{100.0 * section['change_per_row'][name]:+.1f} % |"
+        )
+    lines += [
+        (
+            f"| sum of bound / constraint | | {section['sum_normalised_difference_paper']:.3f} | "
+            f"{section['sum_normalised_difference_lqr']:.3f} | "
+            f"{section['sum_normalised_difference']:.3f} | "
+            f"{100.0 * (section['sum_normalised_difference'] / section['sum_normalised_difference_lqr'] - 1.0):+.1f} % |"
+        ),
+        "",
+    ]
+    if tg is not None:
+        d = section["design"] or {}
+        lines += [
+            (
+                f"Targets against LQR: the sum {100.0 * tg['sum_reduction']:.1f} % lower "
+                f"(target >= {100.0 * tg['sum_reduction_target']:.0f} %), the worst row "
+                f"{100.0 * tg['max_row_increase']:+.1f} % (target <= "
+                f"+{100.0 * tg['max_row_increase_target']:.0f} %): "
+                + ("**met**" if tg["met"] else "**not met**")
+                + f". Full-size A_eps abscissa {section['a_eps_spectral_abscissa']:.4f} 1/s; "
+                f"search: {len(d.get('history', [])) - 1} trust-region steps, "
+                f"{d.get('model_evaluations', 0)} model evaluations, "
+                f"{d.get('seconds', 0.0):.0f} s (docs/synthesis.md §7)."
+            ),
+            "",
+        ]
+    return lines
