@@ -453,13 +453,18 @@ start_node() { # start_node EXE [respawn]
     # the terminal reaches this script only, which then stops the nodes in order.
     # `trap - INT QUIT`: bash starts background commands with SIGINT and SIGQUIT ignored,
     # which a Python node would inherit (no KeyboardInterrupt, no clean shut-down).
+    # `env --default-signal`: the same when this script itself was started with them
+    # ignored (from a background job of a non-interactive shell, `nohup ... &`), which
+    # bash cannot undo with trap; measured: the nodes then ignored the stop's SIGINT and
+    # the recorder ended by SIGTERM with the bag unfinished.
     echo "+ ${cmd[*]} ${args[*]}" >>"$LOG_DIR/$exe.log"
     # UAV_ROMPC_PARENT_PID: the node gets SIGTERM when this script dies, even by SIGKILL
     # (msgs_util.graph_node.stop_with_parent), and stops cleanly instead of running on
     (
         trap - INT QUIT
         export UAV_ROMPC_PARENT_PID=$$
-        exec setsid "${cmd[@]}" "${args[@]}" </dev/null >>"$LOG_DIR/$exe.log" 2>&1
+        exec env --default-signal=INT,QUIT setsid "${cmd[@]}" "${args[@]}" </dev/null \
+            >>"$LOG_DIR/$exe.log" 2>&1
     ) &
     PID[$exe]=$!
     STARTED+=("$exe")

@@ -817,8 +817,10 @@ def test_run_graph_checks_the_bundle_before_any_node_without_config_hash(
 
 def test_run_graph_stops_every_node_on_ctrl_c(tmp_path, marker, fake_bin):
     env = _fake_env(fake_bin, plant="run", controller="stubborn")
+    # SIGINT at its default, as in a terminal, also when this suite was started with it
+    # ignored (a background job): a script cannot trap a signal ignored on entry
     proc = subprocess.Popen(
-        ["bash", str(RUN_GRAPH), *_graph_args(tmp_path)],
+        ["env", "--default-signal=INT", "bash", str(RUN_GRAPH), *_graph_args(tmp_path)],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
