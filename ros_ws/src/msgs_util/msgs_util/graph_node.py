@@ -76,6 +76,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any, Self
@@ -113,6 +114,10 @@ FINISH_GRACE = 0.5
 # Seconds a stopping node waits at most for its reliable readers (the recorder) to
 # acknowledge every sample (GraphNode.wait_for_acks).
 ACK_TIMEOUT = 5.0
+# Seconds a stopping process may take (StopWatchdog): up to its last acknowledgements
+# (a process without a recorder), and its teardown after that (executor, nodes, rclpy).
+STOP_LIMIT = 2 * FINISH_GRACE + ACK_TIMEOUT + 3.0
+TEARDOWN_LIMIT = 5.0
 # Seconds between two looks at the writers' matched subscriptions until all are matched.
 MATCH_POLL_PERIOD = 0.05
 # Seconds between two looks at the publishers of the control topics (intrusion).
@@ -665,6 +670,40 @@ class profiled:
             self.prof.dump_stats(os.path.join(self.dir, f"{self.name}.prof"))
 
 
+class StopWatchdog:
+    """Bounds how long a stopping process takes: a middleware call that does not return
+    must not keep it alive. Seen once in CI: a plant whose last log line was the end of
+    its run never exited after SIGINT (the test waited 20 s). If the watchdog is armed
+    and not disarmed in time, it writes a line naming the stage to stderr and ends the
+    process with ``os._exit(code)``. It is never armed while a recorder finishes its bag.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.code = EXIT_OK
+        self._timer: threading.Timer | None = None
+
+    def arm(self, seconds: float, stage: str) -> None:
+        self.disarm()
+        self._timer = threading.Timer(seconds, self._expire, args=(seconds, stage))
+        self._timer.daemon = True
+        self._timer.start()
+
+    def disarm(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+    def _expire(self, seconds: float, stage: str) -> None:
+        print(
+            f"{self.name}: warning: {stage} did not end within {seconds:g} s (a middleware "
+            "call did not return); exiting without it",
+            file=sys.stderr,
+            flush=True,
+        )
+        os._exit(self.code)
+
+
 def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin it until it is done; the exit code (docstring)."""
     return run_nodes([factory], name, args)
@@ -693,6 +732,7 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
     stop_with_parent(name)
     realtime_setup(name)
     nodes: list[Node] = []
+    watchdog = StopWatchdog(name)
     try:
         try:
             for factory in factories:
@@ -713,6 +753,8 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
             with profiled(name):
                 while rclpy.ok() and not any(n.finished for n in graph) and not signals:
                     executor.spin_once(timeout_sec=0.1)
+            if not any(hasattr(n, "finish") for n in nodes):  # no bag to finish here
+                watchdog.arm(STOP_LIMIT, "stopping (final status, acknowledgements)")
             if rclpy.ok() and len(graph) > 1 and not signals:
                 # composed, one node finished (the plant): the others still have its
                 # last messages queued on this executor; let them handle those first
@@ -741,6 +783,8 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
                 signal.signal(signal.SIGTERM, signal.SIG_IGN)
             for finish in finishers:
                 finish()
+            watchdog.code = code
+            watchdog.arm(TEARDOWN_LIMIT, "teardown (executor, nodes, rclpy)")
             executor.shutdown(timeout_sec=1.0)
             for node in nodes:
                 node.destroy_node()
@@ -749,3 +793,4 @@ def run_nodes(factories: list[Callable[[], Node]], name: str, args: list[str] | 
         return EXIT_OK
     finally:
         rclpy.try_shutdown()
+        watchdog.disarm()
