@@ -22,12 +22,12 @@ from offline.synthesis.gain_design import (
 from offline.synthesis.gain_stage import build_gain_stage
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from offline.synthesis.tightening import (
+    OUTPUT_NAMES,
     KernelStepper,
     bounds_from_responses,
     closed_loop_responses,
 )
 from rompc_core.fluid_kernel import fluid_kernel
-from rompc_core.vehicle import INPUTS, RIGID_STATES
 
 # a short tau keeps the LPs small; the method does not depend on it
 TAU = 200
@@ -65,7 +65,7 @@ def _exact(rom_level1, kernel, k_gain, lgain):
     )  # fmt: skip
     res = bounds_from_responses(
         resp, np.arange(8), g.Ad, g.Bd, original, head, u_box, w_box, cs.substeps, TAU,
-        names=tuple(RIGID_STATES + INPUTS), workers=1, keep_maximisers=True,
+        names=OUTPUT_NAMES, workers=1, keep_maximisers=True,
     )  # fmt: skip
     return resp, res
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from offline.synthesis.gain_design import objective
+
 UNITS = {
     "dp_x": ("m", 1.0),
     "dp_z": ("m", 1.0),
@@ -32,9 +34,10 @@ TARGET_SUM_REDUCTION = 0.40
 TARGET_MAX_ROW_INCREASE = 0.05
 
 
-def sum_normalised(rows: list[dict], key: str = "difference") -> float:
-    """``sum_i Delta_i / b_i`` over the rows (the gain design's objective, unweighted)."""
-    return float(sum(r[key] / r["original"] for r in rows))
+def sum_normalised(rows: list[dict]) -> float:
+    """``sum_i Delta_i / b_i`` over the rows: the gain design's objective, unweighted."""
+    bound = np.array([r["difference"] for r in rows])
+    return objective(bound, np.array([r["original"] for r in rows]), np.ones(len(rows)))
 
 
 def gain_comparison(rows: list[dict], rows_lqr: list[dict]) -> dict:

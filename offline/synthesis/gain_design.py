@@ -56,6 +56,7 @@ import scipy.optimize as so
 from offline.rom import ReducedOrderModel
 from offline.synthesis.gains import estimator_gain, lqr, state_weight
 from offline.synthesis.tightening import (
+    OUTPUT_NAMES,
     KernelStepper,
     bounds_from_responses,
     closed_loop_responses,
@@ -310,7 +311,7 @@ def optimise_gains(
         )  # fmt: skip
         res = bounds_from_responses(
             resp, np.arange(p), ad, bd, original, head_box, u_box, w_box, substeps, tau,
-            names=tuple(RIGID_STATES + INPUTS), lp_solver=lp_solver, workers=workers,
+            names=OUTPUT_NAMES, lp_solver=lp_solver, workers=workers,
             intersample=intersample, keep_maximisers=True,
         )  # fmt: skip
         x = res.maximisers.reshape(p, res.maximisers.shape[1], -1)
