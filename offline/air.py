@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-GAMMA = 1.4
+from rompc_core.euler.gas import GAMMA
+
 GAS_CONSTANT_AIR = 287.05  # J / (kg K)
 
 

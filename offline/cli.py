@@ -100,10 +100,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = cfd_config_from_dict(data)
     synthesis = synthesis_config_from_dict(data)  # every section checked before long stages
     cache = None if args.no_cache else Path(args.cache)
+    build = None
     if args.model is not None:
         model, cfd_section, cfd_md = _imported_model(args.model, data)
     else:
-        model, cfd_section, cfd_md = _cfd_model(config, cache, out, args)
+        build, cfd_section, cfd_md = _cfd_model(config, cache, out, args)
+        from offline.aero_model import model_from_cfd
+
+        model = model_from_cfd(build)
     from offline.reports.rom_report import rom_report
     from offline.synthesis.rom_stage import build_rom_stage
 
@@ -121,6 +125,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     tight_section["seconds_stage"] = time.perf_counter() - t_ctrl
     tight_section["cached"] = ctrl.cached
+    if build is not None:  # the nonlinear plant's file, tied to this bundle's FOM
+        from offline.nonlinear.model import write_nonlinear_aircraft
+
+        write_nonlinear_aircraft(build, ctrl.bundle.fom(), out)
     t_sc = time.perf_counter()
     sc_section, sc_md = scenario_report(
         ctrl.bundle, out, seed=args.seed, lqr=None if lqr is None else lqr.bundle
@@ -211,8 +219,7 @@ def _settling_target(tight_section: dict, sc_section: dict) -> None:
 
 
 def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
-    """Our CFD model (built or cached) and the ``cfd`` report section."""
-    from offline.aero_model import model_from_cfd
+    """Our CFD build (built or cached) and the ``cfd`` report section."""
     from offline.reports.cfd_report import cfd_report
 
     build = build_cfd_model(config, cache_dir=cache)
@@ -222,7 +229,7 @@ def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
     if args.quick:
         levels = (config.mesh.level,)
     section, md = cfd_report(build, out, seed=args.seed, convergence_levels=levels)
-    return model_from_cfd(build), section, md
+    return build, section, md
 
 
 def _imported_model(path: str, data: dict):
@@ -409,8 +416,8 @@ def cmd_cfd(args: argparse.Namespace) -> int:
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo check of the guarantees (docs/montecarlo.md)."""
+    from offline.dask_cluster import SchedulerError
     from offline.montecarlo.campaign import montecarlo
-    from offline.montecarlo.runner import SchedulerError
 
     if args.scheduler is not None and args.workers is not None:
         raise ValueError("--workers and --scheduler exclude each other (a cluster has its own)")
@@ -447,6 +454,69 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 1
+
+
+def cmd_nonlinear(args: argparse.Namespace) -> int:
+    """The controller on the nonlinear aircraft (docs/nonlinear.md): adds the ``nonlinear``
+    section to ``--report``."""
+    import json
+
+    from offline.dask_cluster import SchedulerError
+    from offline.nonlinear.experiment import SWEEP_SCALES
+    from offline.nonlinear.report import nonlinear_report
+    from rompc_core.bundle import BundleError
+    from rompc_core.controller_bundle import load_controller_bundle
+    from rompc_core.nonlinear_file import FILE_NAME
+
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError("--workers and --scheduler exclude each other (a cluster has its own)")
+    out = _output_folder(args.out)
+    bundle_path = Path(args.bundle or out / "controller_bundle.npz")
+    aircraft_path = Path(args.aircraft or out / FILE_NAME)
+    try:
+        b = load_controller_bundle(bundle_path)
+        section, md = nonlinear_report(
+            b,
+            aircraft_path,
+            out,
+            seed=args.seed,
+            duration=args.duration,
+            sweep_scales=SWEEP_SCALES if args.sweep is None else args.sweep,
+            workers=2 if args.workers is None else args.workers,
+            scheduler=args.scheduler,
+        )
+    except (BundleError, SchedulerError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    section["bundle"] = str(bundle_path)
+    section["aircraft"] = str(aircraft_path)
+    write_json(out / "nonlinear.json", section)
+    report_path = Path(args.report or out / "report.json")
+    if report_path.is_file():
+        report = json.loads(report_path.read_text())
+        report["nonlinear"] = section
+        write_json(report_path, report)
+        md_path = report_path.with_suffix(".md")
+        old = md_path.read_text() if md_path.is_file() else ""
+        write_text(md_path, old + "\n" + md)
+    else:
+        write_text(out / "nonlinear.md", md)
+    log.info("nonlinear: %.0f s, section in %s", section["seconds"], out / "nonlinear.json")
+    return 0
+
+
+def _scales(text: str) -> tuple[float, ...]:
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        values = ()
+    if not values or any(not (0.0 < v < 10.0) for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive scales below 10 (or none), got {text!r}"
+        )
+    return values
 
 
 def _int_at_least(low: int):
@@ -602,6 +672,35 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder of the per-run records (default: OUT/montecarlo_runs/<spec hash>)",
     )
     mc.set_defaults(func=cmd_montecarlo)
+
+    nl = sub.add_parser(
+        "nonlinear",
+        help="the controller on the nonlinear aircraft: adds the nonlinear section to the report",
+    )
+    nl.add_argument("--out", default="out", help="output folder (default: out)")
+    nl.add_argument("--bundle", help="controller bundle (default: OUT/controller_bundle.npz)")
+    nl.add_argument("--aircraft", help="nonlinear aircraft (default: OUT/nonlinear_aircraft.npz)")
+    nl.add_argument("--report", help="report.json to add the section to (default: OUT/report.json)")
+    nl.add_argument(
+        "--duration", type=_seconds, default=40.0, help="seconds after t = 0 (default: 40)"
+    )
+    nl.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (default: 0)")
+    nl.add_argument(
+        "--sweep",
+        type=_scales,
+        default=None,
+        help="scales of scenario A's offset for the sweep, or none (default: 0.5,1,1.5,1.9)",
+    )
+    nl.add_argument(
+        "--workers",
+        type=_int_at_least(0),
+        default=None,
+        help="worker processes of the local dask cluster (default: 2; 0: serial, no dask)",
+    )
+    nl.add_argument(
+        "--scheduler", type=_address, help="address of a running dask scheduler (tcp://HOST:PORT)"
+    )
+    nl.set_defaults(func=cmd_nonlinear)
     return parser
 
 

@@ -13,12 +13,12 @@ from typing import Any
 import yaml
 
 from offline.cfd.build import CFDConfig
-from offline.cfd.flux import FluxOptions
 from offline.cfd.mesh import MeshSpec
 from offline.cfd.steady import SteadyOptions
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from offline.uav import FlightCondition, UAVParams
 from rompc_core.bounds import ConstraintBounds, DisturbanceBounds, NoiseBounds
+from rompc_core.euler.flux import FluxOptions
 
 
 class ConfigError(ValueError):

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from offline.air import GAMMA, sound_speed
+from rompc_core import nonlinear_aircraft
 
 
 @dataclass(frozen=True)
@@ -114,20 +115,23 @@ def parasite_drag(
     """Parasite drag force ``[f_x, f_z]`` (N) on the body in the relative frame.
 
     ``D = rho S cd0 |V_rel| V_rel / 2`` with ``V_rel = V0 [cos a, sin a] - p_dot`` the air
-    velocity relative to the body (x aft, z up).
+    velocity relative to the body (x aft, z up): :func:`rompc_core.nonlinear_aircraft.
+    parasite_drag`, the nonlinear plant's, with this UAV's numbers.
     """
-    v_air = flight.v0 * np.array([np.cos(alpha), np.sin(alpha)])
-    if body_velocity is not None:
-        v_air = v_air - body_velocity
-    k = 0.5 * flight.density * uav.wing_area * uav.cd0
-    return k * np.linalg.norm(v_air) * v_air
+    air = flight.v0 * np.array([np.cos(alpha), np.sin(alpha)])
+    body = np.zeros(2) if body_velocity is None else body_velocity
+    return nonlinear_aircraft.parasite_drag(parasite_constant(uav, flight), air, body)
+
+
+def parasite_constant(uav: UAVParams, flight: FlightCondition) -> float:
+    """``k = rho S cd0 / 2`` of :func:`parasite_drag` (kg/m)."""
+    return 0.5 * flight.density * uav.wing_area * uav.cd0
 
 
 def parasite_drag_rate_derivative(
     uav: UAVParams, flight: FlightCondition, alpha: float
 ) -> np.ndarray:
     """``d[f_x, f_z]/d[p_x_dot, p_z_dot]`` of :func:`parasite_drag` at rest (2 x 2)."""
-    v = flight.v0 * np.array([np.cos(alpha), np.sin(alpha)])
-    speed = np.linalg.norm(v)
-    k = 0.5 * flight.density * uav.wing_area * uav.cd0
-    return -k * (speed * np.eye(2) + np.outer(v, v) / speed)
+    air = flight.v0 * np.array([np.cos(alpha), np.sin(alpha)])
+    k = parasite_constant(uav, flight)
+    return nonlinear_aircraft.parasite_drag_derivative(k, air, np.zeros(2))

@@ -4,8 +4,6 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from offline.cfd.jacobian import colour_cells
-from offline.cfd.linearise import nondimensional_derivatives
 from offline.cfd.storage import ModelFileError, load_linear_model, save_linear_model
 from offline.cfd.verify import (
     fluid_eigenvalues,
@@ -16,6 +14,8 @@ from offline.cfd.verify import (
     linear_vs_nonlinear,
 )
 from offline.uav import parasite_drag
+from rompc_core.euler.derivatives import nondimensional_derivatives
+from rompc_core.euler.jacobian import colour_cells
 from rompc_core.sparse_lu import grid_permutation
 
 

@@ -4,10 +4,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from offline.cfd.jacobian import colour_cells
 from offline.cfd.mesh import MeshSpec, build_mesh
-from offline.cfd.residual import EulerResidual, FlowCondition
 from offline.cfd.steady import residual_jacobian
+from rompc_core.euler.jacobian import colour_cells
+from rompc_core.euler.residual import EulerResidual, FlowCondition
 from rompc_core.sparse_lu import OrderedLU, grid_permutation, nested_dissection_cells
 
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from offline.cfd.flux import FluxOptions, roe_flux
-from offline.cfd.gas import GAMMA, conservative, primitive
-from offline.cfd.jacobian import check_colouring, colour_cells
 from offline.cfd.mesh import MeshSpec, build_mesh
-from offline.cfd.residual import EulerResidual, FlowCondition
 from offline.cfd.steady import solve_steady
 from offline.cfd.verify import freestream_residual
+from rompc_core.euler.flux import FluxOptions, roe_flux
+from rompc_core.euler.gas import GAMMA, conservative, primitive
+from rompc_core.euler.jacobian import check_colouring, colour_cells
+from rompc_core.euler.residual import EulerResidual, FlowCondition
 
 MACH = 0.0896
 

@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offline import cli
-from offline.montecarlo import runner
+from offline import cli, dask_cluster
 from offline.montecarlo.report import aggregate, confidence, markdown
 from offline.montecarlo.run import run_one
 from offline.montecarlo.runner import run_campaign
@@ -189,7 +188,7 @@ def test_bad_input_fails_with_a_message(tmp_path, capsys, bundle_file, args, mes
 
 
 def test_an_unreachable_scheduler_is_named(tmp_path, capsys, bundle_file, monkeypatch):
-    monkeypatch.setattr(runner, "CONNECT_TIMEOUT", "1s")
+    monkeypatch.setattr(dask_cluster, "CONNECT_TIMEOUT", "1s")
     args = [
         "montecarlo",
         "--out",

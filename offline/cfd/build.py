@@ -13,15 +13,15 @@ import numpy as np
 
 from offline import __version__
 from offline.artifacts import code_digest, config_hash
-from offline.cfd.flux import FluxOptions
-from offline.cfd.jacobian import colour_cells
 from offline.cfd.linearise import LinearAeroModel, linearise
 from offline.cfd.mesh import Mesh, MeshSpec, build_mesh
-from offline.cfd.residual import EulerResidual
 from offline.cfd.steady import SteadyOptions
 from offline.cfd.storage import ModelFileError, load_linear_model, save_linear_model
 from offline.cfd.trim import make_problem, trim
 from offline.uav import FlightCondition, UAVParams
+from rompc_core.euler.flux import FluxOptions
+from rompc_core.euler.jacobian import colour_cells
+from rompc_core.euler.residual import EulerResidual
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +29,9 @@ log = logging.getLogger(__name__)
 def source_digest() -> str:
     """Digest of the CFD sources (:func:`offline.artifacts.code_digest`): any change to
     the discretisation invalidates caches."""
-    return code_digest("cfd/*.py", "uav.py", "air.py", "rompc_core:sparse_lu.py")
+    return code_digest(
+        "cfd/*.py", "uav.py", "air.py", "rompc_core:sparse_lu.py", "rompc_core:euler/*.py"
+    )
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ wall flux (the wall velocity only enters its energy component) but is kept so th
 other wall treatments stay consistent.  The paper's model has no parasite drag and
 so no E1; the FOM must carry ``M^-1 E1`` in its velocity block;
 ``P0 = d f_aero / dw``; ``B0 = [[-1, 0], [0, 0], [dz, 1]]``; ``D0 = I``.  All
-derivatives are exact (complex step, :mod:`offline.cfd.jacobian`).
+derivatives are exact (complex step, :mod:`rompc_core.euler.jacobian`).
 """
 
 from __future__ import annotations
@@ -33,12 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from offline.cfd.jacobian import colour_cells, complex_step_columns, structured_jacobian
-from offline.cfd.residual import EulerResidual
 from offline.cfd.trim import TrimResult, scales
 from offline.uav import FlightCondition, UAVParams, parasite_drag_rate_derivative
-
-WALL_STENCIL = ((0, 0), (0, 1))
+from rompc_core.euler.derivatives import nondimensional_derivatives
 
 
 @dataclass
@@ -61,41 +58,6 @@ class LinearAeroModel:
     @property
     def n_cfd(self) -> int:
         return int(self.A0.size)
-
-
-@dataclass
-class NondimensionalDerivatives:
-    """Exact derivatives of the residual and the wall loads in solver units."""
-
-    dF_dw: sp.csr_matrix
-    dF_dxi: np.ndarray
-    dF_dxidot: np.ndarray
-    dL_dw: sp.csr_matrix
-    dL_dxi: np.ndarray
-    dL_dxidot: np.ndarray
-
-
-def nondimensional_derivatives(
-    problem: EulerResidual, w: np.ndarray, colours: np.ndarray | None = None
-) -> NondimensionalDerivatives:
-    """All partial derivatives of ``F`` and of the total loads at ``(w, 0, 0)``."""
-    m = problem.mesh
-    colours = colour_cells(m.ni, m.nj) if colours is None else colours
-    zero = np.zeros(3)
-    dF_dw = structured_jacobian(lambda wc: problem.residual(wc), w, colours)
-    dF_dxi = complex_step_columns(lambda x: problem.to_vector(problem.residual(w, x, zero)), zero)
-    dF_dxidot = complex_step_columns(
-        lambda x: problem.to_vector(problem.residual(w, zero, x)), zero
-    )
-    face = structured_jacobian(
-        lambda wc: problem.wall_face_loads(wc), w, colours, stencil=WALL_STENCIL
-    )
-    # rows of `face` are 3 * i + k (k = fx, fz, M): sum over the wall faces
-    summer = sp.kron(np.ones((1, m.ni)), sp.eye(3), format="csr")
-    dL_dw = (summer @ face).tocsr()
-    dL_dxi = complex_step_columns(lambda x: problem.loads(w, x, zero), zero)
-    dL_dxidot = complex_step_columns(lambda x: problem.loads(w, zero, x), zero)
-    return NondimensionalDerivatives(dF_dw, dF_dxi, dF_dxidot, dL_dw, dL_dxi, dL_dxidot)
 
 
 def linearise(

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rompc_core.euler.geometry import CellGeometry
+
 
 @dataclass(frozen=True)
 class MeshSpec:
@@ -76,44 +78,11 @@ def naca_00xx_half_thickness(x: np.ndarray, thickness: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Mesh:
-    """Geometry of the O-grid in the body's reference position (chord units).
-
-    Arrays: ``nodes`` (ni, nj+1, 2); ``area`` (ni, nj); for the j-faces (constant j,
-    between cells (i, j-1) and (i, j), j = 0 the wall, j = nj the far field)
-    ``jface_normal`` (2, ni, nj+1) unit normals pointing to +j, ``jface_length`` and
-    ``jface_mid`` (2, ni, nj+1); for the i-faces (between cells (i-1, j) and (i, j))
-    ``iface_normal`` (2, ni, nj), ``iface_length`` (ni, nj), ``iface_mid`` (2, ni, nj);
-    ``wall_distance`` (ni, 2): distance of the centroids of cells j = 0, 1 from the wall.
-    """
+class Mesh(CellGeometry):
+    """The O-grid of ``spec``: its :class:`~rompc_core.euler.geometry.CellGeometry` in the
+    body's reference position (chord units) and the spec it was generated from."""
 
     spec: MeshSpec
-    nodes: np.ndarray
-    area: np.ndarray
-    centroid: np.ndarray
-    jface_normal: np.ndarray
-    jface_length: np.ndarray
-    jface_mid: np.ndarray
-    iface_normal: np.ndarray
-    iface_length: np.ndarray
-    iface_mid: np.ndarray
-    wall_distance: np.ndarray
-
-    @property
-    def ni(self) -> int:
-        return self.spec.ni
-
-    @property
-    def nj(self) -> int:
-        return self.spec.nj
-
-    @property
-    def n_cells(self) -> int:
-        return self.ni * self.nj
-
-    @property
-    def n_cfd(self) -> int:
-        return 4 * self.n_cells
 
     @property
     def wall_nodes(self) -> np.ndarray:

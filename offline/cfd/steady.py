@@ -1,7 +1,7 @@
 """Steady state of the Euler residual by Newton's method with pseudo-transient continuation.
 
 Each iteration solves ``(A / dt_k + J) dw = -F(w)`` with the exact Jacobian ``J``
-(:mod:`offline.cfd.jacobian`) by sparse LU in nested-dissection order
+(:mod:`rompc_core.euler.jacobian`) by sparse LU in nested-dissection order
 (:mod:`rompc_core.sparse_lu`); ``dt_k`` is the local time step times a
 CFL number that grows by switched evolution relaxation, ``CFL_{k+1} = CFL_k
 ||F_{k-1}|| / ||F_k||`` (Mulder & van Leer 1985), so the iteration turns into pure
@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from offline.cfd.gas import primitive
-from offline.cfd.jacobian import colour_cells, structured_jacobian
 from offline.cfd.mesh import Mesh, build_mesh, coarser, prolong
-from offline.cfd.residual import EulerResidual
+from rompc_core.euler.gas import primitive
+from rompc_core.euler.jacobian import colour_cells, structured_jacobian
+from rompc_core.euler.residual import EulerResidual
 from rompc_core.sparse_lu import OrderedLU, grid_permutation
 
 log = logging.getLogger(__name__)

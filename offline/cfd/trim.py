@@ -20,13 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offline.cfd.flux import FluxOptions
-from offline.cfd.gas import Scales
-from offline.cfd.jacobian import colour_cells
 from offline.cfd.mesh import Mesh
-from offline.cfd.residual import EulerResidual, FlowCondition
 from offline.cfd.steady import SteadyOptions, SteadyResult, SteadySolver, sequenced_solve
 from offline.uav import FlightCondition, UAVParams, parasite_drag
+from rompc_core.euler.flux import FluxOptions
+from rompc_core.euler.gas import Scales
+from rompc_core.euler.jacobian import colour_cells
+from rompc_core.euler.residual import EulerResidual, FlowCondition
 
 log = logging.getLogger(__name__)
 

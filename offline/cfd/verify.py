@@ -15,9 +15,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from offline.cfd.linearise import LinearAeroModel, NondimensionalDerivatives
-from offline.cfd.residual import EulerResidual
+from offline.cfd.linearise import LinearAeroModel
 from offline.cfd.steady import SteadyOptions, SteadySolver
+from rompc_core.euler.derivatives import NondimensionalDerivatives
+from rompc_core.euler.residual import EulerResidual
 from rompc_core.sparse_lu import OrderedLU
 
 

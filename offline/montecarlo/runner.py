@@ -21,17 +21,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from offline.dask_cluster import dask_client
 from offline.montecarlo.run import run_one
 from offline.montecarlo.spec import CampaignSpec, SpecError
 from offline.montecarlo.store import CampaignStore
 from rompc_core.controller_bundle import ControllerBundle
 
 log = logging.getLogger(__name__)
-CONNECT_TIMEOUT = "20s"
-
-
-class SchedulerError(RuntimeError):
-    """The dask scheduler could not be reached or the cluster failed."""
 
 
 @dataclass
@@ -132,50 +128,20 @@ def _run_dask(
     scheduler: str | None,
     finish: Callable[[dict[str, Any]], None],
 ) -> int:
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import as_completed
 
-    cluster = None
-    try:
-        if scheduler is None:
-            # the scheduler runs in this process: keep its INFO chatter out of our log
-            logging.getLogger("distributed").setLevel(logging.WARNING)
-            # single-threaded processes: the runs are CPU-bound numpy/QP loops; any free
-            # port for the scheduler's HTTP server (its dashboard needs bokeh, not installed)
-            cluster = LocalCluster(
-                n_workers=int(workers),
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                silence_logs=logging.WARNING,
+    with dask_client(workers, scheduler) as (client, n):
+        b_future = client.scatter(bundle, broadcast=True, hash=False)
+        futures = [
+            client.submit(
+                run_one, b_future, scen, idx, **kw, key=f"mc-{kw['spec_hash']}-{scen}-{idx}"
             )
-            client = Client(cluster)
-        else:
-            try:
-                client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise SchedulerError(
-                    f"--scheduler {scheduler}: could not connect to a dask scheduler "
-                    f"({type(exc).__name__}: {exc})"
-                ) from None
-        with client:
-            n = len(client.scheduler_info().get("workers", {}))
-            if n == 0:
-                raise SchedulerError(f"scheduler {scheduler or 'local'} has no workers")
-            log.info("dask: %d workers (%s)", n, scheduler or "LocalCluster")
-            b_future = client.scatter(bundle, broadcast=True, hash=False)
-            futures = [
-                client.submit(
-                    run_one, b_future, scen, idx, **kw, key=f"mc-{kw['spec_hash']}-{scen}-{idx}"
-                )
-                for scen, idx in pending
-            ]
-            try:
-                for fut in as_completed(futures):
-                    finish(fut.result())
-            finally:
-                for fut in futures:
-                    fut.cancel()
-            return n
-    finally:
-        if cluster is not None:
-            cluster.close()
+            for scen, idx in pending
+        ]
+        try:
+            for fut in as_completed(futures):
+                finish(fut.result())
+        finally:
+            for fut in futures:
+                fut.cancel()
+        return n

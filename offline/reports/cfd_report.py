@@ -14,11 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from offline.cfd.build import CFDBuild, peak_rss_mb
-from offline.cfd.gas import primitive
-from offline.cfd.jacobian import colour_cells
-from offline.cfd.linearise import nondimensional_derivatives
 from offline.cfd.mesh import build_mesh, prolong
-from offline.cfd.residual import EulerResidual
 from offline.cfd.steady import SteadySolver, sequenced_solve
 from offline.cfd.trim import make_problem
 from offline.cfd.verify import (
@@ -29,6 +25,10 @@ from offline.cfd.verify import (
     lift_slope_theory,
     linear_vs_nonlinear,
 )
+from rompc_core.euler.derivatives import nondimensional_derivatives
+from rompc_core.euler.gas import primitive
+from rompc_core.euler.jacobian import colour_cells
+from rompc_core.euler.residual import EulerResidual
 from rompc_core.sparse_lu import OrderedLU, grid_permutation
 
 log = logging.getLogger(__name__)

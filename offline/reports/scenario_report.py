@@ -15,6 +15,7 @@ from offline.reports.scenario_plots import plot_scenario
 from offline.synthesis.handover import handover_certificate
 from rompc_core.assembly import loop_parts, scenario_from_bundle
 from rompc_core.controller_bundle import ControllerBundle
+from rompc_core.scenarios import Scenario
 from rompc_core.simulator import CONVERGENCE_BALL, SimulationResult, metrics, simulate
 from rompc_core.vehicle import INPUTS, RIGID_STATES
 from rompc_core.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
@@ -57,7 +58,7 @@ def settling_time(result: SimulationResult, ball: np.ndarray = CONVERGENCE_BALL)
 
 def fly(
     b: ControllerBundle,
-    scenario: str,
+    scenario: str | Scenario,
     draws: str,
     duration: float,
     seed: int,
@@ -65,6 +66,7 @@ def fly(
     waveoff: bool = False,
     climb_rate: float = DEFAULT_CLIMB_RATE,
     max_fallbacks: int = DEFAULT_MAX_FALLBACKS,
+    plant: Any = None,
 ) -> SimulationResult:
     """The reference run of ``scenario`` on the bundle's numbers; ``draws`` is the mode of
     both the disturbance and the noise draws (``"off"``, ``"uniform"``, ``"vertices"``).
@@ -73,18 +75,19 @@ def fly(
     ``climb_rate`` m/s) when the QP cannot be used, as the MPC node does; else a failure
     of the first QP raises (RuntimeError). The commands travel as ``trim + u``, as on
     the graph (``simulate``'s ``command_offset``), so a lockstep graph reproduces this
-    run exactly."""
+    run exactly. ``plant``: another plant with the FOM's state (the nonlinear one,
+    :mod:`rompc_core.nonlinear_plant`) instead of the bundle's linear FOM."""
     parts = loop_parts(b)
     law = WaveOff.from_planner(parts.planner, b.dt, climb_rate) if waveoff else None
     planner = parts.planner if wrap_planner is None else wrap_planner(parts.planner)
     mode = draws
     return simulate(
-        parts.plant,
+        parts.plant if plant is None else plant,
         parts.estimator,
         parts.nominal,
         parts.law,
         planner,
-        scenario_from_bundle(b, scenario),
+        scenario_from_bundle(b, scenario) if isinstance(scenario, str) else scenario,
         duration,
         steps_per_solve=b.substeps,
         disturbance=mode,

@@ -1,8 +1,9 @@
 """Build script of the rompc_core ament_python package (colcon, or pip install -e).
 
 The runtime core of uav-rompc: plain Python on numpy, scipy and the QP solvers, no
-rclpy and no CFD, reduction or synthesis code. The nodes and the offline pipeline
-both depend on it; it depends on neither.
+rclpy and no CFD pipeline, reduction or synthesis code (the nonlinear plant's Euler
+residual is here, rompc_core.euler; mesh generation, trim and linearisation are not).
+The nodes and the offline pipeline both depend on it; it depends on neither.
 """
 
 from setuptools import find_packages, setup

@@ -16,7 +16,7 @@ the face length.  Boundary conditions by two layers of ghost cells:
   upwind flux takes the incoming characteristics from it and the outgoing ones from
   the interior.
 
-Arrays are (4, n_i, n_j) in solver units (see :mod:`offline.cfd.gas`); the state
+Arrays are (4, n_i, n_j) in solver units (see :mod:`rompc_core.euler.gas`); the state
 vector used by the linear algebra interleaves the four variables per cell:
 ``index = 4 * (i * n_j + j) + k``.
 """
@@ -27,11 +27,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from offline.cfd.flux import FluxOptions, roe_flux
-from offline.cfd.gas import GAMMA, conservative, freestream_primitive, primitive
-from offline.cfd.mesh import Mesh
-from offline.cfd.motion import moved_points, point_velocity, rotate
-from offline.cfd.reconstruction import muscl_pair
+from rompc_core.euler.flux import FluxOptions, roe_flux
+from rompc_core.euler.gas import GAMMA, conservative, freestream_primitive, primitive
+from rompc_core.euler.geometry import CellGeometry
+from rompc_core.euler.motion import moved_points, point_velocity, rotate
+from rompc_core.euler.reconstruction import muscl_pair
 
 WALL_KINDS = ("slip", "farfield")
 
@@ -65,7 +65,7 @@ class EulerResidual:
     preservation checks).
     """
 
-    mesh: Mesh
+    mesh: CellGeometry
     flow: FlowCondition
     centre: np.ndarray
     options: FluxOptions = field(default_factory=FluxOptions)
@@ -181,6 +181,34 @@ class EulerResidual:
         fi = fi * m.iface_length
         return fj[:, :, 1:] - fj[:, :, :-1] + np.roll(fi, -1, axis=1) - fi
 
+    def residual_and_loads(
+        self, w: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(F(w, xi, xi_dot), loads(w, xi, xi_dot))`` from one evaluation of the faces,
+        the ghost cells and the wall flux: what the nonlinear plant needs every Newton
+        iteration (equal to :meth:`residual` and :meth:`loads`, tested)."""
+        m = self.mesh
+        nj = m.nj
+        jn, jvel, jarm, inn, ivel = self._faces(xi, xi_dot)
+        qp = self._padded_primitive(w, jn[:, :, 0], jvel[:, :, 0])
+        fj_unit = self._all_jface_fluxes(qp, jn, jvel)
+        fj = fj_unit * m.jface_length
+        q = qp[:, :, 2 : nj + 2]
+        ql, qr = muscl_pair(np.roll(q, 2, axis=1), np.roll(q, 1, axis=1), q, np.roll(q, -1, axis=1))
+        fi = roe_flux(ql, qr, inn, ivel, self.flow.mach, self.options, self.gamma)
+        fi = fi * m.iface_length
+        res = fj[:, :, 1:] - fj[:, :, :-1] + np.roll(fi, -1, axis=1) - fi
+        return res, self._loads_from_wall_flux(fj_unit[:, :, :1], jn, jarm).sum(axis=(1, 2))
+
+    def _loads_from_wall_flux(self, f0: np.ndarray, jn: np.ndarray, jarm: np.ndarray) -> np.ndarray:
+        length = self.mesh.jface_length[:, :1]
+        p_inf = self.q_inf[3]
+        fx = -(f0[1] - p_inf * jn[0, :, :1]) * length
+        fz = -(f0[2] - p_inf * jn[1, :, :1]) * length
+        rx, rz = jarm[0, :, :1], jarm[1, :, :1]
+        moment = rz * fx - rx * fz
+        return np.stack([fx, fz, moment])
+
     # -- loads ---------------------------------------------------------------------
     def wall_face_loads(
         self, w: np.ndarray, xi: np.ndarray | None = None, xi_dot: np.ndarray | None = None
@@ -194,20 +222,13 @@ class EulerResidual:
         """
         xi = np.zeros(3) if xi is None else xi
         xi_dot = np.zeros(3) if xi_dot is None else xi_dot
-        m = self.mesh
         jn, jvel, jarm, _, _ = self._faces(xi, xi_dot)
         qp = self._padded_primitive(w, jn[:, :, 0], jvel[:, :, 0])
         if self.wall == "slip":
             f0 = self._wall_flux(qp, jn[:, :, 0], jvel[:, :, 0])  # (4, ni, 1)
         else:
             f0 = self._jface_fluxes(qp, jn, jvel, 0, 1)
-        length = m.jface_length[:, :1]
-        p_inf = self.q_inf[3]
-        fx = -(f0[1] - p_inf * jn[0, :, :1]) * length
-        fz = -(f0[2] - p_inf * jn[1, :, :1]) * length
-        rx, rz = jarm[0, :, :1], jarm[1, :, :1]
-        moment = rz * fx - rx * fz
-        return np.stack([fx, fz, moment])
+        return self._loads_from_wall_flux(f0, jn, jarm)
 
     def loads(
         self, w: np.ndarray, xi: np.ndarray | None = None, xi_dot: np.ndarray | None = None

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offline.air import GAMMA
+GAMMA = 1.4  # ratio of specific heats of air (calorically perfect gas)
 
 
 def primitive(w: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
