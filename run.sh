@@ -10,8 +10,13 @@
 # scenario (disturbances and noise drawn, as in the `scenario` section) on the node graph,
 # its plant's topics Float64MultiArrays: lockstep (`graph`, compared with the reference
 # simulator) and realtime, composed (`graph_realtime`), both read back from MCAP.
+# Last, the controller on the nonlinear CFD aircraft (docs/nonlinear.md): the experiment
+# (`python -m offline.cli nonlinear`, the `nonlinear` section: open-loop convergence,
+# A and B +- disturbances, the offset sweep, on a 2-worker dask LocalCluster) and
+# scenario A on the graph with the nonlinear plant in lockstep (`graph_nonlinear`).
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
 #   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
+#   UAV_ROMPC_SKIP_NONLINEAR=1 no nonlinear experiment and no nonlinear graph run
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=scripts/setup_env.sh
@@ -79,5 +84,14 @@ if [ "${UAV_ROMPC_SKIP_REALTIME:-0}" != "1" ]; then
         --bundle "$OUT/controller_bundle.npz" --report "$OUT/report.json" \
         --scenario A --duration "$REALTIME_SECONDS" --draws uniform --mode realtime \
         --section graph_realtime >/dev/null
+fi
+if [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ]; then
+    python -m offline.cli nonlinear --out "$OUT"
+    "$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \
+        --scenario A --mode lockstep --duration "$GRAPH_SECONDS" --plant nonlinear --out "$OUT"
+    python -m offline.reports.graph_report --bag "$OUT/graph_A_lockstep_nonlinear" \
+        --bundle "$OUT/controller_bundle.npz" --report "$OUT/report.json" \
+        --scenario A --duration "$GRAPH_SECONDS" --mode lockstep --plant nonlinear \
+        --section graph_nonlinear >/dev/null
 fi
 echo "run.sh: report in $OUT/report.md and $OUT/report.json"

@@ -6,7 +6,7 @@
 #                        [--duration S] [--out DIR] [--seed N] [--disturbances on|off]
 #                        [--noise on|off] [--config-hash HASH] [--timeout S]
 #                        [--compose none|loop|all] [--respawn NODES] [--params FILE]
-#                        [--auth on|off]
+#                        [--auth on|off] [--plant linear|nonlinear]
 #
 #   --bundle PATH         controller bundle (default out/controller_bundle.npz): the UAV's,
 #                         or a generic LTI plant's (lti_controller_bundle.npz of
@@ -41,6 +41,10 @@
 #                         DIR/graph_<scenario>_<mode>/run.key (mode 0600), every message of
 #                         the graph signed with it and checked (docs/security.md); off:
 #                         no key, anyone on the domain can publish into the loop
+#   --plant P             linear (the bundle's FOM, default) or nonlinear: the nonlinear
+#                         CFD aircraft (nonlinear_aircraft.npz beside the bundle, written
+#                         by offline.cli run; lockstep only, docs/nonlinear.md); the run
+#                         goes to DIR/graph_<scenario>_<mode>_nonlinear/
 #
 # Each node runs as `ros2 run <pkg> <exe>` when a ROS 2 installation provides `ros2`,
 # else as the same console entry point from the project's virtual environment
@@ -113,6 +117,7 @@ COMPOSE="none"
 RESPAWN=""
 EXTRA_PARAMS=""
 AUTH=on
+PLANT=linear
 
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -121,7 +126,8 @@ while [ $# -gt 0 ]; do
             exit 0
             ;;
         --bundle | --scenario | --mode | --duration | --out | --seed | --disturbances | \
-            --noise | --config-hash | --timeout | --compose | --respawn | --params | --auth)
+            --noise | --config-hash | --timeout | --compose | --respawn | --params | --auth | \
+            --plant)
             [ $# -ge 2 ] || die "$1 needs a value"
             case "$1" in
                 --bundle) BUNDLE="$2" ;;
@@ -138,6 +144,7 @@ while [ $# -gt 0 ]; do
                 --respawn) RESPAWN="$2" ;;
                 --params) EXTRA_PARAMS="$2" ;;
                 --auth) AUTH="$2" ;;
+                --plant) PLANT="$2" ;;
             esac
             shift 2
             ;;
@@ -175,6 +182,11 @@ esac
 if [ "${ROS_SECURITY_ENABLE:-}" = true ] && [ "$COMPOSE" != none ]; then
     die "--compose $COMPOSE: under SROS2 (ROS_SECURITY_ENABLE=true) every node has its own enclave; use --compose none"
 fi
+case "$PLANT:$MODE" in
+    linear:* | nonlinear:lockstep) ;;
+    nonlinear:*) die "--plant nonlinear needs --mode lockstep (a substep of the nonlinear CFD costs more than the 10 ms of realtime)" ;;
+    *) die "unknown --plant '$PLANT' (expected linear or nonlinear)" ;;
+esac
 case "$COMPOSE" in
     none | loop | all) ;;
     *) die "unknown --compose '$COMPOSE' (expected none, loop or all)" ;;
@@ -203,7 +215,8 @@ AUTH_ON="$(on_off --auth "$AUTH")" || exit 2
 if [ -n "$TIMEOUT" ]; then
     is_number "$TIMEOUT" || die "--timeout must be a number of seconds, got '$TIMEOUT'"
 else # simulated time (scenario B adds 50 s before t = 0) x 3 + 60 s start-up
-    TIMEOUT="$(awk -v d="$DURATION" -v s="$SCENARIO" 'BEGIN { printf "%d", 3 * (d + (s == "B" ? 50 : 0)) + 60 }')"
+    # the nonlinear plant: about 20 ms of CFD per 10 ms substep (docs/nonlinear.md)
+    TIMEOUT="$(awk -v d="$DURATION" -v s="$SCENARIO" -v f="$([ "$PLANT" = linear ] && echo 3 || echo 10)" 'BEGIN { printf "%d", f * (d + (s == "B" ? 50 : 0)) + 60 }')"
 fi
 
 [ -e "$BUNDLE" ] || die "bundle not found: $BUNDLE (build it with ./run.sh)"
@@ -337,6 +350,7 @@ PLANT_YAML="$(config_file fom_sim plant.yaml)"
 # Run folder and this run's parameters
 # ---------------------------------------------------------------------------------------
 RUN_NAME="graph_${SCENARIO}_${MODE}"
+[ "$PLANT" = linear ] || RUN_NAME="${RUN_NAME}_$PLANT"
 mkdir -p "$OUT" || die "cannot create output folder $OUT"
 OUT="$(cd "$OUT" && pwd)"
 RUN_DIR="$OUT/$RUN_NAME"
@@ -406,6 +420,7 @@ cat >"$PARAMS" <<EOF
     disturbance: "$DIST_KIND"
     noise: "$NOISE_KIND"
     shutdown_when_done: true
+    plant: "$PLANT"
 /**/recorder:
   ros__parameters:
     # log times in run time, as ros2 bag record --use-sim-time, from the /clock samples
@@ -418,7 +433,7 @@ cat >"$PARAMS" <<EOF
     # aside above); overwrite lets the recorder write next to them
     overwrite: true
 $(recorder_types)
-    custom_data: ["kind=$KIND", "scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", $(yaml_str "bundle=$BUNDLE")]
+    custom_data: ["kind=$KIND", "scenario=$SCENARIO", "seed=$SEED", "disturbance=$DIST_KIND", "noise=$NOISE_KIND", "plant=$PLANT", $(yaml_str "bundle=$BUNDLE")]
 EOF
 
 # ---------------------------------------------------------------------------------------

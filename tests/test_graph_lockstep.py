@@ -363,6 +363,42 @@ def test_scenario_flown_on_the_graph_reproduces_the_simulator_converges_within_c
     assert statuses["mpc"]["failures"] == 0
 
 
+def test_the_nonlinear_plant_flies_on_the_graph_as_the_simulator_flies_it(
+    cfd_level1, bundle_level1, bundle_path, tmp_path
+):
+    """``plant: nonlinear`` in lockstep: the graph reproduces the reference simulator on
+    the nonlinear aircraft exactly, and that run differs from the linear FOM's."""
+    import shutil
+
+    from offline.nonlinear.model import write_nonlinear_aircraft
+    from offline.reports.scenario_report import fly
+    from rompc_core.nonlinear_file import nonlinear_plant
+
+    b = bundle_level1
+    path = tmp_path / "controller_bundle.npz"
+    shutil.copy(bundle_path, path)
+    write_nonlinear_aircraft(cfd_level1, b.fom(), tmp_path)
+    seconds = 2.0
+    graph = _InProcessGraph(path, _domain_id(5), duration=seconds, seed=SEED, plant="nonlinear")
+    try:
+        graph.spin_until_done(deadline_s=250.0)
+        loop = graph.plant.loop
+        assert loop.done, f"the plant is at substep {loop.k} of {loop.n_steps}"
+        status = graph.plant.status().values
+    finally:
+        graph.close()
+    plant = nonlinear_plant(tmp_path / "nonlinear_aircraft.npz", b.fom(), b.h)
+    ref = fly(b, "A", "off", seconds, SEED, plant=plant)
+    lin = fly(b, "A", "off", seconds, SEED)
+    xi = np.array([graph.truth[k] for k in sorted(graph.truth)])
+    assert xi.shape == ref.xi.shape
+    assert float(np.max(np.abs(xi - ref.xi))) <= EQUIVALENCE_TOL
+    assert float(np.max(np.abs(xi - lin.xi))) > 1e-9  # it is not the linear plant
+    assert status["plant"] == "nonlinear"
+    assert float(status["plant_step_ms_median"]) > 0.0
+    assert 1.0 <= float(status["newton_iterations_mean"]) <= 30.0
+
+
 def test_a_running_node_counts_malformed_messages_and_carries_on(bundle_path):
     import rclpy
     from nav_msgs.msg import Odometry
@@ -459,8 +495,20 @@ def test_graph_of_processes_runs_lockstep_and_every_node_exits_cleanly_on_sigint
         (["-p", "scenario:=C"], "unknown scenario 'C'; expected one of A, B, state"),
         (["-p", "mode:=replay"], "parameter 'mode' must be one of"),
         (["-p", "duration:=0.013"], "whole number of MPC steps"),
+        (["-p", "plant:=cfd"], "parameter 'plant' must be linear or nonlinear"),
+        (["-p", "plant:=nonlinear", "-p", "mode:=realtime"], "nonlinear needs mode 'lockstep'"),
+        (["-p", "plant:=nonlinear"], "nonlinear_aircraft.npz"),
     ],
-    ids=["missing-bundle", "other-configuration", "unknown-scenario", "bad-mode", "bad-duration"],
+    ids=[
+        "missing-bundle",
+        "other-configuration",
+        "unknown-scenario",
+        "bad-mode",
+        "bad-duration",
+        "bad-plant",
+        "nonlinear-realtime",
+        "nonlinear-without-its-file",
+    ],
 )
 def test_bad_input_stops_the_node_with_a_clear_error_and_exit_code_2(
     bundle_path, tmp_path, params, message

@@ -220,12 +220,16 @@ def graph_section(
     seed: int,
     draws: str,
     mode: str = "lockstep",
+    plant: str = "linear",
 ) -> tuple[dict, str, dict]:
     """The section, its Markdown and its files (``figure``) of one recorded graph run.
 
     ``mode`` ``"realtime"``: the difference from the reference simulator is reported as
     ``difference_from_reference``, not as an equivalence (wall-clock timing decides
-    which command each substep gets).
+    which command each substep gets). ``plant`` ``"nonlinear"``: the run flew the
+    nonlinear aircraft (``nonlinear_aircraft.npz`` beside the bundle): the reference
+    simulator flies it too, and the same run on the linear FOM is drawn beside it
+    (``max_abs_difference_from_linear``, per state).
     """
     from msgs_util.convert import nominal_input_of, odometry_state, wrench_command
     from offline.reports.scenario_report import fly
@@ -233,7 +237,17 @@ def graph_section(
     b = load_controller_bundle(bundle_path)
     unauthenticated: Counter = Counter()
     rec = authentic_recording(read_bag(bag, decode=False), bag, unauthenticated)
-    ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
+    linear = None
+    if plant == "nonlinear":
+        from rompc_core.nonlinear_file import FILE_NAME, nonlinear_plant
+
+        aircraft = nonlinear_plant(bundle_path.with_name(FILE_NAME), b.fom(), b.h)
+        ref = fly(b, scenario, draws, duration, seed, waveoff=True, plant=aircraft)
+        linear = fly(b, scenario, draws, duration, seed, waveoff=True)
+    elif plant == "linear":
+        ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
+    else:
+        raise ValueError(f"graph_report: plant must be linear or nonlinear, got {plant!r}")
     h_ns, last, garbage = round(b.h * 1e9), ref.xi.shape[0] - 1, Counter()
     m, n = b.rom_Br.shape[1], b.rom_Ar.shape[0]
 
@@ -275,6 +289,12 @@ def graph_section(
         "node_status": health,
     }
     section.update(plant_timing(health))
+    if linear is not None:
+        section["plant"] = plant
+        section["max_abs_difference_from_linear"] = {
+            n: float(np.max(np.abs(xi[:, i] - linear.xi[k_gt, i])))
+            for i, n in enumerate(RIGID_STATES)
+        }
     fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
     names = RIGID_STATES + INPUTS
     box = np.concatenate([b.z_box, b.u_box])
@@ -283,6 +303,8 @@ def graph_section(
         if i < 6:
             ax.plot(t_gt * 1e-9, xi[:, i] * scale, "k", lw=1.2, label="graph (MCAP)")
             ax.plot(t_gt * 1e-9, ref.xi[k_gt, i] * scale, "r--", lw=0.8, label="reference")
+            if linear is not None:
+                ax.plot(t_gt * 1e-9, linear.xi[k_gt, i] * scale, "b:", lw=1.0, label="linear FOM")
         else:
             ax.plot(t_cmd * 1e-9, u[:, i - 6] * scale, "k", lw=1.2, label="graph (MCAP)")
         for sign in (-1, 1):
@@ -292,12 +314,17 @@ def graph_section(
     axes[0, 0].legend(fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("sim time (s)")
-    fig.suptitle(f"Scenario {scenario} on the ROS 2 graph, read back from {mcap_file(bag).name}")
+    fig.suptitle(
+        f"Scenario {scenario} on the ROS 2 graph ({plant} plant), read back from "
+        f"{mcap_file(bag).name}"
+    )
     figure = save_figure(fig, bag)
     section["figure"] = figure.name
     md = "\n".join(
         [
-            f"## Scenario {scenario} on the ROS 2 graph, {mode} (from the MCAP recording)",
+            f"## Scenario {scenario} on the ROS 2 graph, {mode}"
+            + (", nonlinear plant" if linear is not None else "")
+            + " (from the MCAP recording)",
             "",
             recording_line(section),
             "",
@@ -319,6 +346,16 @@ def graph_section(
                 f"{k} {v:.3g}" for k, v in section["min_margin"].items() if not k.endswith("_deg")
             )
             + " (SI).",
+            "",
+            (
+                "Max |nonlinear - linear FOM| of the same run: "
+                + ", ".join(
+                    f"{k} {v:.3g}" for k, v in section["max_abs_difference_from_linear"].items()
+                )
+                + " (SI)."
+                if linear is not None
+                else ""
+            ),
             "",
             timing_line(section),
             "",
@@ -342,6 +379,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--section", default="graph", help="key of the section in report.json (graph)"
     )
+    parser.add_argument(
+        "--plant",
+        default="linear",
+        choices=("linear", "nonlinear"),
+        help="the plant the run flew (nonlinear: nonlinear_aircraft.npz beside the bundle)",
+    )
     args = parser.parse_args(argv)
     try:
         model = load_runtime_model(args.bundle)
@@ -354,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             section, md, _ = graph_section(
                 args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws,
-                args.mode,
+                args.mode, args.plant,
             )  # fmt: skip
     except (FileNotFoundError, ValueError) as exc:
         print(f"graph_report: error: {exc}", file=sys.stderr)

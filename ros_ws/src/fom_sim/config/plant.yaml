@@ -7,6 +7,11 @@
 # nodes do not declare these, so they ignore them), so that a `-p name:=value` on the
 # command line overrides them: rcl lets a section for a named node win over `-p`.
 #
+#   plant          linear (the bundle's FOM, through its fluid kernel) | nonlinear (the
+#                  nonlinear ALE Euler aircraft, rompc_core.nonlinear_plant; lockstep only:
+#                  a substep costs about 18 ms; docs/nonlinear.md)
+#   nonlinear_aircraft  plant nonlinear: its file, written by offline.cli run (default:
+#                  nonlinear_aircraft.npz beside the bundle)
 #   duration       seconds to fly after t = 0 (scenario B flies 50 s before t = 0 first),
 #                  a whole number of MPC steps (0.05 s)
 #   seed           numpy.random.default_rng seed of d and v, split like

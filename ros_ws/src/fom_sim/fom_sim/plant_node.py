@@ -17,7 +17,10 @@ layouts: :mod:`msgs_util.convert`)
 
 Parameters
     the graph's (``bundle_path``, ``expected_config_hash``, ``scenario``,
-    ``initial_state``, ``mode``, ``diagnostics_period``) and ``duration``, ``seed``,
+    ``initial_state``, ``mode``, ``diagnostics_period``) and ``plant`` (``linear``, or
+    ``nonlinear``: the nonlinear aircraft of :mod:`rompc_core.nonlinear_plant`, from
+    ``nonlinear_aircraft``, lockstep only; a substep whose Newton solve fails stops the
+    node with exit code 3 and publishes nothing of it), ``duration``, ``seed``,
     ``disturbance``, ``noise``, ``wait_for_graph``, ``shutdown_when_done``,
     ``step_timeout``, ``command_timeout``, ``safe_command`` (fom_sim/config/plant.yaml
     says what each one does).
@@ -60,6 +63,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -69,11 +73,16 @@ from msgs_util import convert, diagnostics, topics
 from msgs_util.convert import ConversionError
 from msgs_util.diagnostics import Status
 from msgs_util.graph_config import declare_parameters, parameter_values
-from msgs_util.graph_node import GraphNode, run_node, summary
+from msgs_util.graph_node import GraphNode, NodeFailure, run_node, summary
 from msgs_util.validate import InputBox, check_step
+from rompc_core.nonlinear_file import FILE_NAME, nonlinear_plant
+from rompc_core.nonlinear_plant import NonlinearPlantError
 from rompc_core.plant_loop import PlantLoop
+from rompc_core.runtime_model import UAV
 
 PARAMETERS = {
+    "plant": ("linear", "linear (the bundle's FOM) or nonlinear (the nonlinear CFD; lockstep)"),
+    "nonlinear_aircraft": ("", "nonlinear aircraft file (default: beside the bundle)"),
     "duration": (60.0, "seconds to fly after t = 0 (a whole number of MPC steps)"),
     "seed": (0, "seed of the disturbance and noise draws (numpy default_rng)"),
     "disturbance": ("off", "disturbance d: off, uniform or vertices"),
@@ -113,6 +122,7 @@ class PlantNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("plant", **kwargs)
+        self.nonlinear = False
         spec = dict(PARAMETERS)  # safe_command: one deviation per input of the bundle
         spec["safe_command"] = ([0.0] * self.cfg.model.n_inputs, PARAMETERS["safe_command"][1])
         declare_parameters(self, spec)
@@ -194,7 +204,7 @@ class PlantNode(GraphNode):
         b = self.cfg.bundle
         try:
             return PlantLoop(
-                self.cfg.model.parts.plant,
+                self._plant(),
                 self.cfg.scenario,
                 p["duration"],
                 steps_per_solve=self.cfg.steps_per_solve,
@@ -209,6 +219,28 @@ class PlantNode(GraphNode):
             )
         except ValueError as exc:
             raise ValueError(f"plant parameters: {exc}") from None
+
+    def _plant(self):
+        """The bundle's linear FOM or, with ``plant: nonlinear``, the nonlinear aircraft
+        (its file checked against the bundle's FOM)."""
+        kind = self.params["plant"]
+        if kind == "linear":
+            return self.cfg.model.parts.plant
+        if kind != "nonlinear":
+            raise ValueError(f"parameter 'plant' must be linear or nonlinear, got {kind!r}")
+        if self.cfg.realtime:
+            raise ValueError(
+                "parameter 'plant': nonlinear needs mode 'lockstep' (a substep of the "
+                "nonlinear CFD costs about 18 ms, more than the 10 ms of realtime; "
+                "docs/nonlinear.md)"
+            )
+        if self.cfg.model.kind != UAV:
+            raise ValueError("parameter 'plant': nonlinear needs a UAV bundle of our CFD model")
+        path = self.params["nonlinear_aircraft"] or str(
+            Path(self.get_parameter("bundle_path").value).with_name(FILE_NAME)
+        )
+        self.nonlinear = True
+        return nonlinear_plant(path, self.cfg.bundle.fom(), self.cfg.bundle.h)
 
     # ------------------------------------------------------------- callbacks
     def _on_status(self, msg: DiagnosticArray) -> None:
@@ -327,7 +359,11 @@ class PlantNode(GraphNode):
         self._applied = tau
         ns = self.cfg.times.ns(k)
         self.publish(self.applied_pub, self.cfg.wire.command_msg, tau, ns, raw=True)
-        self.loop.advance(tau - self.cfg.trim)
+        try:
+            self.loop.advance(tau - self.cfg.trim)
+        except NonlinearPlantError as exc:  # nothing of the failed substep goes out
+            self.get_logger().error(f"substep {k}: {exc}")
+            raise NodeFailure(str(exc)) from None
         self._publish_step()
 
     def _publish_step(self, repeat: bool = False) -> None:
@@ -400,7 +436,12 @@ class PlantNode(GraphNode):
             safe_command_steps=self.safe_command_steps,
             safe_command=self._safe,
             latency_samples=len(self.latencies),
+            plant="nonlinear" if self.nonlinear else "linear",
         )
+        if self.nonlinear:
+            its = self.loop.plant.iterations
+            values.update(summary(self.loop.plant.step_seconds, "plant_step_ms"))
+            values["newton_iterations_mean"] = float(np.mean(its)) if its else 0.0
         values.update(summary(self.latencies, "latency_ms"))
         st.values = values
         st.message = (
