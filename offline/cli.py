@@ -462,7 +462,7 @@ def cmd_nonlinear(args: argparse.Namespace) -> int:
     import json
 
     from offline.dask_cluster import SchedulerError
-    from offline.nonlinear.experiment import SWEEP_SCALES
+    from offline.nonlinear.experiment import SWEEP_OFFSETS
     from offline.nonlinear.report import nonlinear_report
     from rompc_core.bundle import BundleError
     from rompc_core.controller_bundle import load_controller_bundle
@@ -481,7 +481,7 @@ def cmd_nonlinear(args: argparse.Namespace) -> int:
             out,
             seed=args.seed,
             duration=args.duration,
-            sweep_scales=SWEEP_SCALES if args.sweep is None else args.sweep,
+            sweep_offsets=SWEEP_OFFSETS if args.sweep is None else args.sweep,
             workers=2 if args.workers is None else args.workers,
             scheduler=args.scheduler,
         )
@@ -505,16 +505,17 @@ def cmd_nonlinear(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scales(text: str) -> tuple[float, ...]:
+def _offsets(text: str) -> tuple[tuple[float, float], ...]:
     if text.strip().lower() == "none":
         return ()
     try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+        pairs = [v.split(":") for v in text.split(",") if v.strip()]
+        values = tuple((float(a), float(b)) for a, b in pairs)
     except ValueError:
         values = ()
-    if not values or any(not (0.0 < v < 10.0) for v in values):
+    if not values or any(not (abs(x) < 1e3 and abs(z) < 1e3) for x, z in values):
         raise argparse.ArgumentTypeError(
-            f"expected comma-separated positive scales below 10 (or none), got {text!r}"
+            f"expected comma-separated DP_X:DP_Z offsets in m (or none), got {text!r}"
         )
     return values
 
@@ -603,6 +604,19 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--cache", default=".cache/offline", help="stage cache folder")
         p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
 
+    def cluster(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--workers",
+            type=_int_at_least(0),
+            default=None,
+            help="worker processes of the local dask cluster (default: 2; 0: serial, no dask)",
+        )
+        p.add_argument(
+            "--scheduler",
+            type=_address,
+            help="address of a running dask scheduler (tcp://HOST:PORT)",
+        )
+
     run = sub.add_parser("run", help="main job: build all stages, write report and figures")
     common(run)
     run.add_argument("--out", default="out", help="output folder (default: out)")
@@ -658,15 +672,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=_seconds, default=40.0, help="seconds after t = 0 (default: 40)"
     )
     mc.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed (default: 0)")
-    mc.add_argument(
-        "--workers",
-        type=_int_at_least(0),
-        default=None,
-        help="worker processes of the local dask cluster (default: 2; 0: serial, no dask)",
-    )
-    mc.add_argument(
-        "--scheduler", type=_address, help="address of a running dask scheduler (tcp://HOST:PORT)"
-    )
+    cluster(mc)
     mc.add_argument(
         "--campaign",
         help="folder of the per-run records (default: OUT/montecarlo_runs/<spec hash>)",
@@ -687,19 +693,12 @@ def build_parser() -> argparse.ArgumentParser:
     nl.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (default: 0)")
     nl.add_argument(
         "--sweep",
-        type=_scales,
+        type=_offsets,
         default=None,
-        help="scales of scenario A's offset for the sweep, or none (default: 0.5,1,1.5,1.9)",
+        help="initial offsets DP_X:DP_Z (m) of the sweep, or none "
+        "(default: 5:-2.5,10:-5,13:-6.5,20:-5,40:-5)",
     )
-    nl.add_argument(
-        "--workers",
-        type=_int_at_least(0),
-        default=None,
-        help="worker processes of the local dask cluster (default: 2; 0: serial, no dask)",
-    )
-    nl.add_argument(
-        "--scheduler", type=_address, help="address of a running dask scheduler (tcp://HOST:PORT)"
-    )
+    cluster(nl)
     nl.set_defaults(func=cmd_nonlinear)
     return parser
 

@@ -166,7 +166,7 @@ def test_the_experiment_reports_each_run_and_the_sweep(bundle_level1, cfd_level1
     write_nonlinear_aircraft(cfd_level1, b.fom(), tmp_path)
     section, md = nonlinear_report(
         b, tmp_path / "nonlinear_aircraft.npz", tmp_path, duration=1.0,
-        sweep_scales=(0.5, 1.0), workers=0, runs=("A",),
+        sweep_offsets=((5.0, -2.5), (10.0, -5.0)), workers=0, runs=("A",),
     )  # fmt: skip
     assert 1.8 <= section["convergence_slope"] <= 2.2
     assert section["plant_step_ms"]["median"] > 0.0
@@ -175,10 +175,10 @@ def test_the_experiment_reports_each_run_and_the_sweep(bundle_level1, cfd_level1
     assert not a["violated"]
     assert 0.0 < max(a["linearisation_over_tightening"].values()) < 0.1
     sweep = section["sweep"]
-    assert [r["scale"] for r in sweep["runs"]] == [0.5, 1.0]
+    assert [r["size"] for r in sweep["runs"]] == pytest.approx([0.5, 1.0])
     d = [r["worst_over_tightening"] for r in sweep["runs"]]
     assert d[1] > d[0]  # a larger offset, a larger linearisation error
-    assert sweep["exhausting_scale"] > 1.0
+    assert sweep["exhausting_size"] > 1.0
     for name in ("nonlinear_A.png", "nonlinear_convergence.png", "nonlinear_sweep.png"):
         assert (tmp_path / name).stat().st_size > 10_000, name
     assert "| A |" in md
@@ -193,6 +193,6 @@ def test_the_command_names_a_missing_aircraft_file_and_exits_2(
     assert code == 2
     assert "nonlinear_aircraft.npz" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
-        cli.main(["nonlinear", "--out", str(tmp_path), "--sweep", "a,b"])
+        cli.main(["nonlinear", "--out", str(tmp_path), "--sweep", "10,-5"])
     assert exc.value.code == 2
     assert "--sweep" in capsys.readouterr().err

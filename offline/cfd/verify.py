@@ -29,14 +29,7 @@ def freestream_residual(problem: EulerResidual, xi: np.ndarray, xi_dot: np.ndarr
     next to a wall, but it must be one of the discrete ALE scheme everywhere else.
     """
     res = problem.residual(problem.freestream_state(), xi, xi_dot)
-    m = problem.mesh
-    perimeter = (
-        m.jface_length[:, 1:]
-        + m.jface_length[:, :-1]
-        + m.iface_length
-        + np.roll(m.iface_length, -1, axis=0)
-    )
-    scale = problem.q_inf[3] * perimeter
+    scale = problem.q_inf[3] * problem.cell_perimeter()
     return float(np.max(np.abs(res) / scale[None]))
 
 

@@ -14,9 +14,11 @@ Three parts, each against the linear FOM that the guarantees are proven for:
   the original constraints held, the error over the bounds (every substep), and the
   largest nonlinear-minus-linear difference of each state against that row's tightening
   ``b_i - b_bar_i``.
-* the sweep (:func:`sweep_summary`): scenario A's initial offset scaled by ``s`` (undisturbed, so the
-  difference is the linearisation's alone), the difference fitted by ``c s^p`` per state
-  and solved for the offset at which it would use up the whole tightening.
+* the sweep (:func:`sweep_summary`): scenario A from other initial offsets (undisturbed,
+  so the difference is the linearisation's alone), inside the tightened position box
+  and beyond scenario A's: the difference of each state fitted by ``c s^p`` in the size
+  ``s = |offset| / |A's offset|`` and solved for the size at which it would use up the
+  whole tightening.
 
 Each is an independent task (:func:`run_task`, on its own plant), flown in this process
 or on dask.distributed (:func:`run_tasks`: a LocalCluster, or ``--scheduler ADDRESS``).
@@ -48,7 +50,11 @@ log = logging.getLogger(__name__)
 OPEN_LOOP_DIRECTION = (0.0, 0.0, float(np.radians(1.0)), 0.0, -1.0, 0.0)
 OPEN_LOOP_EPS = (0.125, 0.25, 0.5, 1.0)
 OPEN_LOOP_SECONDS = 1.0
-SWEEP_SCALES = (0.5, 1.0, 1.5, 1.9)
+#: the sweep's initial offsets (dp_x, dp_z) in m: half of A's, A's, 1.3 x A's (dp_z near
+#: its tightened bound, 6.85 m on the default bundle), then further behind, to 4 x A's dp_x
+SWEEP_OFFSETS: tuple[tuple[float, float], ...] = (
+    (5.0, -2.5), (10.0, -5.0), (13.0, -6.5), (20.0, -5.0), (40.0, -5.0),
+)  # fmt: skip
 
 
 def _percentiles(seconds: list[float]) -> dict[str, float]:
@@ -160,10 +166,17 @@ def compare_run(
 CONVERGENCE_TOL = 1e-11
 
 
+def sweep_name(offset: tuple[float, float]) -> str:
+    """The task name of a sweep offset (scenario A's own is the run ``"A"``)."""
+    if tuple(offset) == tuple(SCENARIO_A_SHIFT):
+        return "A"
+    return f"sweep_{offset[0]:g}_{offset[1]:g}"
+
+
 def experiment_tasks(
     duration: float,
     seed: int,
-    scales: tuple[float, ...] = SWEEP_SCALES,
+    offsets: tuple[tuple[float, float], ...] = SWEEP_OFFSETS,
     runs: tuple[str, ...] = tuple(key for key, _ in RUNS),
 ) -> list[dict[str, Any]]:
     """The experiment as independent tasks: the open-loop check, the runs of the scenario
@@ -175,17 +188,18 @@ def experiment_tasks(
             continue
         tasks.append(
             {
-                "kind": "run", "name": key, "scenario": key[0], "scale": 1.0,
+                "kind": "run", "name": key, "scenario": key[0], "offset": None,
                 "draws": "uniform" if disturbed else "off", "seed": seed + idx,
                 "duration": duration,
             }
         )  # fmt: skip
-    for s in scales:
-        if s != 1.0:
+    for dp in offsets:
+        if tuple(dp) != tuple(SCENARIO_A_SHIFT):
             tasks.append(
                 {
-                    "kind": "run", "name": f"sweep_{s:g}", "scenario": "A", "scale": float(s),
-                    "draws": "off", "seed": 0, "duration": duration,
+                    "kind": "run", "name": sweep_name(dp), "scenario": "A",
+                    "offset": [float(dp[0]), float(dp[1])], "draws": "off", "seed": 0,
+                    "duration": duration,
                 }
             )  # fmt: skip
     return tasks
@@ -200,12 +214,11 @@ def run_task(
         plant = plant_for(aircraft, digest, b.fom(), b.h, tol=CONVERGENCE_TOL)
         return {"name": task["name"], "entry": open_loop_convergence(plant)}
     plant = plant_for(aircraft, digest, b.fom(), b.h)
-    if task["scale"] == 1.0:
+    if task["offset"] is None:
         scenario: Any = task["scenario"]
     else:
         n_rom, n_fom = np.asarray(b.rom_Ar).shape[0], b.fom_A.shape[0]
-        dp = np.asarray(SCENARIO_A_SHIFT) * task["scale"]
-        scenario = scenario_a(n_rom, n_fom, float(dp[0]), float(dp[1]))
+        scenario = scenario_a(n_rom, n_fom, *task["offset"])
     try:
         entry, nl, lin = compare_run(
             b, plant, scenario, task["draws"], task["duration"], task["seed"]
@@ -252,28 +265,33 @@ def run_tasks(
     return out
 
 
-def sweep_summary(b: ControllerBundle, entries: dict[float, dict[str, Any]]) -> dict[str, Any]:
-    """The sweep's rows by scale, and the offset at which the fitted difference ``c s^p``
+def sweep_summary(
+    b: ControllerBundle, entries: dict[tuple[float, float], dict[str, Any]]
+) -> dict[str, Any]:
+    """The sweep's rows by offset, and the size at which the fitted difference ``c s^p``
     of each state would reach its tightening (module docstring)."""
     margin = tightening_margins(b)
+    unit = float(np.hypot(*SCENARIO_A_SHIFT))
     rows, diffs = [], []
-    for s in sorted(entries):
-        entry = entries[s]
-        dp_x, dp_z = s * SCENARIO_A_SHIFT[0], s * SCENARIO_A_SHIFT[1]
+    for (dp_x, dp_z), entry in sorted(entries.items(), key=lambda kv: np.hypot(*kv[0])):
+        size = float(np.hypot(dp_x, dp_z)) / unit
+        row: dict[str, Any] = {"dp_x": dp_x, "dp_z": dp_z, "size": size}
         if "failed" in entry:
-            rows.append({"scale": s, "dp_x": dp_x, "dp_z": dp_z, "failed": entry["failed"]})
+            rows.append({**row, "failed": entry["failed"]})
             continue
         d = np.array([entry["linearisation_difference"][k] for k in RIGID_STATES])
-        diffs.append((s, d))
+        diffs.append((size, d))
         rows.append(
             {
-                "scale": s, "dp_x": dp_x, "dp_z": dp_z,
-                "converged": entry["converged"], "violated": entry["violated"],
+                **row,
+                "converged": entry["converged"],
+                "violated": entry["violated"],
                 "linearisation_difference": entry["linearisation_difference"],
                 "worst_over_tightening": float(np.max(d / margin)),
+                "worst_state": RIGID_STATES[int(np.argmax(d / margin))],
             }
-        )  # fmt: skip
-    result: dict[str, Any] = {"direction_m": list(SCENARIO_A_SHIFT), "runs": rows}
+        )
+    result: dict[str, Any] = {"unit_offset_m": list(SCENARIO_A_SHIFT), "runs": rows}
     if len(diffs) >= 2:
         s_arr = np.array([s for s, _ in diffs])
         d_arr = np.array([d for _, d in diffs])
@@ -286,9 +304,9 @@ def sweep_summary(b: ControllerBundle, entries: dict[float, dict[str, Any]]) -> 
         worst = min(exhaust, key=exhaust.get)
         result.update(
             slope_per_state=slopes,
-            exhausting_scale_per_state=exhaust,
+            exhausting_size_per_state=exhaust,
             exhausting_state=worst,
-            exhausting_scale=exhaust[worst],
-            exhausting_offset_m=exhaust[worst] * float(np.hypot(*SCENARIO_A_SHIFT)),
+            exhausting_size=exhaust[worst],
+            exhausting_offset_m=exhaust[worst] * unit,
         )
     return result

@@ -20,9 +20,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from offline.nonlinear.experiment import (
-    SWEEP_SCALES,
+    SWEEP_OFFSETS,
     experiment_tasks,
     run_tasks,
+    sweep_name,
     sweep_summary,
     tightening_margins,
 )
@@ -80,10 +81,13 @@ def _plot_sweep(sweep: dict, path: Path) -> None:
     if not runs:
         return
     fig, ax = plt.subplots(figsize=(5, 4))
-    s = np.array([r["scale"] for r in runs])
-    ax.loglog(s, [r["worst_over_tightening"] for r in runs], "o-")
+    s = np.array([r["size"] for r in runs])
+    ax.loglog(s, [r["worst_over_tightening"] for r in runs], "o")
+    for r in runs:
+        ax.annotate(f"({r['dp_x']:g}, {r['dp_z']:g})", (r["size"], r["worst_over_tightening"]),
+                    fontsize=7, textcoords="offset points", xytext=(4, 4))  # fmt: skip
     ax.axhline(1.0, color="k", ls=":")
-    ax.set_xlabel("scale of scenario A's offset (1 = 10 m behind, 5 m below)")
+    ax.set_xlabel("|initial offset| / |scenario A's| (labels: dp_x, dp_z in m)")
     ax.set_ylabel("max |nonlinear - linear| / tightening (worst state)")
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
@@ -97,7 +101,7 @@ def nonlinear_report(
     out_dir: Path,
     seed: int = 0,
     duration: float = 40.0,
-    sweep_scales: tuple[float, ...] = SWEEP_SCALES,
+    sweep_offsets: tuple[tuple[float, float], ...] = SWEEP_OFFSETS,
     workers: int = 2,
     scheduler: str | None = None,
     runs: tuple[str, ...] = tuple(key for key, _ in RUNS),
@@ -105,9 +109,9 @@ def nonlinear_report(
     """The ``nonlinear`` section and its Markdown (module docstring); ``runs``: which of
     the scenario report's runs (default all four; the sweep needs ``"A"``)."""
     t0 = time.perf_counter()
-    if sweep_scales and "A" not in runs:
-        raise ValueError("nonlinear: the offset sweep needs run A (its scale 1)")
-    tasks = experiment_tasks(duration, seed, sweep_scales, runs)
+    if sweep_offsets and "A" not in runs:
+        raise ValueError("nonlinear: the offset sweep needs run A (its own offset)")
+    tasks = experiment_tasks(duration, seed, sweep_offsets, runs)
     results = run_tasks(b, aircraft_path, tasks, workers=workers, scheduler=scheduler)
     margin = tightening_margins(b)
     conv = results["open_loop"]["entry"]
@@ -126,14 +130,15 @@ def nonlinear_report(
         flown[key] = entry
         _plot_run(key, r["t"], r["xi"], r["xi_linear"], margin, out_dir / f"nonlinear_{key}.png")
     sweep = None
-    if sweep_scales:
-        by_scale = {}
-        for s in sweep_scales:
-            entry = flown["A"] if s == 1.0 else results[f"sweep_{s:g}"]["entry"]
+    if sweep_offsets:
+        by_offset = {}
+        for dp in sweep_offsets:
+            name = sweep_name(dp)
+            entry = flown["A"] if name == "A" else results[name]["entry"]
             entry.pop("step_seconds", None)
             entry.pop("iterations", None)
-            by_scale[float(s)] = entry
-        sweep = sweep_summary(b, by_scale)
+            by_offset[(float(dp[0]), float(dp[1]))] = entry
+        sweep = sweep_summary(b, by_offset)
         _plot_sweep(sweep, out_dir / "nonlinear_sweep.png")
     ms = 1e3 * np.asarray(steps)
     section: dict[str, Any] = {
@@ -197,27 +202,29 @@ def _markdown(s: dict[str, Any]) -> str:
         )
     sweep = s.get("sweep")
     if sweep:
-        lines += ["", "Offset sweep (scenario A's offset scaled, undisturbed):", ""]
-        lines += ["| scale | dp_x, dp_z (m) | converged | violated | worst diff / tightening |"]
+        lines += ["", "Offset sweep (scenario A from other initial offsets, undisturbed):", ""]
+        lines += [
+            "| dp_x, dp_z (m) | size | converged | violated "
+            + "| worst (nonlinear - linear) / tightening |"
+        ]
         lines += ["|---|---|---|---|---|"]
         for r in sweep["runs"]:
+            head = f"| {r['dp_x']:g}, {r['dp_z']:g} | {r['size']:.2f} |"
             if "failed" in r:
-                lines.append(
-                    f"| {r['scale']:g} | {r['dp_x']:g}, {r['dp_z']:g} | - | - | {r['failed']} |"
-                )
+                lines.append(f"{head} - | - | failed: {r['failed']} |")
                 continue
             lines.append(
-                f"| {r['scale']:g} | {r['dp_x']:g}, {r['dp_z']:g} | "
-                f"{'yes' if r['converged'] else 'NO'} | {'YES' if r['violated'] else 'no'} | "
-                f"{r['worst_over_tightening']:.3g} |"
+                f"{head} {'yes' if r['converged'] else 'NO'} | "
+                f"{'YES' if r['violated'] else 'no'} | "
+                f"{r['worst_state']}: {r['worst_over_tightening']:.3g} |"
             )
         if "exhausting_offset_m" in sweep:
             lines += [
                 "",
                 (
                     f"Fitted, the linearisation error alone would use up the tightening of "
-                    f"{sweep['exhausting_state']} at {sweep['exhausting_scale']:.2f} times "
-                    f"scenario A's offset ({sweep['exhausting_offset_m']:.1f} m)."
+                    f"{sweep['exhausting_state']} at {sweep['exhausting_size']:.1f} times "
+                    f"the size of scenario A's offset ({sweep['exhausting_offset_m']:.0f} m)."
                 ),
             ]
     lines += [""]

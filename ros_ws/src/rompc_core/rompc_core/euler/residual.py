@@ -252,11 +252,14 @@ class EulerResidual:
         q = primitive(np.real(w), self.gamma)
         c = np.sqrt(self.gamma * q[3] / q[0])
         speed = np.sqrt(q[1] ** 2 + q[2] ** 2) + c
+        return self.mesh.area / (speed * self.cell_perimeter())
+
+    def cell_perimeter(self) -> np.ndarray:
+        """Sum of each cell's four face lengths (ni, nj), chords."""
         m = self.mesh
-        perimeter = (
+        return (
             m.jface_length[:, 1:]
             + m.jface_length[:, :-1]
             + m.iface_length
             + np.roll(m.iface_length, -1, axis=0)
         )
-        return m.area / (speed * perimeter)
