@@ -7,7 +7,7 @@ then measured in L / c_inf.  :class:`Scales` converts to SI.
 Conservative state per cell: ``w = [rho, rho u, rho v, rho E]`` with the solver's
 ``x`` axis pointing aft and ``y`` axis pointing up (the relative frame R of the paper,
 ``y`` standing for ``z``).  All functions accept complex arrays (complex-step
-differentiation, see :mod:`offline.cfd.jacobian`).
+differentiation, see :mod:`rompc_core.euler.jacobian`).
 """
 
 from __future__ import annotations
