@@ -221,15 +221,16 @@ def graph_section(
     draws: str,
     mode: str = "lockstep",
     plant: str = "linear",
+    aircraft: Path | None = None,
 ) -> tuple[dict, str, dict]:
     """The section, its Markdown and its files (``figure``) of one recorded graph run.
 
     ``mode`` ``"realtime"``: the difference from the reference simulator is reported as
     ``difference_from_reference``, not as an equivalence (wall-clock timing decides
     which command each substep gets). ``plant`` ``"nonlinear"``: the run flew the
-    nonlinear aircraft (``nonlinear_aircraft.npz`` beside the bundle): the reference
-    simulator flies it too, and the same run on the linear FOM is drawn beside it
-    (``max_abs_difference_from_linear``, per state).
+    nonlinear aircraft (``aircraft``, default ``nonlinear_aircraft.npz`` beside the
+    bundle): the reference simulator flies it too, and the same run on the linear FOM
+    is drawn beside it (``max_abs_difference_from_linear``, per state).
     """
     from msgs_util.convert import nominal_input_of, odometry_state, wrench_command
     from offline.reports.scenario_report import fly
@@ -241,8 +242,9 @@ def graph_section(
     if plant == "nonlinear":
         from rompc_core.nonlinear_file import FILE_NAME, nonlinear_plant
 
-        aircraft = nonlinear_plant(bundle_path.with_name(FILE_NAME), b.fom(), b.h)
-        ref = fly(b, scenario, draws, duration, seed, waveoff=True, plant=aircraft)
+        path = aircraft if aircraft is not None else bundle_path.with_name(FILE_NAME)
+        nonlinear = nonlinear_plant(path, b.fom(), b.h)
+        ref = fly(b, scenario, draws, duration, seed, waveoff=True, plant=nonlinear)
         linear = fly(b, scenario, draws, duration, seed, waveoff=True)
     elif plant == "linear":
         ref = fly(b, scenario, draws, duration, seed, waveoff=True)  # the MPC node's policy
@@ -383,7 +385,12 @@ def main(argv: list[str] | None = None) -> int:
         "--plant",
         default="linear",
         choices=("linear", "nonlinear"),
-        help="the plant the run flew (nonlinear: nonlinear_aircraft.npz beside the bundle)",
+        help="the plant the run flew (nonlinear: see --aircraft)",
+    )
+    parser.add_argument(
+        "--aircraft",
+        type=Path,
+        help="--plant nonlinear: its file (default: nonlinear_aircraft.npz beside the bundle)",
     )
     args = parser.parse_args(argv)
     try:
@@ -397,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             section, md, _ = graph_section(
                 args.bag, args.bundle, args.scenario, args.duration, args.seed, args.draws,
-                args.mode, args.plant,
+                args.mode, args.plant, args.aircraft,
             )  # fmt: skip
     except (FileNotFoundError, ValueError) as exc:
         print(f"graph_report: error: {exc}", file=sys.stderr)

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from rompc_core.nonlinear_aircraft import NonlinearAircraft
+from rompc_core.plant import check_dt
 from rompc_core.sparse_lu import BorderedLU
 from rompc_core.systems import DescriptorSystem
 from rompc_core.vehicle import N_RIGID
@@ -74,8 +75,7 @@ class NonlinearPlant:
         ``refresh_after``: a substep that needs more chord iterations than this has the
         exact Jacobian recomputed at its end state for the substeps that follow (None:
         never, the pure chord method with the trim Jacobian)."""
-        if not np.isfinite(dt) or dt <= 0.0:
-            raise ValueError(f"plant.dt must be a positive number of seconds, got {dt}")
+        dt = check_dt(dt)
         if jacobian.n != aircraft.n:
             raise ValueError(
                 f"nonlinear plant: the linear FOM has {jacobian.n} states, the nonlinear "

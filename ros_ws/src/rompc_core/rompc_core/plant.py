@@ -41,7 +41,8 @@ class StepSolver(Protocol):
     def solve(self, rhs: np.ndarray) -> np.ndarray: ...
 
 
-def _check_dt(dt: float) -> float:
+def check_dt(dt: float) -> float:
+    """``dt`` as a float if it is a positive number of seconds; else ValueError."""
     if not np.isfinite(dt) or dt <= 0.0:
         raise ValueError(f"plant.dt must be a positive number of seconds, got {dt}")
     return float(dt)
@@ -61,7 +62,7 @@ class BackwardEulerPlant:
         factorisation of ``E - dt A`` made elsewhere (e.g. another sparse solver, as
         ``bench/plant_step.py`` compares), used as given."""
         self.sys = sys
-        self.dt = _check_dt(dt)
+        self.dt = check_dt(dt)
         if lu is not None:
             if not callable(getattr(lu, "solve", None)):
                 raise ValueError("plant.lu must have a solve(rhs) method")
@@ -153,7 +154,7 @@ class ConvolutionPlant:
         max_lags: int = 20000,
     ) -> None:
         self.sys = sys
-        self.dt = _check_dt(dt)
+        self.dt = check_dt(dt)
         if order is None and kernel is None:
             raise ValueError("ConvolutionPlant needs the fluid order or a precomputed kernel")
         c = np.asarray(sys.C)

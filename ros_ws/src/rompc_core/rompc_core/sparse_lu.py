@@ -21,10 +21,6 @@ The matrices are structurally symmetric and their factorisation needs no
 pivoting for stability (diagonally dominant PTC matrices, implicit-Euler matrices,
 and the steady Jacobian, checked by the residual of every solve in the tests), so
 SuperLU runs with the given order and diagonal pivots; a factorisation that fails
-falls back to COLAMD with partial pivoting.  The matrices are structurally symmetric and their factorisation needs no
-pivoting for stability (diagonally dominant PTC matrices, implicit-Euler matrices,
-and the steady Jacobian, checked by the residual of every solve in the tests), so
-SuperLU runs with the given order and diagonal pivots; a factorisation that fails
 falls back to COLAMD with partial pivoting.
 
 In :func:`grid_permutation`, unknowns that do not live on the grid go last.
