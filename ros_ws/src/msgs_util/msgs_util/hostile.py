@@ -337,6 +337,7 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
     )
 
     from msgs_util import convert
+    from msgs_util.graph_node import TEARDOWN_LIMIT, StopWatchdog
 
     rng = np.random.default_rng(args.seed)
     forger = forger_for_bundle(rng, args.bundle)
@@ -399,9 +400,31 @@ def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> Counter:
         if rclpy.ok():
             raise
     finally:
+        # the summary first: a teardown that hangs in the middleware (seen once in CI,
+        # as with a graph node: msgs_util.graph_node.StopWatchdog) is cut after
+        # TEARDOWN_LIMIT s, and the line must be out by then
+        report_sent(forger.sent, time.monotonic() - start)
+        watchdog = StopWatchdog("hostile_traffic")
+        watchdog.arm(TEARDOWN_LIMIT, "teardown (node, rclpy)")
         node.destroy_node()
         rclpy.try_shutdown()
+        watchdog.disarm()
     return forger.sent
+
+
+def report_sent(sent: Counter, wall: float) -> None:
+    """The run's one summary line on stdout: messages sent, per topic, and the rate."""
+    total = sum(sent.values())
+    by_topic: Counter = Counter()
+    for (topic, _), count in sent.items():
+        by_topic[topic] += count
+    rate = max(by_topic.values(), default=0) / wall if wall > 0 else 0.0
+    print(
+        f"hostile_traffic: sent {total} messages in {wall:.1f} s, {rate:.0f} Hz per topic ("
+        + ", ".join(f"{t} {c}" for t, c in sorted(by_topic.items()))
+        + ")",
+        flush=True,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -433,20 +456,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{', '.join(ALL_FAULTS)}")  # fmt: skip
     if not (args.rate > 0 and math.isfinite(args.rate)) or not args.duration > 0:
         p.error("--rate and --duration must be positive")
-    start = time.monotonic()
-    sent = run(args, ros_args or None)
-    wall = time.monotonic() - start
-    total = sum(sent.values())
-    by_topic = Counter()
-    for (topic, _), count in sent.items():
-        by_topic[topic] += count
-    rate = max(by_topic.values(), default=0) / wall if wall > 0 else 0.0
-    print(
-        f"hostile_traffic: sent {total} messages in {wall:.1f} s, {rate:.0f} Hz per topic ("
-        + ", ".join(f"{t} {c}" for t, c in sorted(by_topic.items()))
-        + ")",
-        flush=True,
-    )
+    run(args, ros_args or None)
     return 0
 
 
