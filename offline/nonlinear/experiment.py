@@ -35,10 +35,11 @@ import numpy as np
 
 from offline.dask_cluster import dask_client
 from offline.reports.scenario_report import RUNS, fly, named
+from rompc_core.bundle import BundleError
 from rompc_core.controller_bundle import ControllerBundle
 from rompc_core.nonlinear_aircraft import NonlinearAircraft
 from rompc_core.nonlinear_file import load_nonlinear_aircraft, plant_for
-from rompc_core.nonlinear_plant import NonlinearPlant
+from rompc_core.nonlinear_plant import NonlinearPlant, fom_digest
 from rompc_core.plant import BackwardEulerPlant
 from rompc_core.scenarios import SCENARIO_A_SHIFT, scenario_a
 from rompc_core.simulator import SimulationResult, metrics
@@ -241,7 +242,11 @@ def run_tasks(
     (:mod:`offline.dask_cluster`; the bundle and the aircraft are sent to the workers, so
     a cluster needs no shared file system)."""
     aircraft, digest = load_nonlinear_aircraft(aircraft_path)
-    plant_for(aircraft, digest, b.fom(), b.h, refresh_after=None)  # one model, checked here
+    if fom_digest(b.fom()) != digest:  # one model, checked here before any task (no LU)
+        raise BundleError(
+            f"{aircraft_path}: made for another linear FOM (digest {digest}); rebuild both "
+            "with python -m offline.cli run"
+        )
     if workers == 0 and scheduler is None:
         return {t["name"]: run_task(b, aircraft, digest, t) for t in tasks}
     from distributed import as_completed
