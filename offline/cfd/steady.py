@@ -2,7 +2,8 @@
 
 Each iteration solves ``(A / dt_k + J) dw = -F(w)`` with the exact Jacobian ``J``
 (:mod:`rompc_core.euler.jacobian`) by sparse LU in nested-dissection order
-(:mod:`rompc_core.sparse_lu`); ``dt_k`` is the local time step times a
+(:mod:`rompc_core.sparse_lu`), for the 2-D section and the 3-D wing alike (what the
+solver needs of a residual is :class:`Discretisation`); ``dt_k`` is the local time step times a
 CFL number that grows by switched evolution relaxation, ``CFL_{k+1} = CFL_k
 ||F_{k-1}|| / ||F_k||`` (Mulder & van Leer 1985), so the iteration turns into pure
 Newton (quadratic convergence) once the residual falls.  Convergence is measured
@@ -15,15 +16,16 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import scipy.sparse as sp
 
 from offline.cfd.mesh import Mesh, build_mesh, coarser, prolong
 from rompc_core.euler.gas import primitive
-from rompc_core.euler.jacobian import colour_cells, structured_jacobian
+from rompc_core.euler.jacobian import structured_jacobian
 from rompc_core.euler.residual import EulerResidual
-from rompc_core.sparse_lu import OrderedLU, grid_permutation
+from rompc_core.sparse_lu import OrderedLU
 
 log = logging.getLogger(__name__)
 
@@ -71,13 +73,33 @@ def residual_jacobian(
     xi: np.ndarray | None = None,
     xi_dot: np.ndarray | None = None,
 ) -> sp.csr_matrix:
-    """``dF/dw`` at ``(w, xi, xi_dot)`` (interleaved ordering), exact."""
+    """``dF/dw`` of the 2-D section at ``(w, xi, xi_dot)`` (interleaved ordering), exact."""
     return structured_jacobian(lambda wc: problem.residual(wc, xi, xi_dot), w, colours)
 
 
-def _physical(problem: EulerResidual, w: np.ndarray) -> bool:
+class Discretisation(Protocol):
+    """What the steady solver needs of a residual: the 2-D section's
+    (:class:`rompc_core.euler.residual.EulerResidual`) and the 3-D wing's
+    (:class:`offline.cfd3d.residual.EulerResidual3D`)."""
+
+    gamma: float
+
+    @property
+    def n_state(self) -> int: ...
+
+    def residual(self, w: np.ndarray, xi: np.ndarray | None = None) -> np.ndarray: ...
+    def freestream_state(self) -> np.ndarray: ...
+    def to_vector(self, w: np.ndarray) -> np.ndarray: ...
+    def to_field(self, vec: np.ndarray) -> np.ndarray: ...
+    def mass_vector(self) -> np.ndarray: ...
+    def local_time_step(self, w: np.ndarray) -> np.ndarray: ...
+    def state_jacobian(self, w: np.ndarray, xi: np.ndarray | None = None) -> sp.csr_matrix: ...
+    def fill_order(self) -> np.ndarray: ...
+
+
+def _physical(problem: Discretisation, w: np.ndarray) -> bool:
     q = primitive(w, problem.gamma)
-    return bool(np.all(q[0] > 0.0) and np.all(q[3] > 0.0) and np.all(np.isfinite(q)))
+    return bool(np.all(q[0] > 0.0) and np.all(q[-1] > 0.0) and np.all(np.isfinite(q)))
 
 
 class SteadySolver:
@@ -95,12 +117,10 @@ class SteadySolver:
     def __init__(
         self,
         options: SteadyOptions | None = None,
-        colours: np.ndarray | None = None,
         chord_rate: float = 0.25,
         cfl_newton: float = 1e8,
     ) -> None:
         self.options = options or SteadyOptions()
-        self.colours = colours
         self.chord_rate = chord_rate
         self.cfl_newton = cfl_newton
         self.lu: OrderedLU | None = None
@@ -113,7 +133,7 @@ class SteadySolver:
         self.lu = lu
 
     def solve(
-        self, problem: EulerResidual, w0: np.ndarray | None = None, xi: np.ndarray | None = None
+        self, problem: Discretisation, w0: np.ndarray | None = None, xi: np.ndarray | None = None
     ) -> SteadyResult:
         """Converge ``F(w, xi, 0) = 0`` from ``w0`` (default: free stream).
 
@@ -122,18 +142,16 @@ class SteadySolver:
         """
         opts = self.options
         t0 = time.perf_counter()
-        mesh = problem.mesh
-        if self.colours is None or self.colours.shape != (mesh.ni, mesh.nj):
-            self.colours = colour_cells(mesh.ni, mesh.nj)
-        if self.lu is not None and self.lu.shape[0] != mesh.n_cfd:
+        n = problem.n_state
+        if self.lu is not None and self.lu.shape[0] != n:
             self.lu = None
-        if self._perm is None or self._perm.size != mesh.n_cfd:
-            self._perm = grid_permutation(mesh.ni, mesh.nj)
+        if self._perm is None or self._perm.size != n:
+            self._perm = problem.fill_order()
         w = problem.freestream_state() if w0 is None else np.array(w0, dtype=float)
         ref = float(np.linalg.norm(problem.residual(problem.freestream_state(), xi)))
         if ref == 0.0:
             raise SteadySolveError("free-stream residual is zero: nothing to normalise by")
-        area = problem.cell_areas_vector()
+        mass = problem.mass_vector()
         res = problem.residual(w, xi)
         norm = float(np.linalg.norm(res))
         history = [norm / ref]
@@ -154,9 +172,9 @@ class SteadySolver:
                         continue
                 self.lu = None
                 cfl = max(cfl, self.cfl_newton)
-            jac = residual_jacobian(problem, w, self.colours, xi)
-            dt = np.repeat(problem.local_time_step(w).reshape(-1), 4) * cfl
-            lu = OrderedLU(jac + sp.diags(area / dt), self._perm)
+            jac = problem.state_jacobian(w, xi)
+            dt = np.repeat(problem.local_time_step(w).reshape(-1), w.shape[0]) * cfl
+            lu = OrderedLU(jac + sp.diags(mass / dt), self._perm)
             self.factorisations += 1
             dw = lu.solve(-problem.to_vector(res))
             step = 1.0
@@ -191,14 +209,13 @@ class SteadySolver:
 
 
 def solve_steady(
-    problem: EulerResidual,
+    problem: Discretisation,
     w0: np.ndarray | None = None,
     xi: np.ndarray | None = None,
     options: SteadyOptions | None = None,
-    colours: np.ndarray | None = None,
 ) -> SteadyResult:
     """One steady solve with a fresh :class:`SteadySolver`."""
-    return SteadySolver(options, colours).solve(problem, w0, xi)
+    return SteadySolver(options).solve(problem, w0, xi)
 
 
 def sequenced_solve(

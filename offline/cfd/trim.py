@@ -25,7 +25,6 @@ from offline.cfd.steady import SteadyOptions, SteadyResult, SteadySolver, sequen
 from offline.uav import FlightCondition, UAVParams, parasite_drag
 from rompc_core.euler.flux import FluxOptions
 from rompc_core.euler.gas import Scales
-from rompc_core.euler.jacobian import colour_cells
 from rompc_core.euler.residual import EulerResidual, FlowCondition
 
 log = logging.getLogger(__name__)
@@ -88,7 +87,7 @@ def trim(
     """Trim the UAV on the glideslope; raises :class:`TrimError` if it cannot."""
     flux = flux or FluxOptions()
     steady = steady or SteadyOptions()
-    solver = SteadySolver(steady, colour_cells(mesh.ni, mesh.nj))
+    solver = SteadySolver(steady)
     weight = uav.mass * uav.gravity
 
     def z_imbalance(alpha: float, w0: np.ndarray | None):

@@ -1,4 +1,5 @@
-"""Upwind numerical flux: Roe's approximate Riemann solver in ALE form with a low-Mach fix.
+"""Upwind numerical flux: Roe's approximate Riemann solver in ALE form with a low-Mach fix
+(2-D and 3-D: any number of velocity components).
 
 For a face with unit normal ``n`` moving with velocity ``v_g`` the ALE flux is
 ``F(w).n - w (v_g.n)``; its Jacobian has the eigenvalues ``U - v_g.n`` and
@@ -55,51 +56,61 @@ def roe_flux(
     mach_inf: float,
     options: FluxOptions,
     gamma: float,
+    grid_normal_speed: np.ndarray | None = None,
 ) -> np.ndarray:
-    """ALE Roe flux per unit face length from left to right primitive states.
+    """ALE Roe flux per unit face area from left to right primitive states, in 2-D or 3-D.
 
-    ``ql``, ``qr``: primitives ``[rho, u, v, p]`` (axis 0); ``normal``: unit normal
-    (2, ...) from left to right; ``grid_velocity``: face velocity (2, ...).
-    Returns ``F.n - w (v_g.n) - |A| dw / 2`` as a (4, ...) array.
+    ``ql``, ``qr``: primitives ``[rho, u_1 .. u_d, p]`` (axis 0, ``d`` = 2 or 3);
+    ``normal``: unit normal (d, ...) from left to right; ``grid_velocity``: face velocity
+    (d, ...); ``grid_normal_speed``: the face's normal speed ``v_g.n`` if it is not
+    ``grid_velocity . normal`` (a warped face of a rotating 3-D mesh, whose exact swept
+    volume is ``v(x_f).S + omega.M``).  Returns ``F.n - w (v_g.n) - |A| dw / 2`` as a
+    (d + 2, ...) array.
     """
-    nx, ny = normal
-    gx, gy = grid_velocity
-    vgn = gx * nx + gy * ny
-    rl, ul, vl, pl = ql
-    rr, ur, vr, pr = qr
+    dim = len(normal)
+    if ql.shape[0] != dim + 2 or len(grid_velocity) != dim:
+        raise ValueError(
+            f"roe_flux: states need {dim + 2} primitives and the grid velocity {dim} "
+            f"components for a {dim}-D normal, got {ql.shape[0]} and {len(grid_velocity)}"
+        )
+    n = list(normal)
+    g = list(grid_velocity)
+    vgn = sum(gd * nd for gd, nd in zip(g, n)) if grid_normal_speed is None else grid_normal_speed
+    rl, pl = ql[0], ql[-1]
+    rr, pr = qr[0], qr[-1]
+    vl = list(ql[1:-1])
+    vr = list(qr[1:-1])
     g1 = gamma - 1.0
 
-    el = pl / g1 + 0.5 * rl * (ul * ul + vl * vl)
-    er = pr / g1 + 0.5 * rr * (ur * ur + vr * vr)
+    el = pl / g1 + 0.5 * rl * sum(a * a for a in vl)
+    er = pr / g1 + 0.5 * rr * sum(a * a for a in vr)
     hl = (el + pl) / rl
     hr = (er + pr) / rr
-    unl = ul * nx + vl * ny
-    unr = ur * nx + vr * ny
+    unl = sum(a * nd for a, nd in zip(vl, n))
+    unr = sum(a * nd for a, nd in zip(vr, n))
     url = unl - vgn
     urr = unr - vgn
 
-    fl = np.stack([rl * url, rl * ul * url + pl * nx, rl * vl * url + pl * ny, el * url + pl * unl])
-    fr = np.stack([rr * urr, rr * ur * urr + pr * nx, rr * vr * urr + pr * ny, er * urr + pr * unr])
+    fl = [rl * url] + [rl * a * url + pl * nd for a, nd in zip(vl, n)] + [el * url + pl * unl]
+    fr = [rr * urr] + [rr * a * urr + pr * nd for a, nd in zip(vr, n)] + [er * urr + pr * unr]
 
     sl = np.sqrt(rl)
     sr = np.sqrt(rr)
     wl = sl / (sl + sr)
     wr = sr / (sl + sr)
     rho = sl * sr
-    u = wl * ul + wr * ur
-    v = wl * vl + wr * vr
+    vel = [wl * a + wr * b for a, b in zip(vl, vr)]
     h = wl * hl + wr * hr
-    q2 = u * u + v * v
+    q2 = sum(a * a for a in vel)
     c2 = g1 * (h - 0.5 * q2)
     c = np.sqrt(c2)
-    un = u * nx + v * ny
+    un = sum(a * nd for a, nd in zip(vel, n))
     unrel = un - vgn
 
     drho = rr - rl
-    du = ur - ul
-    dv = vr - vl
+    dvel = [b - a for a, b in zip(vl, vr)]
     dp = pr - pl
-    dun = du * nx + dv * ny
+    dun = sum(a * nd for a, nd in zip(dvel, n))
 
     delta = options.abs_smoothing * c
     lam_m = _smooth_abs(unrel - c, delta)
@@ -107,7 +118,7 @@ def roe_flux(
     lam_p = _smooth_abs(unrel + c, delta)
 
     if options.low_mach_fix:
-        mrel2 = ((u - gx) ** 2 + (v - gy) ** 2) / c2
+        mrel2 = sum((a - gd) ** 2 for a, gd in zip(vel, g)) / c2
         z = np.sqrt(mrel2 + (options.mach_floor * mach_inf) ** 2)
         z = np.where(np.real(z) < 1.0, z, 1.0)
     else:
@@ -118,15 +129,17 @@ def roe_flux(
     a_0 = lam_0 * (drho - dp / c2)
     a_s = lam_0 * rho
 
-    diss = np.stack(
-        [
-            a_m + a_0 + a_p,
-            a_m * (u - c * nx) + a_0 * u + a_s * (du - dun * nx) + a_p * (u + c * nx),
-            a_m * (v - c * ny) + a_0 * v + a_s * (dv - dun * ny) + a_p * (v + c * ny),
+    diss = (
+        [a_m + a_0 + a_p]
+        + [
+            a_m * (a - c * nd) + a_0 * a + a_s * (da - dun * nd) + a_p * (a + c * nd)
+            for a, da, nd in zip(vel, dvel, n)
+        ]
+        + [
             a_m * (h - c * un)
             + a_0 * 0.5 * q2
-            + a_s * (u * du + v * dv - un * dun)
-            + a_p * (h + c * un),
+            + a_s * (sum(a * da for a, da in zip(vel, dvel)) - un * dun)
+            + a_p * (h + c * un)
         ]
     )
-    return 0.5 * (fl + fr) - 0.5 * diss
+    return np.stack([0.5 * (a + b) - 0.5 * d for a, b, d in zip(fl, fr, diss)])

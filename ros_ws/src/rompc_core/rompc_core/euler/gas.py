@@ -20,19 +20,20 @@ GAMMA = 1.4  # ratio of specific heats of air (calorically perfect gas)
 
 
 def primitive(w: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
-    """Conservative ``[rho, rho u, rho v, rho E]`` -> primitive ``[rho, u, v, p]`` (axis 0)."""
+    """Conservative ``[rho, rho u_1 .. rho u_d, rho E]`` -> primitive ``[rho, u_1 .. u_d, p]``
+    (axis 0; ``d`` = 2 or 3 velocity components)."""
     rho = w[0]
-    u = w[1] / rho
-    v = w[2] / rho
-    p = (gamma - 1.0) * (w[3] - 0.5 * rho * (u * u + v * v))
-    return np.stack([rho, u, v, p])
+    vel = [m / rho for m in w[1:-1]]
+    p = (gamma - 1.0) * (w[-1] - 0.5 * rho * sum(a * a for a in vel))
+    return np.stack([rho, *vel, p])
 
 
 def conservative(q: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
-    """Primitive ``[rho, u, v, p]`` -> conservative ``[rho, rho u, rho v, rho E]`` (axis 0)."""
-    rho, u, v, p = q
-    energy = p / (gamma - 1.0) + 0.5 * rho * (u * u + v * v)
-    return np.stack([rho, rho * u, rho * v, energy])
+    """Primitive ``[rho, u_1 .. u_d, p]`` -> conservative ``[rho, rho u_1 .. rho u_d, rho E]``."""
+    rho, p = q[0], q[-1]
+    vel = list(q[1:-1])
+    energy = p / (gamma - 1.0) + 0.5 * rho * sum(a * a for a in vel)
+    return np.stack([rho, *(rho * a for a in vel), energy])
 
 
 def freestream_primitive(mach: float, alpha: float, gamma: float = GAMMA) -> np.ndarray:
@@ -42,6 +43,12 @@ def freestream_primitive(mach: float, alpha: float, gamma: float = GAMMA) -> np.
     aft), i.e. the angle of attack of the undisturbed body.
     """
     return np.array([1.0, mach * np.cos(alpha), mach * np.sin(alpha), 1.0 / gamma])
+
+
+def freestream_primitive_3d(mach: float, alpha: float, gamma: float = GAMMA) -> np.ndarray:
+    """Free stream ``[1, M cos(alpha), 0, M sin(alpha), 1/gamma]`` of the 3-D solver (x aft,
+    y to starboard, z up; longitudinal flow, no sideslip)."""
+    return np.array([1.0, mach * np.cos(alpha), 0.0, mach * np.sin(alpha), 1.0 / gamma])
 
 
 @dataclass(frozen=True)

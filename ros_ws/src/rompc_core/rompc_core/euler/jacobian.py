@@ -14,6 +14,7 @@ j = 0, 1): the stencil :data:`CROSS2`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -25,11 +26,13 @@ CROSS2: tuple[tuple[int, int], ...] = tuple(
 )
 
 
+@functools.lru_cache(maxsize=16)
 def colour_cells(ni: int, nj: int, stencil: Sequence[tuple[int, int]] = CROSS2) -> np.ndarray:
     """Greedy distance-2 colouring of the periodic-in-i structured grid.
 
     Two cells get different colours whenever some output row depends on both (their
-    stencils, centred on a common row, overlap).  Returns colours (ni, nj).
+    stencils, centred on a common row, overlap).  Returns colours (ni, nj), read-only
+    (cached: a pure function of the grid's size and the stencil).
     """
     offsets = {(a1 - a2, b1 - b2) for a1, b1 in stencil for a2, b2 in stencil}
     offsets.discard((0, 0))
@@ -45,6 +48,7 @@ def colour_cells(ni: int, nj: int, stencil: Sequence[tuple[int, int]] = CROSS2) 
             taken = np.zeros(len(offs) + 1, dtype=bool)
             taken[used[used >= 0]] = True
             colours[i, j] = int(np.argmin(taken))
+    colours.setflags(write=False)
     return colours
 
 
@@ -124,3 +128,75 @@ def complex_step_columns(
         xc[k] += 1j * step
         cols.append(np.imag(fun(xc)).reshape(-1) / step)
     return np.stack(cols, axis=1)
+
+
+def colour_pattern(pattern: sp.spmatrix) -> np.ndarray:
+    """Greedy distance-2 colouring of the columns of a cell-dependence pattern.
+
+    ``pattern[r, c]`` is nonzero when cell ``r``'s output depends on cell ``c``; two
+    columns get different colours whenever some row depends on both.  For meshes whose
+    stencil is not the 2-D :data:`CROSS2` (the 3-D O-H mesh with its slit).  Returns
+    colours (n_cells,).
+    """
+    g = sp.csr_matrix(pattern, dtype=bool).astype(np.int8)
+    conflict = (g.T @ g).tocsr()
+    n = conflict.shape[0]
+    colours = -np.ones(n, dtype=np.int64)
+    indptr, indices = conflict.indptr, conflict.indices
+    taken = np.zeros(n + 1, dtype=bool)
+    for c in range(n):
+        used = colours[indices[indptr[c] : indptr[c + 1]]]
+        used = used[used >= 0]
+        taken[used] = True
+        colours[c] = int(np.argmin(taken))
+        taken[used] = False
+    return colours
+
+
+def pattern_jacobian(
+    fun: Callable[[np.ndarray], np.ndarray],
+    w: np.ndarray,
+    pattern: sp.spmatrix,
+    colours: np.ndarray,
+    step: float = STEP,
+) -> sp.csr_matrix:
+    """Jacobian of ``fun`` at ``w`` (nvar, *cells) by coloured complex steps, CSR.
+
+    ``fun`` maps a complex field of ``w``'s shape to a (kout, *cells_out) array whose
+    cell ``r`` (flat) depends only on the cells ``c`` with ``pattern[r, c] != 0``;
+    ``colours`` from :func:`colour_pattern`.  Rows and columns are interleaved per cell
+    (``kout * r + component``, ``nvar * c + component``).
+    """
+    nvar = w.shape[0]
+    n_cells = int(np.prod(w.shape[1:]))
+    coo = sp.coo_matrix(pattern)
+    rows, cols = coo.row.astype(np.int64), coo.col.astype(np.int64)
+    pair_colour = colours[cols]
+    order = np.argsort(pair_colour, kind="stable")
+    rows, cols, pair_colour = rows[order], cols[order], pair_colour[order]
+    bounds = np.searchsorted(pair_colour, np.arange(int(colours.max()) + 2))
+    r_idx, c_idx, vals = [], [], []
+    kout = None
+    for colour in range(int(colours.max()) + 1):
+        lo, hi = bounds[colour], bounds[colour + 1]
+        if lo == hi:
+            continue
+        mask = (colours == colour).reshape(w.shape[1:])
+        r, c = rows[lo:hi], cols[lo:hi]
+        for comp in range(nvar):
+            wc = w.astype(complex)
+            wc[comp][mask] += 1j * step
+            out = np.imag(fun(wc)) / step
+            kout = out.shape[0]
+            out = out.reshape(kout, -1)
+            for comp_out in range(kout):
+                r_idx.append(kout * r + comp_out)
+                c_idx.append(nvar * c + comp)
+                vals.append(out[comp_out, r])
+    assert kout is not None
+    n_rows = kout * pattern.shape[0]
+    mat = sp.coo_matrix(
+        (np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
+        shape=(n_rows, nvar * n_cells),
+    )
+    return mat.tocsr()

@@ -26,10 +26,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from rompc_core.euler.flux import FluxOptions, roe_flux
 from rompc_core.euler.gas import GAMMA, conservative, freestream_primitive, primitive
 from rompc_core.euler.geometry import CellGeometry
+from rompc_core.euler.jacobian import colour_cells, structured_jacobian
 from rompc_core.euler.motion import moved_points, point_velocity, rotate
 from rompc_core.euler.reconstruction import muscl_pair
 
@@ -98,6 +100,28 @@ class EulerResidual:
     def cell_areas_vector(self) -> np.ndarray:
         """Diagonal of ``A0`` in the interleaved ordering."""
         return np.repeat(self.mesh.area.reshape(-1), 4)
+
+    # -- what the steady solver needs of a discretisation (2-D and 3-D alike) ----------
+    @property
+    def n_state(self) -> int:
+        return 4 * self.mesh.ni * self.mesh.nj
+
+    def mass_vector(self) -> np.ndarray:
+        """Diagonal of the mass matrix of eq. (1): the cell areas."""
+        return self.cell_areas_vector()
+
+    def state_jacobian(
+        self, w: np.ndarray, xi: np.ndarray | None = None, xi_dot: np.ndarray | None = None
+    ) -> sp.csr_matrix:
+        """``dF/dw`` at ``(w, xi, xi_dot)`` (interleaved ordering), exact (complex step)."""
+        colours = colour_cells(self.mesh.ni, self.mesh.nj)
+        return structured_jacobian(lambda wc: self.residual(wc, xi, xi_dot), w, colours)
+
+    def fill_order(self) -> np.ndarray:
+        """Fill-reducing order of the unknowns for sparse LU (grid nested dissection)."""
+        from rompc_core.sparse_lu import grid_permutation
+
+        return grid_permutation(self.mesh.ni, self.mesh.nj)
 
     # -- geometry under motion -----------------------------------------------------
     def _faces(self, xi: np.ndarray, xi_dot: np.ndarray):
