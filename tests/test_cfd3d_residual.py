@@ -79,7 +79,7 @@ def test_slit_fluxes_cancel_and_the_interior_telescopes(mesh1):
     problem = EulerResidual3D(mesh1, FlowCondition(MACH, np.radians(2.0)), CG)
     w = _perturbed(problem, seed=3)
     res = problem.residual(w, XI, XI_DOT)
-    fi, fj, fk = problem.face_fluxes(w, XI, XI_DOT)
+    _, fj, fk = problem.face_fluxes(w, XI, XI_DOT)
     far = fj[:, :, -1].sum(axis=(1, 2)) + fk[..., -1].sum(axis=(1, 2))
     inner = fj[:, :, 0].sum(axis=(1, 2)) + fk[..., 0].sum(axis=(1, 2))
     total = res.sum(axis=(1, 2, 3))
@@ -103,7 +103,7 @@ def steady0(mesh0):
 
 
 def test_steady_solve_converges_and_the_symmetric_wing_has_no_lift_at_zero_incidence(steady0):
-    for _deg, (problem, result) in steady0.items():
+    for problem, result in steady0.values():
         assert result.rel_residual <= 1e-11
         assert np.all(np.isfinite(result.w))
     problem, result = steady0[0.0]
