@@ -10,6 +10,8 @@ It comes from one of two places:
 
 * :func:`model_from_cfd` our CFD build: the key is the CFD stage's cache key and the
   order the O-grid's nested dissection, so the default bundle is what it always was;
+* :func:`model_from_wing3d` our 3-D wing's build: its stage's key, the nested dissection
+  of its cell graph (the O-H mesh with its slit);
 * :func:`load_aero_model` a file written by any CFD code, of any mesh: the order is
   the automatic nested dissection of the pattern of ``H0`` and the key the file's
   SHA-256.  Two layouts are read (``docs/model_import.md``, "Aerodynamic models"):
@@ -35,6 +37,7 @@ from offline.artifacts import sha256_file
 from offline.cfd.build import CFDBuild
 from offline.cfd.linearise import LinearAeroModel
 from offline.cfd.storage import FIELDS, ModelFileError, load_linear_model
+from offline.cfd3d.build import Wing3DBuild
 from rompc_core.sparse_lu import grid_permutation, nested_dissection
 
 #: trim scalars of a plain ``.npz`` (SI; angles in rad except ``gamma0_deg``)
@@ -82,6 +85,22 @@ def model_from_cfd(build: CFDBuild) -> AeroVehicleModel:
         key=str(build.model.meta.get("cache_key", "")),
         provenance={"source": "cfd", "grid": [mesh.ni, mesh.nj], "n_fluid": build.model.n_cfd},
         config={"cfd": build.config.as_dict()},
+    )
+
+
+def model_from_wing3d(build: Wing3DBuild) -> AeroVehicleModel:
+    """Our 3-D wing: nested dissection of its cell graph, the stage's key and configuration."""
+    mesh = build.mesh
+    return AeroVehicleModel(
+        aero=build.model,
+        fluid_order=build.problem().fill_order(),
+        key=str(build.model.meta.get("cache_key", "")),
+        provenance={
+            "source": "cfd3d",
+            "grid": list(mesh.shape),
+            "n_fluid": build.model.n_cfd,
+        },
+        config={"cfd3d": build.config.as_dict()},
     )
 
 

@@ -35,7 +35,7 @@ import scipy.sparse as sp
 
 from offline.cfd.trim import TrimResult, scales
 from offline.uav import FlightCondition, UAVParams, parasite_drag_rate_derivative
-from rompc_core.euler.derivatives import nondimensional_derivatives
+from rompc_core.euler.derivatives import NondimensionalDerivatives, nondimensional_derivatives
 
 
 @dataclass
@@ -66,31 +66,71 @@ def linearise(
     flight: FlightCondition,
     colours: np.ndarray | None = None,
 ) -> LinearAeroModel:
-    """Assemble :class:`LinearAeroModel` at the trim of ``trim_result``."""
+    """Assemble :class:`LinearAeroModel` of the 2-D section at the trim of ``trim_result``."""
     problem = trim_result.problem
     w0 = trim_result.steady.w
     sc = scales(uav, flight)
-    L, c, ts = sc.chord, sc.sound_speed, sc.time
     d = nondimensional_derivatives(problem, w0, colours)
-    s_xi = np.diag([1.0 / L, 1.0 / L, 1.0])
-    s_rate = np.diag([1.0 / c, 1.0 / c, L / c])
     load_scale = np.diag([sc.force_per_span, sc.force_per_span, sc.moment_per_span]) * uav.span
-
-    a0 = L**2 * problem.cell_areas_vector()
-    h0 = (d.dF_dw * (L**2 / ts)).tocsr()
-    g0 = (L**2 / ts) * d.dF_dxi @ s_xi
-    c0 = (L**2 / ts) * d.dF_dxidot @ s_rate
-    p0 = load_scale @ d.dL_dw.toarray()
-
-    e0 = load_scale @ d.dL_dxi @ s_xi
-    e0[1, 2] += trim_result.thrust0
-    e1 = load_scale @ d.dL_dxidot @ s_rate
-    e1[:2, :2] += parasite_drag_rate_derivative(uav, flight, trim_result.alpha0)
-    b0 = np.array([[-1.0, 0.0], [0.0, 0.0], [uav.dz_thrust, 1.0]])
     meta = {
         "mesh_level": problem.mesh.spec.level,
         "n_cfd": problem.mesh.n_cfd,
         "farfield_chords": problem.mesh.spec.farfield_chords,
+        "uav": uav.as_dict(),
+        "ordering": "interleaved: 4 * (i * nj + j) + k, k = rho, rho u, rho v, rho E",
+    }
+    return assemble_linear_model(
+        problem,
+        d,
+        trim_result,
+        flight,
+        length=sc.chord,
+        dimension=2,
+        load_scale=load_scale,
+        mass_matrix=uav.mass_matrix,
+        dz_thrust=uav.dz_thrust,
+        parasite_rate=parasite_drag_rate_derivative(uav, flight, trim_result.alpha0),
+        meta=meta,
+    )
+
+
+def assemble_linear_model(
+    problem,
+    d: NondimensionalDerivatives,
+    trim_result: TrimResult,
+    flight: FlightCondition,
+    *,
+    length: float,
+    dimension: int,
+    load_scale: np.ndarray,
+    mass_matrix: np.ndarray,
+    dz_thrust: float,
+    parasite_rate: np.ndarray,
+    meta: dict,
+) -> LinearAeroModel:
+    """The SI operators of eqs. (3)-(4) (module doc) from the solver-unit derivatives ``d``
+    of a 2-D (``dimension`` 2: per unit span, times ``load_scale``'s span) or 3-D model.
+
+    ``length``: the solver's unit of length (m); the fluid equations are multiplied
+    through by ``length**dimension`` so that ``A0`` holds the cell areas (m^2) or
+    volumes (m^3); ``load_scale`` turns solver loads into the aircraft's N and N m.
+    """
+    L, c = length, flight.sound_speed
+    ts = L / c
+    measure = L**dimension
+    s_xi = np.diag([1.0 / L, 1.0 / L, 1.0])
+    s_rate = np.diag([1.0 / c, 1.0 / c, L / c])
+    a0 = measure * problem.mass_vector()
+    h0 = (d.dF_dw * (measure / ts)).tocsr()
+    g0 = (measure / ts) * d.dF_dxi @ s_xi
+    c0 = (measure / ts) * d.dF_dxidot @ s_rate
+    p0 = load_scale @ d.dL_dw.toarray()
+    e0 = load_scale @ d.dL_dxi @ s_xi
+    e0[1, 2] += trim_result.thrust0
+    e1 = load_scale @ d.dL_dxidot @ s_rate
+    e1[:2, :2] += parasite_rate
+    b0 = np.array([[-1.0, 0.0], [0.0, 0.0], [dz_thrust, 1.0]])
+    full_meta = {
         "mach": flight.mach,
         "alpha0_rad": trim_result.alpha0,
         "theta0_rad": trim_result.theta0,
@@ -102,16 +142,15 @@ def linearise(
             "mach_floor": problem.options.mach_floor,
             "abs_smoothing": problem.options.abs_smoothing,
         },
-        "uav": uav.as_dict(),
         "flight": flight.as_dict(),
         "scales": {
-            "rho": sc.rho,
-            "sound_speed": sc.sound_speed,
-            "chord": sc.chord,
-            "time": sc.time,
+            "rho": flight.density,
+            "sound_speed": c,
+            "chord": L,
+            "time": ts,
         },
-        "ordering": "interleaved: 4 * (i * nj + j) + k, k = rho, rho u, rho v, rho E",
         "state_units": "solver units: rho_inf, rho_inf c_inf, rho_inf c_inf^2",
+        **meta,
     }
     return LinearAeroModel(
         A0=a0,
@@ -123,7 +162,7 @@ def linearise(
         E1=e1,
         B0=b0,
         D0=np.eye(3),
-        M=uav.mass_matrix,
-        w0=problem.to_vector(w0),
-        meta=meta,
+        M=mass_matrix,
+        w0=problem.to_vector(trim_result.steady.w),
+        meta=full_meta,
     )

@@ -1,0 +1,66 @@
+"""The 3-D wing's CFD stage (issue 14): trim on the glideslope, exact derivatives, the
+linear model against the nonlinear one, and a stable fluid subsystem; on the coarsest
+mesh (level 0, n_CFD 1,280) so that every piece runs in seconds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from offline.aero_model import model_from_wing3d
+from offline.cfd.verify import fluid_eigenvalues, jacobian_errors, linear_vs_nonlinear
+from offline.cfd3d.build import Wing3DConfig, build_wing3d_model
+from offline.cfd3d.derivatives import nondimensional_derivatives_3d
+from offline.cfd3d.mesh import Mesh3DSpec
+from rompc_core.sparse_lu import OrderedLU
+
+
+@pytest.fixture(scope="module")
+def build0(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cfd3d")
+    return build_wing3d_model(Wing3DConfig(mesh=Mesh3DSpec(level=0)), cache_dir=cache), cache
+
+
+def test_trim_balances_the_glideslope_and_the_stage_is_cached(build0):
+    build, cache = build0
+    meta = build.model.meta
+    wing, flight = build.config.vehicle, build.config.flight
+    weight = wing.mass * wing.gravity
+    fx, fz, moment = meta["aero_loads"]
+    theta0, alpha0 = meta["theta0_rad"], meta["alpha0_rad"]
+    assert theta0 == pytest.approx(alpha0 + flight.gamma0, abs=1e-12)
+    assert fz == pytest.approx(weight * np.cos(theta0), rel=1e-9)
+    assert meta["thrust0_N"] == pytest.approx(weight * np.sin(theta0) + fx, rel=1e-12)
+    dz = wing.z_cg - wing.z_thrust
+    assert meta["moment0_Nm"] == pytest.approx(-(meta["thrust0_N"] * dz + moment), rel=1e-12)
+    assert 0.5 < np.degrees(alpha0) < 4.0  # CL0 = 0.17 on a wing of slope about 4.5 / rad
+    again = build_wing3d_model(build.config, cache_dir=cache)
+    assert again.cached
+    np.testing.assert_array_equal(again.model.H0.toarray(), build.model.H0.toarray())
+
+
+def test_derivatives_are_exact_and_the_linear_model_predicts_a_pitch_step(build0):
+    build, _ = build0
+    problem = build.problem()
+    w0 = build.trim_state()
+    d = nondimensional_derivatives_3d(problem, w0)
+    errors = jacobian_errors(problem, w0, d, np.random.default_rng(0))
+    assert errors["max"] <= 1e-6, errors
+    lu = OrderedLU(d.dF_dw, problem.fill_order())
+    check = linear_vs_nonlinear(problem, w0, d, lu=lu)
+    assert check.force_rel_err <= 0.01
+    # the wing is near neutral stability (its moment change is 1 % of the lift change
+    # times the MAC), so the moment is compared on the scale of the lift change x MAC
+    lift_change = np.linalg.norm(check.nonlinear[:2])
+    mac = 1.0  # the solver's unit of length
+    assert abs(check.linear[2] - check.nonlinear[2]) <= 0.01 * lift_change * mac
+    assert check.nonlinear[1] > 0.0  # nose up: more lift
+
+
+def test_the_fluid_subsystem_is_stable_and_the_model_plugs_into_the_interface(build0):
+    build, _ = build0
+    model = model_from_wing3d(build)
+    assert model.n_fluid == 1280 and model.provenance["source"] == "cfd3d"
+    assert sorted(model.fluid_order) == list(range(model.n_fluid))
+    eigs = fluid_eigenvalues(build.model, order=model.fluid_order)
+    assert eigs.real.max() < 0.0
