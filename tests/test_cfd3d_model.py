@@ -64,3 +64,36 @@ def test_the_fluid_subsystem_is_stable_and_the_model_plugs_into_the_interface(bu
     assert sorted(model.fluid_order) == list(range(model.n_fluid))
     eigs = fluid_eigenvalues(build.model, order=model.fluid_order)
     assert eigs.real.max() < 0.0
+
+
+def test_wing_characteristics_are_consistent(build0):
+    """The aerodynamic centre does not depend on the moment reference, and the span
+    loading (face loads differentiated by a complex step) integrates to the lift slope
+    of the summed load derivatives (a second code path)."""
+    from offline.cfd3d.residual import EulerResidual3D
+    from offline.cfd3d.verify import wing_characteristics
+    from offline.wing3d.vehicle import equivalent_planform
+
+    build, _ = build0
+    plan = equivalent_planform(build.config.vehicle)
+    w0 = build.trim_state()
+    base = build.problem()
+    out = []
+    for dx in (0.0, 0.2):
+        problem = EulerResidual3D(
+            base.mesh,
+            base.flow,
+            np.array([build.config.vehicle.x_cg + dx, build.config.vehicle.z_cg]),
+            base.options,
+        )
+        d = nondimensional_derivatives_3d(problem, w0)
+        out.append(
+            wing_characteristics(problem, w0, d, plan.area, plan.semispan, plan.x_le_mac)
+        )
+    assert out[0].x_ac == pytest.approx(out[1].x_ac, rel=1e-9)
+    assert out[1].static_margin == pytest.approx(out[0].static_margin - 0.2 / base.length)
+    c = out[0]
+    widths = np.diff(base.mesh.y_stations[: base.k_tip + 1]) / plan.semispan
+    assert float(np.sum(c.span_loading * widths)) == pytest.approx(1.0, rel=1e-10)
+    assert 3.5 < c.cl_alpha < 6.0  # a finite wing of aspect ratio 10.5: below 2 pi
+    assert np.all(c.span_loading > 0.0)

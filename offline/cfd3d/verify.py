@@ -1,0 +1,103 @@
+"""Linear aerodynamic characteristics of the 3-D wing from its exact linearisation (issue 14).
+
+At a converged state ``w`` the steady response to a change of the free stream's angle
+``alpha`` with the body fixed is ``dw = -J^{-1} dF/d alpha`` (one complex step in the
+far-field state gives ``dF/d alpha``).  The body fixed, the moment arms do not turn,
+so the aerodynamic centre below does not depend on the moment reference.  From it:
+
+* ``C_L,alpha = dL / (q S)`` per rad, ``q = M^2 / 2`` in solver units, ``S`` the
+  planform area (both halves) in ``MAC^2``;
+* the aerodynamic centre ``x_ac = x_cg - (dM/dN) c_bar`` (x aft, M nose-up about the
+  c.g., ``N`` the force normal to the root chord, so that ``x_ac`` does not depend on
+  the reference point; ``N = L`` at zero incidence), also as a fraction of the MAC behind the MAC's leading edge, the convention of
+  :class:`offline.theory.vortex_lattice.VLMResult`;
+* the span loading ``c c_l / (C_L c_avg)`` of the lift *change* at the spanwise layers'
+  mid-planes (``c_avg = S / b``, so that its mean over the span is 1), from the wall
+  faces' loads differentiated along ``dw`` by one complex step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from offline.cfd3d.residual import EulerResidual3D
+from rompc_core.euler.derivatives import NondimensionalDerivatives
+from rompc_core.euler.jacobian import STEP
+from rompc_core.euler.residual import FlowCondition
+from rompc_core.sparse_lu import OrderedLU
+
+
+@dataclass(frozen=True)
+class WingCharacteristics:
+    """Linear characteristics of the Euler wing (module doc); lengths in metres."""
+
+    cl_alpha: float
+    x_ac: float
+    x_ac_mac: float
+    static_margin: float  # (x_ac - x_cg) / MAC: positive is stable
+    eta: np.ndarray  # 2 y / b at the layers' mid-planes
+    span_loading: np.ndarray
+
+
+def _flow_angle_partials(problem: EulerResidual3D, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``dF/d alpha`` (vector) and ``d loads / d alpha`` at fixed ``w``: one complex step in
+    the free stream's direction (the far-field ghosts), the body and its mesh fixed."""
+    flow = FlowCondition(problem.flow.mach, problem.flow.alpha + 1j * STEP)
+    stepped = dataclasses.replace(problem, flow=flow, centre=problem.centre * problem.length)
+    res = np.imag(problem.to_vector(stepped.residual(w.astype(complex)))) / STEP
+    loads = np.imag(stepped.loads(w.astype(complex))) / STEP
+    return res, loads
+
+
+def wing_characteristics(
+    problem: EulerResidual3D,
+    w: np.ndarray,
+    d: NondimensionalDerivatives,
+    planform_area: float,
+    semispan: float,
+    x_le_mac: float,
+    lu: OrderedLU | None = None,
+) -> WingCharacteristics:
+    """:class:`WingCharacteristics` at ``w`` (``planform_area`` m^2, ``semispan`` and the
+    MAC's leading edge ``x_le_mac`` in m; the problem's length is the MAC)."""
+    if lu is None:
+        lu = OrderedLU(d.dF_dw, problem.fill_order())
+    dres, dloads_direct = _flow_angle_partials(problem, w)
+    dw = -lu.solve(dres)
+    dload = d.dL_dw @ dw + dloads_direct
+    loads = problem.loads(w)
+    mac = problem.length
+    alpha = problem.flow.alpha
+    # lift is normal to the free stream, which turns with alpha
+    dlift = (
+        dload[1] * np.cos(alpha)
+        - dload[0] * np.sin(alpha)
+        - loads[1] * np.sin(alpha)
+        - loads[0] * np.cos(alpha)
+    )
+    area = planform_area / mac**2
+    q = 0.5 * problem.flow.mach**2
+    x_cg = problem.centre[0] * mac
+    x_ac = x_cg - dload[2] / dload[1] * mac  # N = f_z: the body stays fixed
+    faces = problem.wall_face_loads(w + 1j * STEP * problem.to_field(dw))
+    base, dfaces = np.real(faces), np.imag(faces) / STEP
+    lift_faces = (
+        dfaces[1] * np.cos(alpha)
+        - dfaces[0] * np.sin(alpha)
+        - base[1] * np.sin(alpha)
+        - base[0] * np.cos(alpha)
+    )
+    y = problem.mesh.y_stations[: problem.k_tip + 1] / mac
+    per_span = lift_faces.sum(axis=0) / np.diff(y)
+    b = 2.0 * semispan / mac
+    return WingCharacteristics(
+        cl_alpha=float(dlift / (q * area)),
+        x_ac=float(x_ac),
+        x_ac_mac=float((x_ac - x_le_mac) / mac),
+        static_margin=float((x_ac - x_cg) / mac),
+        eta=0.5 * (y[:-1] + y[1:]) / (0.5 * b),
+        span_loading=per_span * b / dlift,
+    )
