@@ -226,8 +226,13 @@ def test_bt_of_2d_advection_diffusion(heat_bt):
     assert err <= res.error_bound
     assert res.error_bound == pytest.approx(2 * res.hsv[r:].sum())
     # the reduced model really approximates: error well below the gain itself
-    gain = np.max(np.linalg.svd(frequency_response(sys, omegas), compute_uv=False))
+    response = frequency_response(sys, omegas)
+    gain = np.max(np.linalg.svd(response, compute_uv=False))
     assert err < 1e-2 * gain
+    # the full model's response, taken once, gives the same error
+    assert hinf_error_on_grid(response, res.reduced, omegas) == err
+    with pytest.raises(SystemShapeError, match="points"):
+        hinf_error_on_grid(response[:3], res.reduced, omegas)
 
 
 def test_bt_non_diagonal_e_matches_dense_balanced_truncation():

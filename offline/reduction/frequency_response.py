@@ -52,12 +52,31 @@ def frequency_response(sys: DescriptorSystem, omegas) -> np.ndarray:
     return transfer_function(sys, 1j * w)
 
 
-def hinf_error_on_grid(full: DescriptorSystem, reduced: DescriptorSystem, omegas) -> float:
-    """``max_w sigma_max(G_full(i w) - G_reduced(i w))`` over the grid ``omegas``."""
-    if (full.p, full.m) != (reduced.p, reduced.m):
+def hinf_error_on_grid(
+    full: DescriptorSystem | np.ndarray, reduced: DescriptorSystem, omegas
+) -> float:
+    """``max_w sigma_max(G_full(i w) - G_reduced(i w))`` over the grid ``omegas``.
+
+    ``full`` may be given by its response ``frequency_response(full, omegas)`` already
+    taken (one sparse LU per point for a large model: reuse it for several reduced ones).
+    """
+    if isinstance(full, DescriptorSystem):
+        shape = (full.p, full.m)
+        response = None
+    else:
+        response = np.asarray(full)
+        shape = response.shape[1:]
+        if response.shape[0] != np.atleast_1d(omegas).size:
+            raise SystemShapeError(
+                f"the full response has {response.shape[0]} points, the grid "
+                f"{np.atleast_1d(omegas).size}"
+            )
+    if shape != (reduced.p, reduced.m):
         raise SystemShapeError(
-            f"full is {full.p} x {full.m} (outputs x inputs) but reduced is "
+            f"full is {shape[0]} x {shape[1]} (outputs x inputs) but reduced is "
             f"{reduced.p} x {reduced.m}"
         )
-    diff = frequency_response(full, omegas) - frequency_response(reduced, omegas)
+    if response is None:
+        response = frequency_response(full, omegas)
+    diff = response - frequency_response(reduced, omegas)
     return float(np.max(np.linalg.svd(diff, compute_uv=False)[:, 0]))

@@ -36,7 +36,12 @@ from offline.artifacts import code_digest, config_hash
 from offline.dask_cluster import ClusterSpec
 from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
 from offline.progress import progress_bar
-from offline.reduction import balanced_truncation, hinf_error_on_grid, static_correction
+from offline.reduction import (
+    balanced_truncation,
+    frequency_response,
+    hinf_error_on_grid,
+    static_correction,
+)
 from offline.reduction.frequency_pod import SnapshotResult, frequency_pod
 from offline.reduction.snapshot_cluster import dask_runner
 from offline.rom import ReducedOrderModel, couple_rom
@@ -167,12 +172,13 @@ def _reduce_fluid(
     t = static_correction(scaled, bt.V, bt.W, solve=lu.solve) if rs.static_correction else None
     # T of the scaled system maps scaled inputs; in rigid-body units T S_u^-1
     t_cfd = np.zeros((scaled.n, 6)) if t is None else t / s_u
-    grid_error = hinf_error_on_grid(scaled, bt.reduced, GRID_OMEGAS)
+    full_response = frequency_response(scaled, GRID_OMEGAS)  # one LU per point, used twice
+    grid_error = hinf_error_on_grid(full_response, bt.reduced, GRID_OMEGAS)
     corrected_error = grid_error
     if t is not None:
         r = bt.reduced
         corrected = DescriptorSystem(E=r.E, A=r.A, B=r.B, C=r.C, D=scaled.C @ t)
-        corrected_error = hinf_error_on_grid(scaled, corrected, GRID_OMEGAS)
+        corrected_error = hinf_error_on_grid(full_response, corrected, GRID_OMEGAS)
     meta = {
         "order": bt.order,
         "tail_ratio": bt.tail_ratio,
