@@ -87,7 +87,7 @@ def test_wing_characteristics_are_consistent(build0):
             base.options,
         )
         d = nondimensional_derivatives_3d(problem, w0)
-        out.append(wing_characteristics(problem, w0, d, plan.area, plan.semispan, plan.x_le_mac))
+        out.append(wing_characteristics(problem, w0, d, plan))
     assert out[0].x_ac == pytest.approx(out[1].x_ac, rel=1e-9)
     assert out[1].static_margin == pytest.approx(out[0].static_margin - 0.2 / base.length)
     c = out[0]

@@ -393,7 +393,16 @@ def _bisect(
 
 
 def _span_stations(spec: Mesh3DSpec, half: HalfWing) -> tuple[np.ndarray, np.ndarray]:
-    """Stations ``y_k`` and the cap's thickness factor ``tau_k`` (1 on the wing, 0 beyond).
+    """:func:`span_stations` of ``spec``'s counts and far field."""
+    radius = spec.farfield_mac * half.mac
+    return span_stations(half, spec.nk_wing, spec.nk_cap, spec.nk_out, radius)
+
+
+def span_stations(
+    half: HalfWing, nk_wing: int, nk_cap: int, nk_out: int, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stations ``y_k`` and the cap's thickness factor ``tau_k`` (1 on the wing, 0 beyond):
+    ``nk_wing`` layers on the wing, ``nk_cap`` on the cap, ``nk_out`` to ``y_tip + radius``.
 
     Wing: ``y = y_c ((1 - a) s + a sin(pi s / 2))``, tip-clustered, with ``1 - a = 2 pi w /
     y_c`` so that its last spacing meets the cap's first (``~ w pi / (2 nk_cap)``).  Cap:
@@ -402,8 +411,8 @@ def _span_stations(spec: Mesh3DSpec, half: HalfWing) -> tuple[np.ndarray, np.nda
     (``~ w pi^2 / (8 nk_cap^2)``).  Every piece samples one mapping at ``s = k / n``, so
     level ``l`` is every second station of level ``l + 1``.
     """
-    nw, nc, nt = spec.nk_wing, spec.nk_cap, spec.nk_out
-    w, yc, radius = half.cap_width, half.cap_start, spec.farfield_mac * half.mac
+    nw, nc, nt = nk_wing, nk_cap, nk_out
+    w, yc = half.cap_width, half.cap_start
     a = 1.0 - min(1.0, 2.0 * math.pi * w / yc)
     s = np.arange(nw + 1) / nw
     y_wing = yc * ((1.0 - a) * s + a * np.sin(0.5 * np.pi * s))
@@ -420,7 +429,7 @@ def _span_stations(spec: Mesh3DSpec, half: HalfWing) -> tuple[np.ndarray, np.nda
     return y, tau
 
 
-def _section(ni: int) -> tuple[np.ndarray, ...]:
+def section_ring(ni: int) -> tuple[np.ndarray, ...]:
     """Unit section around the ring: ``x`` (chord fraction), signed half thickness per unit
     ``t`` ``z``, its tangent ``(dx, dz)`` per ``d beta`` and the ray direction
     ``(cos beta, sin beta)``.
@@ -464,7 +473,7 @@ def _nodes(spec: Mesh3DSpec, half: HalfWing, y: np.ndarray, tau: np.ndarray) -> 
     """
     ni, nj = spec.ni, spec.nj
     radius = spec.farfield_mac * half.mac
-    xs, zs, dxs, dzs, ray_x, ray_z = _section(ni)
+    xs, zs, dxs, dzs, ray_x, ray_z = section_ring(ni)
     chord, x_le, t = half.chord(y), half.x_le(y), half.thickness_ratio(y)
 
     wx = x_le[None, :] + chord[None, :] * xs[:, None]  # (ni, nk+1)

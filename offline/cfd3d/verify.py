@@ -8,9 +8,9 @@ so the aerodynamic centre below does not depend on the moment reference.  From i
 * ``C_L,alpha = dL / (q S)`` per rad, ``q = M^2 / 2`` in solver units, ``S`` the
   planform area (both halves) in ``MAC^2``;
 * the aerodynamic centre ``x_ac = x_cg - (dM/dN) c_bar`` (x aft, M nose-up about the
-  c.g., ``N`` the force normal to the root chord, so that ``x_ac`` does not depend on
-  the reference point; ``N = L`` at zero incidence), also as a fraction of the MAC behind the MAC's leading edge, the convention of
-  :class:`offline.theory.vortex_lattice.VLMResult`;
+  c.g., ``N`` the force normal to the root chord), also as a fraction of the meshed
+  planform's MAC behind its leading edge, the convention of
+  :class:`offline.theory.vortex_lattice.VLMResult` (and of the panel method);
 * the span loading ``c c_l / (C_L c_avg)`` of the lift *change* at the spanwise layers'
   mid-planes (``c_avg = S / b``, so that its mean over the span is 1), from the wall
   faces' loads differentiated along ``dw`` by one complex step.
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offline.cfd3d.residual import EulerResidual3D
+from offline.theory.vortex_lattice import Planform
 from rompc_core.euler.derivatives import NondimensionalDerivatives
 from rompc_core.euler.jacobian import STEP
 from rompc_core.euler.residual import FlowCondition
@@ -37,7 +38,7 @@ class WingCharacteristics:
     cl_alpha: float
     x_ac: float
     x_ac_mac: float
-    static_margin: float  # (x_ac - x_cg) / MAC: positive is stable
+    static_margin: float  # (x_ac - x_cg) / the vehicle's MAC: positive is stable
     eta: np.ndarray  # 2 y / b at the layers' mid-planes
     span_loading: np.ndarray
 
@@ -56,13 +57,11 @@ def wing_characteristics(
     problem: EulerResidual3D,
     w: np.ndarray,
     d: NondimensionalDerivatives,
-    planform_area: float,
-    semispan: float,
-    x_le_mac: float,
+    planform: Planform,
     lu: OrderedLU | None = None,
 ) -> WingCharacteristics:
-    """:class:`WingCharacteristics` at ``w`` (``planform_area`` m^2, ``semispan`` and the
-    MAC's leading edge ``x_le_mac`` in m; the problem's length is the MAC)."""
+    """:class:`WingCharacteristics` at ``w`` of the wing meshed on ``planform`` (its area is
+    the reference; ``x_ac_mac`` is referred to its own MAC, as the vortex lattice's)."""
     if lu is None:
         lu = OrderedLU(d.dF_dw, problem.fill_order())
     dres, dloads_direct = _flow_angle_partials(problem, w)
@@ -78,7 +77,7 @@ def wing_characteristics(
         - loads[1] * np.sin(alpha)
         - loads[0] * np.cos(alpha)
     )
-    area = planform_area / mac**2
+    area = planform.area / mac**2
     q = 0.5 * problem.flow.mach**2
     x_cg = problem.centre[0] * mac
     x_ac = x_cg - dload[2] / dload[1] * mac  # N = f_z: the body stays fixed
@@ -92,11 +91,11 @@ def wing_characteristics(
     )
     y = problem.mesh.y_stations[: problem.k_tip + 1] / mac
     per_span = lift_faces.sum(axis=0) / np.diff(y)
-    b = 2.0 * semispan / mac
+    b = 2.0 * planform.semispan / mac
     return WingCharacteristics(
         cl_alpha=float(dlift / (q * area)),
         x_ac=float(x_ac),
-        x_ac_mac=float((x_ac - x_le_mac) / mac),
+        x_ac_mac=float((x_ac - planform.x_le_mac) / planform.mac),
         static_margin=float((x_ac - x_cg) / mac),
         eta=0.5 * (y[:-1] + y[1:]) / (0.5 * b),
         span_loading=per_span * b / dlift,

@@ -1,0 +1,152 @@
+"""Mesh convergence of the 3-D wing's linear aerodynamics against finite-wing theory (issue 14).
+
+Per mesh level, in its own process (so that its peak memory is its own): the steady
+solution at zero incidence, the exact linearisation, and from it the lift slope, the
+aerodynamic centre and the span loading (:func:`offline.cfd3d.verify.wing_characteristics`);
+then the Richardson estimate of the lift slope over the last three levels
+(:func:`offline.theory.vortex_lattice.richardson`) and every level against the thin-wing
+vortex lattice (16 x 64 panels, Prandtl-Glauert) of the same planform.  Prints a Markdown
+table and writes ``out/bench_cfd3d_convergence.json``::
+
+    .venv/bin/python -m bench.cfd3d_convergence                 # levels 0 1 2 (level 2: ~1 h)
+    .venv/bin/python -m bench.cfd3d_convergence --levels 0 1    # minutes
+    .venv/bin/python -m bench.cfd3d_convergence --farfield 40   # another far field
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench.common import write_result
+
+MACH = 30.48 / 340.294  # the glideslope speed at sea level (offline.uav.FlightCondition)
+
+
+def one_level(level: int, farfield_mac: float) -> dict:
+    """Characteristics of one level (runs in the child process)."""
+    from offline.cfd.build import peak_rss_mb
+    from offline.cfd.steady import SteadySolver
+    from offline.cfd3d.derivatives import nondimensional_derivatives_3d
+    from offline.cfd3d.mesh import Mesh3DSpec, build_mesh3d
+    from offline.cfd3d.residual import EulerResidual3D
+    from offline.cfd3d.verify import wing_characteristics
+    from offline.wing3d.vehicle import FlyingWing, equivalent_planform
+    from rompc_core.euler.residual import FlowCondition
+    from rompc_core.sparse_lu import OrderedLU
+
+    wing = FlyingWing()
+    plan = equivalent_planform(wing)
+    t0 = time.perf_counter()
+    mesh = build_mesh3d(Mesh3DSpec(level=level, farfield_mac=farfield_mac), wing)
+    problem = EulerResidual3D(mesh, FlowCondition(MACH, 0.0), np.array([wing.x_cg, wing.z_cg]))
+    solver = SteadySolver()
+    steady = solver.solve(problem)
+    t_steady = time.perf_counter() - t0
+    d = nondimensional_derivatives_3d(problem, steady.w)
+    lu = solver.lu if solver.lu is not None else OrderedLU(d.dF_dw, problem.fill_order())
+    if solver.lu is not None:  # the last Newton matrix: refine it to the Jacobian's solve
+        lu = _refined(d.dF_dw, lu)
+    c = wing_characteristics(problem, steady.w, d, plan, lu)
+    q_s = 0.5 * MACH**2 * plan.area / problem.length**2
+    return {
+        "level": level,
+        "farfield_mac": farfield_mac,
+        "n_cfd": problem.n_state,
+        "cl_alpha": c.cl_alpha,
+        "x_ac_m": c.x_ac,
+        "x_ac_mac": c.x_ac_mac,
+        "static_margin": c.static_margin,
+        "cd_alpha0": float(problem.loads(steady.w)[0] / q_s),
+        "eta": c.eta.tolist(),
+        "span_loading": c.span_loading.tolist(),
+        "newton_factorisations": solver.factorisations,
+        "steady_seconds": t_steady,
+        "seconds": time.perf_counter() - t0,
+        "peak_rss_mb": peak_rss_mb(),
+    }
+
+
+def _refined(jac, lu):
+    """A solver of ``jac`` from a nearby factorisation: GMRES preconditioned by it."""
+    import scipy.sparse.linalg as spla
+
+    class Refined:
+        def solve(self, rhs: np.ndarray) -> np.ndarray:
+            pre = spla.LinearOperator(jac.shape, matvec=lu.solve)
+            x, info = spla.gmres(jac, rhs, M=pre, rtol=1e-12, restart=40, maxiter=10)
+            if info != 0:
+                raise RuntimeError(f"refined solve did not converge (gmres info {info})")
+            return x
+
+    return Refined()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--farfield", type=float, default=20.0, help="far field in MACs")
+    parser.add_argument("--out", default="out")
+    parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.one is not None:
+        print(json.dumps(one_level(args.one, args.farfield)))
+        return 0
+    from offline.theory.vortex_lattice import richardson, solve
+    from offline.wing3d.vehicle import equivalent_planform
+
+    ref = solve(equivalent_planform(), n_chord=16, n_span=64, mach=MACH)
+    rows = []
+    for level in args.levels:
+        cmd = [sys.executable, "-m", "bench.cfd3d_convergence", "--one", str(level)]
+        cmd += ["--farfield", str(args.farfield)]
+        done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+        row = json.loads(done.stdout.strip().splitlines()[-1])
+        eta, loading = np.array(row["eta"]), np.array(row["span_loading"])
+        vlm = np.interp(eta, ref.eta, ref.span_loading)
+        inner = eta < 0.95
+        row["span_loading_max_rel_err_vs_vlm"] = float(np.max(np.abs(loading - vlm) / vlm))
+        row["span_loading_max_rel_err_vs_vlm_eta_below_0p95"] = float(
+            np.max(np.abs(loading - vlm)[inner] / vlm[inner])
+        )
+        rows.append(row)
+        print(
+            f"| {level} | {row['n_cfd']:,} | {row['cl_alpha']:.4f} | "
+            f"{row['cl_alpha'] / ref.cl_alpha - 1:+.2%} | {row['x_ac_mac']:.4f} | "
+            f"{row['static_margin']:+.4f} | {row['cd_alpha0']:.5f} | "
+            f"{row['span_loading_max_rel_err_vs_vlm_eta_below_0p95']:.3f} | "
+            f"{row['seconds']:.0f} | {row['peak_rss_mb']:.0f} |",
+            flush=True,
+        )
+    extrapolated = None
+    if len(rows) >= 3:
+        try:
+            est = richardson([r["cl_alpha"] for r in rows])
+            extrapolated = {
+                "cl_alpha": est.extrapolated,
+                "observed_order": est.order,
+                "rel_err_vs_vlm": est.extrapolated / ref.cl_alpha - 1.0,
+            }
+        except ValueError as exc:
+            extrapolated = {"error": str(exc)}
+    path = write_result(
+        Path(args.out),
+        __name__ if __name__ != "__main__" else "bench.cfd3d_convergence",
+        argv,
+        mach=MACH,
+        vlm={"cl_alpha": ref.cl_alpha, "x_ac_mac": ref.x_ac_mac, "x_ac_m": ref.x_ac},
+        levels=rows,
+        richardson=extrapolated,
+    )
+    print(f"written {path}; Richardson: {extrapolated}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
