@@ -17,7 +17,7 @@ from offline.cfd.linearise import LinearAeroModel, linearise
 from offline.cfd.mesh import Mesh, MeshSpec, build_mesh
 from offline.cfd.steady import SteadyOptions
 from offline.cfd.storage import ModelFileError, load_linear_model, save_linear_model
-from offline.cfd.trim import make_problem, trim
+from offline.cfd.trim import TrimResult, make_problem, trim
 from offline.uav import FlightCondition, UAVParams
 from rompc_core.euler.flux import FluxOptions
 from rompc_core.euler.jacobian import colour_cells
@@ -78,36 +78,40 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def build_cfd_model(config: CFDConfig, cache_dir: str | Path | None = None) -> CFDBuild:
-    """Build (or load from ``cache_dir``) the linear aerodynamic model of ``config``."""
-    t0 = time.perf_counter()
-    mesh = build_mesh(config.mesh)
-    times = {"mesh": time.perf_counter() - t0}
-    key = cfd_cache_key(config)
-    path = Path(cache_dir) / f"cfd-{key}.npz" if cache_dir else None
-    if path is not None and path.is_file():
-        try:
-            model = load_linear_model(path)
-            log.info("cfd: loaded cached model %s", path)
-            return CFDBuild(config, mesh, model, times, cached=True)
-        except ModelFileError as exc:
-            log.warning("cfd: ignoring unusable cache file (%s)", exc)
-    log.info("cfd: mesh level %d, n_cfd = %d", config.mesh.level, mesh.n_cfd)
-    colours = colour_cells(mesh.ni, mesh.nj)
-    t = time.perf_counter()
-    trim_result = trim(mesh, config.uav, config.flight, config.flux, config.steady)
-    times["steady_and_trim"] = time.perf_counter() - t
+def load_cached_model(path: Path | None, stage: str) -> LinearAeroModel | None:
+    """The model cached at ``path``, or None (no cache, no file, or an unusable file)."""
+    if path is None or not path.is_file():
+        return None
+    try:
+        model = load_linear_model(path)
+    except ModelFileError as exc:
+        log.warning("%s: ignoring unusable cache file (%s)", stage, exc)
+        return None
+    log.info("%s: loaded cached model %s", stage, path)
+    return model
+
+
+def log_trim(stage: str, trim_result: TrimResult, seconds: float) -> None:
     log.info(
-        "cfd: trim alpha0 %.4f deg, theta0 %.4f deg, T0 %.2f N, M0 %.3f N m (%.1f s)",
+        "%s: trim alpha0 %.4f deg, theta0 %.4f deg, T0 %.2f N, M0 %.3f N m (%.1f s)",
+        stage,
         np.degrees(trim_result.alpha0),
         np.degrees(trim_result.theta0),
         trim_result.thrust0,
         trim_result.moment0,
-        times["steady_and_trim"],
+        seconds,
     )
-    t = time.perf_counter()
-    model = linearise(trim_result, config.uav, config.flight, colours)
-    times["linearise"] = time.perf_counter() - t
+
+
+def finish_model(
+    model: LinearAeroModel,
+    key: str,
+    trim_result: TrimResult,
+    times: dict[str, float],
+    path: Path | None,
+) -> None:
+    """Record the trim and the stage's times in ``model.meta`` and cache it at ``path``
+    (atomically: a half-written file is never left looking valid)."""
     model.meta.update(
         cache_key=key,
         steady_rel_residual=trim_result.steady.rel_residual,
@@ -119,4 +123,26 @@ def build_cfd_model(config: CFDConfig, cache_dir: str | Path | None = None) -> C
     )
     if path is not None:
         save_linear_model(model, path)
+
+
+def build_cfd_model(config: CFDConfig, cache_dir: str | Path | None = None) -> CFDBuild:
+    """Build (or load from ``cache_dir``) the linear aerodynamic model of ``config``."""
+    t0 = time.perf_counter()
+    mesh = build_mesh(config.mesh)
+    times = {"mesh": time.perf_counter() - t0}
+    key = cfd_cache_key(config)
+    path = Path(cache_dir) / f"cfd-{key}.npz" if cache_dir else None
+    cached = load_cached_model(path, "cfd")
+    if cached is not None:
+        return CFDBuild(config, mesh, cached, times, cached=True)
+    log.info("cfd: mesh level %d, n_cfd = %d", config.mesh.level, mesh.n_cfd)
+    colours = colour_cells(mesh.ni, mesh.nj)
+    t = time.perf_counter()
+    trim_result = trim(mesh, config.uav, config.flight, config.flux, config.steady)
+    times["steady_and_trim"] = time.perf_counter() - t
+    log_trim("cfd", trim_result, times["steady_and_trim"])
+    t = time.perf_counter()
+    model = linearise(trim_result, config.uav, config.flight, colours)
+    times["linearise"] = time.perf_counter() - t
+    finish_model(model, key, trim_result, times, path)
     return CFDBuild(config, mesh, model, times, cached=False)

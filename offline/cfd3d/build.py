@@ -28,9 +28,9 @@ import numpy as np
 
 from offline import __version__
 from offline.artifacts import code_digest, config_hash
+from offline.cfd.build import finish_model, load_cached_model, log_trim
 from offline.cfd.linearise import LinearAeroModel, assemble_linear_model
 from offline.cfd.steady import SteadyOptions, SteadyResult, SteadySolver
-from offline.cfd.storage import ModelFileError, load_linear_model, save_linear_model
 from offline.cfd.trim import TrimResult, trim_subject
 from offline.cfd3d.derivatives import nondimensional_derivatives_3d
 from offline.cfd3d.mesh import Mesh3D, Mesh3DSpec, build_mesh3d
@@ -51,6 +51,7 @@ def source_digest() -> str:
     """Digest of the sources that make the 3-D model (any change invalidates caches)."""
     return code_digest(
         "cfd3d/*.py",
+        "cfd/build.py",
         "cfd/linearise.py",
         "cfd/steady.py",
         "cfd/trim.py",
@@ -214,38 +215,17 @@ def build_wing3d_model(config: Wing3DConfig, cache_dir: str | Path | None = None
     times = {"mesh": time.perf_counter() - t0}
     key = wing3d_cache_key(config)
     path = Path(cache_dir) / f"cfd3d-{key}.npz" if cache_dir else None
-    if path is not None and path.is_file():
-        try:
-            model = load_linear_model(path)
-            log.info("cfd3d: loaded cached model %s", path)
-            return Wing3DBuild(config, mesh, model, times, cached=True)
-        except ModelFileError as exc:
-            log.warning("cfd3d: ignoring unusable cache file (%s)", exc)
+    cached = load_cached_model(path, "cfd3d")
+    if cached is not None:
+        return Wing3DBuild(config, mesh, cached, times, cached=True)
     log.info("cfd3d: mesh level %d, n_cfd = %d", config.mesh.level, mesh.n_cfd)
     subject = Wing3DTrim(mesh, config.vehicle, config.flight, config.flux, config.cd0)
     t = time.perf_counter()
     trim_result = trim_subject(subject, config.flight, config.steady)
     times["steady_and_trim"] = time.perf_counter() - t
-    log.info(
-        "cfd3d: trim alpha0 %.4f deg, theta0 %.4f deg, T0 %.2f N, M0 %.3f N m (%.1f s)",
-        np.degrees(trim_result.alpha0),
-        np.degrees(trim_result.theta0),
-        trim_result.thrust0,
-        trim_result.moment0,
-        times["steady_and_trim"],
-    )
+    log_trim("cfd3d", trim_result, times["steady_and_trim"])
     t = time.perf_counter()
     model = linearise_wing3d(subject, trim_result)
     times["linearise"] = time.perf_counter() - t
-    model.meta.update(
-        cache_key=key,
-        steady_rel_residual=trim_result.steady.rel_residual,
-        trim_solves=trim_result.solves,
-        trim_z_residual_N=trim_result.z_residual,
-        cfd_loads=trim_result.cfd_loads.tolist(),
-        aero_loads=trim_result.loads.tolist(),
-        stage_seconds=dict(times),
-    )
-    if path is not None:
-        save_linear_model(model, path)
+    finish_model(model, key, trim_result, times, path)
     return Wing3DBuild(config, mesh, model, times, cached=False)
