@@ -24,13 +24,14 @@ import yaml
 
 from offline.aero_model import AeroModelError
 from offline.artifacts import code_digest, write_json, write_text
-from offline.cfd.build import build_cfd_model, peak_rss_mb
+from offline.cfd.build import CFDBuild, build_cfd_model, peak_rss_mb
 from offline.cfd.steady import SteadySolveError
 from offline.cfd.storage import ModelFileError
 from offline.cfd.trim import TrimError
 from offline.config import (
     ConfigError,
     cfd_config_from_dict,
+    cfd_model_config_from_dict,
     load_config,
     synthesis_config_from_dict,
 )
@@ -98,7 +99,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     data = _apply_overrides(load_config(args.config), args)
     if args.spec is not None:
         return _lti_job(args, data, out, t0)
-    config = cfd_config_from_dict(data)
+    config = cfd_model_config_from_dict(data)
     synthesis = synthesis_config_from_dict(data)  # every section checked before long stages
     cache = None if args.no_cache else Path(args.cache)
     build = None
@@ -106,9 +107,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         model, cfd_section, cfd_md = _imported_model(args.model, data)
     else:
         build, cfd_section, cfd_md = _cfd_model(config, cache, out, args)
-        from offline.aero_model import model_from_cfd
+        from offline.aero_model import model_from_cfd, model_from_wing3d
 
-        model = model_from_cfd(build)
+        model = model_from_cfd(build) if isinstance(build, CFDBuild) else model_from_wing3d(build)
     from offline.reports.rom_report import rom_report
     from offline.synthesis.rom_stage import build_rom_stage
 
@@ -126,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     tight_section["seconds_stage"] = time.perf_counter() - t_ctrl
     tight_section["cached"] = ctrl.cached
-    if build is not None:  # the nonlinear plant's file, tied to this bundle's FOM
+    if isinstance(build, CFDBuild):  # the nonlinear plant's file, tied to this bundle's FOM
         from offline.nonlinear.model import write_nonlinear_aircraft
 
         write_nonlinear_aircraft(build, ctrl.bundle.fom(), out)
@@ -220,7 +221,16 @@ def _settling_target(tight_section: dict, sc_section: dict) -> None:
 
 
 def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
-    """Our CFD build (built or cached) and the ``cfd`` report section."""
+    """Our CFD build (built or cached) and the ``cfd`` report section: the 2-D section
+    or, with ``cfd.model = wing3d``, the 3-D wing (which has no nonlinear plant yet)."""
+    from offline.cfd3d.build import Wing3DConfig, build_wing3d_model
+
+    if isinstance(config, Wing3DConfig):
+        from offline.reports.wing3d_report import wing3d_report
+
+        build3d = build_wing3d_model(config, cache_dir=cache)
+        section, md = wing3d_report(build3d, out, seed=args.seed)
+        return build3d, section, md
     from offline.reports.cfd_report import cfd_report
 
     build = build_cfd_model(config, cache_dir=cache)

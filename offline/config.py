@@ -15,6 +15,8 @@ import yaml
 from offline.cfd.build import CFDConfig
 from offline.cfd.mesh import MeshSpec
 from offline.cfd.steady import SteadyOptions
+from offline.cfd3d.build import Wing3DConfig, Wing3DOptions
+from offline.cfd3d.mesh import Mesh3DSpec
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from offline.uav import FlightCondition, UAVParams
 from rompc_core.bounds import ConstraintBounds, DisturbanceBounds, NoiseBounds
@@ -32,7 +34,30 @@ _SECTIONS = {
     "uav": UAVParams,
     "flight": FlightCondition,
 }
-CFD_SECTIONS = tuple(_SECTIONS)  # the built-in CFD model's; not for an imported model
+#: our CFD models: the 2-D section scaled by the span, the 3-D flying wing
+CFD_MODELS = ("section2d", "wing3d")
+
+
+@dataclasses.dataclass(frozen=True)
+class CFDModelChoice:
+    """The ``cfd`` section: which of our CFD models the main job builds."""
+
+    model: str = "section2d"
+
+    def __post_init__(self) -> None:
+        if self.model not in CFD_MODELS:
+            raise ValueError(
+                f"cfd.model must be one of {', '.join(CFD_MODELS)}, got {self.model!r}"
+            )
+
+
+#: the sections that configure each model (flux, steady and flight are shared)
+_MODEL_SECTIONS = {
+    "section2d": {"mesh": MeshSpec, "uav": UAVParams},
+    "wing3d": {"mesh3d": Mesh3DSpec, "wing3d": Wing3DOptions},
+}
+_SHARED_SECTIONS = {"flux": FluxOptions, "steady": SteadyOptions, "flight": FlightCondition}
+CFD_SECTIONS = ("cfd", *_SECTIONS, "mesh3d", "wing3d")  # not for an imported model
 
 
 _SYNTHESIS_SECTIONS = {
@@ -76,10 +101,55 @@ def _build(section: str, cls: type, values: Any) -> Any:
         raise ConfigError(f"config: {exc}") from exc
 
 
-def cfd_config_from_dict(data: dict | None) -> CFDConfig:
+def cfd_model_config_from_dict(data: dict | None) -> CFDConfig | Wing3DConfig:
+    """The configuration of the CFD model that ``cfd.model`` chooses (default the 2-D
+    section); the other model's sections are refused, naming them."""
     data = data or {}
     if not isinstance(data, dict):
         raise ConfigError("config: top level must be a mapping")
+    choice = _build("cfd", CFDModelChoice, data.get("cfd"))
+    other = next(m for m in CFD_MODELS if m != choice.model)
+    given = sorted(set(data) & set(_MODEL_SECTIONS[other]))
+    if given:
+        raise ConfigError(
+            f"config: section(s) {', '.join(given)} configure the {other} model, but "
+            f"cfd.model is {choice.model}; remove them or set cfd.model={other}"
+        )
+    if choice.model == "section2d":
+        return cfd_config_from_dict({k: v for k, v in data.items() if k != "cfd"})
+    _check_top_level(data, {"cfd", "mesh3d", "wing3d", *_SHARED_SECTIONS})
+    shared = {name: _build(name, cls, data.get(name)) for name, cls in _SHARED_SECTIONS.items()}
+    options = _build("wing3d", Wing3DOptions, data.get("wing3d"))
+    mesh = _build("mesh3d", Mesh3DSpec, data.get("mesh3d"))
+    try:
+        return Wing3DConfig(mesh=mesh, cd0=options.cd0, **shared)
+    except ValueError as exc:
+        raise ConfigError(f"config: {exc}") from exc
+
+
+def _check_top_level(data: dict, cfd_sections: set[str]) -> None:
+    known = cfd_sections | set(_SYNTHESIS_SECTIONS)
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ConfigError(
+            f"config: unknown section(s) {', '.join(unknown)}; expected some of "
+            f"{', '.join(sorted(known))}"
+        )
+
+
+def cfd_config_from_dict(data: dict | None) -> CFDConfig:
+    """The 2-D section's configuration (the ``cfd`` section, if given, must choose it)."""
+    data = data or {}
+    if not isinstance(data, dict):
+        raise ConfigError("config: top level must be a mapping")
+    if "cfd" in data:
+        choice = _build("cfd", CFDModelChoice, data.get("cfd"))
+        if choice.model != "section2d":
+            raise ConfigError(
+                f"config: cfd.model = {choice.model}: this command builds the 2-D section "
+                "only (offline.cli run builds the wing)"
+            )
+        data = {k: v for k, v in data.items() if k != "cfd"}
     known = set(_SECTIONS) | set(_SYNTHESIS_SECTIONS)
     unknown = sorted(set(data) - known)
     if unknown:

@@ -66,6 +66,17 @@ def source_digest() -> str:
 
 
 @dataclass(frozen=True)
+class Wing3DOptions:
+    """The ``wing3d`` configuration section: what the wing's data do not fix."""
+
+    cd0: float = DEFAULT_CD0
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.cd0) or not 0.0 <= self.cd0 <= 1.0:
+            raise ValueError(f"wing3d.cd0 must be in [0, 1], got {self.cd0}")
+
+
+@dataclass(frozen=True)
 class Wing3DConfig:
     """Everything that determines the 3-D model (and so its cache key)."""
 

@@ -1,0 +1,171 @@
+"""The ``cfd`` section of report.json and report.md for the 3-D wing (issue 14).
+
+The checks that the main job can afford on the wing's model (docs/cfd.md sections
+20-21): free-stream preservation on the moving mesh, exact derivatives against finite
+differences, the linear against the nonlinear load change for a 0.1 deg pitch step,
+the lift slope, aerodynamic centre and span loading at trim against the thick-wing panel
+method and the thin vortex lattice, and the trim beside the paper's and the 2-D
+section's.  The mesh-convergence study (an hour on level 2) is
+``python -m bench.cfd3d_convergence``, not part of the main job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from offline.cfd.build import peak_rss_mb
+from offline.cfd.verify import jacobian_errors, linear_vs_nonlinear
+from offline.cfd3d.build import Wing3DBuild
+from offline.cfd3d.derivatives import nondimensional_derivatives_3d
+from offline.cfd3d.verify import wing_characteristics
+from offline.theory import panel_method, vortex_lattice
+from offline.wing3d.vehicle import equivalent_planform
+from rompc_core.sparse_lu import OrderedLU
+
+#: the paper's glideslope trim (section V) and our 2-D section's (level 2, issue 14's text)
+PAPER_TRIM = {"theta0_deg": -2.9, "thrust0_N": 147.0, "moment0_Nm": 14.0}
+SECTION2D_TRIM = {"alpha0_deg": 2.195, "theta0_deg": -1.305, "thrust0_N": 122.3, "moment0_Nm": 5.41}
+#: the panel method's grid in the main job (3,072 panels, about 6 s; docs/cfd.md section 21)
+PANEL_GRID = panel_method.PanelGrid(n_around=96, n_span_wing=24, n_span_cap=8)
+
+
+def wing3d_report(build: Wing3DBuild, out_dir: Path, seed: int = 0) -> tuple[dict, str]:
+    """Run the wing's checks; return the ``cfd`` section and its Markdown."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cfg = build.config
+    meta = build.model.meta
+    problem = build.problem()
+    w0 = build.trim_state()
+    wing = cfg.vehicle
+    plan = equivalent_planform(wing)
+
+    moving = np.array([0.03, -0.02, np.radians(4.0)])
+    rates = np.array([0.01, -0.004, 0.02])
+    ff = dataclasses.replace(problem, wall="farfield", centre=problem.centre * problem.length)
+    uniform = ff.freestream_state()
+    faces = ff.face_fluxes(uniform, moving, rates)
+    fs_res = float(
+        np.abs(ff.residual(uniform, moving, rates)).max() / max(np.abs(f).max() for f in faces)
+    )
+
+    d = nondimensional_derivatives_3d(problem, w0)
+    jac = jacobian_errors(problem, w0, d, rng)
+    lu = OrderedLU(d.dF_dw, problem.fill_order())
+    lvn = linear_vs_nonlinear(problem, w0, d, lu=lu, options=cfg.steady)
+    lift_change = float(np.linalg.norm(lvn.nonlinear[:2]))
+    moment_err = abs(lvn.linear[2] - lvn.nonlinear[2]) / lift_change  # per MAC (module doc)
+    char = wing_characteristics(problem, w0, d, plan, lu)
+
+    mach = cfg.flight.mach
+    panel = panel_method.solve_wing(half=build.mesh.wing, grid=PANEL_GRID, mach=mach)
+    vlm = vortex_lattice.solve(plan, n_chord=16, n_span=64, mach=mach)
+    ref_loading = np.interp(char.eta, panel.eta, panel.span_loading)
+    inner = char.eta < 0.95
+    loading_err = np.abs(char.span_loading - ref_loading) / ref_loading
+
+    section = {
+        "model": "wing3d",
+        "n_cfd": build.model.n_cfd,
+        "mesh_level": int(meta["mesh_level"]),
+        "mach": float(meta["mach"]),
+        "span_m": wing.span,
+        "aspect_ratio": wing.aspect_ratio,
+        "sweep_deg": plan.sweep_deg(0.0),
+        "area_m2": wing.area,
+        "alpha0_deg": float(np.degrees(meta["alpha0_rad"])),
+        "theta0_deg": float(np.degrees(meta["theta0_rad"])),
+        "thrust0_N": float(meta["thrust0_N"]),
+        "moment0_Nm": float(meta["moment0_Nm"]),
+        "cd0": cfg.cd0,
+        "trim_paper": PAPER_TRIM,
+        "trim_section2d": SECTION2D_TRIM,
+        "lift_slope_per_rad": char.cl_alpha,
+        "lift_slope_theory_per_rad": panel.cl_alpha,
+        "lift_slope_theory": f"panel method, {panel.n_panels} panels (docs/cfd.md section 21)",
+        "lift_slope_rel_err": abs(char.cl_alpha - panel.cl_alpha) / panel.cl_alpha,
+        "lift_slope_vlm_per_rad": vlm.cl_alpha,
+        "lift_slope_extrapolated_per_rad": None,
+        "x_ac_m": char.x_ac,
+        "x_ac_theory_m": panel.x_ac,
+        "x_ac_vlm_m": vlm.x_ac,
+        "static_margin": char.static_margin,
+        "span_loading_max_rel_err": float(loading_err.max()),
+        "span_loading_max_rel_err_eta_below_0p95": float(loading_err[inner].max()),
+        "freestream_residual": fs_res,
+        "jacobian_rel_err": jac["max"],
+        "jacobian_rel_err_by_block": {k: v for k, v in jac.items() if k != "max"},
+        "linear_vs_nonlinear_rel_err": lvn.force_rel_err,
+        "linear_vs_nonlinear_moment_err_per_lift_mac": float(moment_err),
+        "steady_rel_residual": float(meta["steady_rel_residual"]),
+        "mesh_convergence": None,
+        "mesh_convergence_command": "python -m bench.cfd3d_convergence --levels 0 1 2",
+        "build_cached": build.cached,
+        "build_seconds": sum(build.stage_seconds.values()),
+        "stage_seconds": meta.get("stage_seconds", build.stage_seconds),
+        "seconds": sum(build.stage_seconds.values()) + time.perf_counter() - t0,
+        "peak_rss_mb": peak_rss_mb(),
+    }
+    return section, wing3d_markdown(section)
+
+
+def wing3d_markdown(s: dict) -> str:
+    p, q = s["trim_paper"], s["trim_section2d"]
+    lines = [
+        "## CFD aerodynamic model: the 3-D flying wing",
+        "",
+        (
+            f"mAEWing2 half span (span {s['span_m']:.3f} m, aspect ratio "
+            f"{s['aspect_ratio']:.2f}, LE sweep {s['sweep_deg']:.1f} deg), O-H mesh level "
+            f"{s['mesh_level']} (n_CFD = {s['n_cfd']:,}), Mach {s['mach']:.4f}, cd0 "
+            f"{s['cd0']:g}."
+        ),
+        "",
+        "| trim | this model | paper | 2-D section (level 2) |",
+        "|---|---|---|---|",
+        f"| alpha0 | {s['alpha0_deg']:.3f} deg | | {q['alpha0_deg']:.3f} deg |",
+        (
+            f"| theta0 | {s['theta0_deg']:.3f} deg | {p['theta0_deg']} deg | "
+            f"{q['theta0_deg']:.3f} deg |"
+        ),
+        f"| T_c0 | {s['thrust0_N']:.1f} N | {p['thrust0_N']:g} N | {q['thrust0_N']:.1f} N |",
+        (
+            f"| M_c0 | {s['moment0_Nm']:.2f} N m | {p['moment0_Nm']:g} N m | "
+            f"{q['moment0_Nm']:.2f} N m |"
+        ),
+        "",
+        "| check | measured | requirement |",
+        "|---|---|---|",
+        (
+            f"| free-stream preservation on the moving mesh | {s['freestream_residual']:.1e} | "
+            "<= 1e-12 |"
+        ),
+        f"| derivatives vs finite differences (worst) | {s['jacobian_rel_err']:.1e} | <= 1e-6 |",
+        (
+            f"| linear vs nonlinear force change, 0.1 deg | "
+            f"{100 * s['linear_vs_nonlinear_rel_err']:.2f} % | <= 1 % |"
+        ),
+        (
+            f"| lift slope vs the panel method ({s['lift_slope_theory_per_rad']:.3f}/rad) | "
+            f"{s['lift_slope_per_rad']:.3f}/rad, {100 * s['lift_slope_rel_err']:.1f} % | "
+            "<= 10 % (default mesh) |"
+        ),
+        f"| lift slope of the thin vortex lattice | {s['lift_slope_vlm_per_rad']:.3f}/rad | |",
+        (
+            f"| aerodynamic centre (m behind the apex) | {s['x_ac_m']:.4f} (panel "
+            f"{s['x_ac_theory_m']:.4f}, VLM {s['x_ac_vlm_m']:.4f}) | |"
+        ),
+        (
+            f"| span loading vs the panel method, eta < 0.95 | "
+            f"{100 * s['span_loading_max_rel_err_eta_below_0p95']:.1f} % | |"
+        ),
+        "",
+        f"Mesh convergence: `{s['mesh_convergence_command']}` (not in the main job).",
+        "",
+    ]
+    return "\n".join(lines)
