@@ -32,7 +32,7 @@ MACH = 30.48 / 340.294  # the glideslope speed at sea level (offline.uav.FlightC
 def one_level(level: int, farfield_mac: float) -> dict:
     """Characteristics of one level (runs in the child process)."""
     from offline.cfd.build import peak_rss_mb
-    from offline.cfd.steady import SteadySolver
+    from offline.cfd.steady import SteadyOptions, SteadySolver
     from offline.cfd3d.derivatives import nondimensional_derivatives_3d
     from offline.cfd3d.mesh import Mesh3DSpec, build_mesh3d
     from offline.cfd3d.residual import EulerResidual3D
@@ -46,7 +46,9 @@ def one_level(level: int, farfield_mac: float) -> dict:
     t0 = time.perf_counter()
     mesh = build_mesh3d(Mesh3DSpec(level=level, farfield_mac=farfield_mac), wing)
     problem = EulerResidual3D(mesh, FlowCondition(MACH, 0.0), np.array([wing.x_cg, wing.z_cg]))
-    solver = SteadySolver()
+    # 1e-10: the finer levels' roundoff floor sits near the default 1e-11 (level 2 reached
+    # 1.7e-11 after 8 Newton steps and stalled there); the lift slope has long converged
+    solver = SteadySolver(SteadyOptions(rel_tol=1e-10))
     steady = solver.solve(problem)
     t_steady = time.perf_counter() - t0
     d = nondimensional_derivatives_3d(problem, steady.w)
