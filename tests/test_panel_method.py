@@ -1,4 +1,4 @@
-"""The 3-D potential-flow panel method (offline/theory/panel_method.py): the thick-wing reference.
+"""The 3-D potential-flow panel method (offline/cfd3d/panel_method.py): the thick-wing reference.
 
 The element integrals against quadrature; the sphere in uniform flow against the exact
 ``Cp = 1 - (9/4) sin^2 theta``; the thin limit against the vortex lattice; the thickness
@@ -17,8 +17,7 @@ import numpy as np
 import pytest
 
 from offline.cfd3d.mesh import HalfWing, Mesh3DSpec, build_mesh3d
-from offline.theory import vortex_lattice as vlm
-from offline.theory.panel_method import (
+from offline.cfd3d.panel_method import (
     PanelGeometry,
     PanelGrid,
     PanelResult,
@@ -31,6 +30,7 @@ from offline.theory.panel_method import (
     triangle_potentials,
     wing_surface,
 )
+from offline.theory import vortex_lattice as vlm
 from offline.wing3d.vehicle import equivalent_planform
 
 #: the cruise Mach number of the 3-D Euler model (30.48 m/s, sea level)

@@ -88,8 +88,7 @@ class Wing3DConfig:
     vehicle: FlyingWing = field(default_factory=FlyingWing)
 
     def __post_init__(self) -> None:
-        if not math.isfinite(self.cd0) or not 0.0 <= self.cd0 <= 1.0:
-            raise ValueError(f"wing3d.cd0 must be in [0, 1], got {self.cd0}")
+        Wing3DOptions(self.cd0)  # validates it
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)

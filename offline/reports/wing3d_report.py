@@ -19,10 +19,11 @@ import numpy as np
 
 from offline.cfd.build import peak_rss_mb
 from offline.cfd.verify import jacobian_errors, linear_vs_nonlinear
+from offline.cfd3d import panel_method
 from offline.cfd3d.build import Wing3DBuild
 from offline.cfd3d.derivatives import nondimensional_derivatives_3d
 from offline.cfd3d.verify import wing_characteristics
-from offline.theory import panel_method, vortex_lattice
+from offline.theory import vortex_lattice
 from offline.wing3d.vehicle import equivalent_planform
 from rompc_core.sparse_lu import OrderedLU
 
