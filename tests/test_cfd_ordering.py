@@ -5,8 +5,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from offline.cfd.mesh import MeshSpec, build_mesh
-from offline.cfd.steady import residual_jacobian
-from rompc_core.euler.jacobian import colour_cells
 from rompc_core.euler.residual import EulerResidual, FlowCondition
 from rompc_core.sparse_lu import OrderedLU, grid_permutation, nested_dissection_cells
 
@@ -24,7 +22,7 @@ def test_ordered_lu_solves_the_implicit_euler_matrix_with_less_fill():
     mesh = build_mesh(MeshSpec(level=2))
     problem = EulerResidual(mesh, FlowCondition(0.09, 0.03), np.array([0.22, 0.0]))
     w = problem.freestream_state()
-    jac = residual_jacobian(problem, w, colour_cells(mesh.ni, mesh.nj))
+    jac = problem.state_jacobian(w)
     matrix = (sp.diags(problem.cell_areas_vector()) + 10.0 * jac).tocsc()
     lu = OrderedLU(matrix, grid_permutation(mesh.ni, mesh.nj))
     assert not lu.fallback

@@ -23,7 +23,6 @@ import scipy.sparse as sp
 
 from offline.cfd.mesh import Mesh, build_mesh, coarser, prolong
 from rompc_core.euler.gas import primitive
-from rompc_core.euler.jacobian import structured_jacobian
 from rompc_core.euler.residual import EulerResidual
 from rompc_core.sparse_lu import OrderedLU
 
@@ -64,17 +63,6 @@ class SteadyResult:
     rel_residual: float
     history: list[float] = field(default_factory=list)
     seconds: float = 0.0
-
-
-def residual_jacobian(
-    problem: EulerResidual,
-    w: np.ndarray,
-    colours: np.ndarray,
-    xi: np.ndarray | None = None,
-    xi_dot: np.ndarray | None = None,
-) -> sp.csr_matrix:
-    """``dF/dw`` of the 2-D section at ``(w, xi, xi_dot)`` (interleaved ordering), exact."""
-    return structured_jacobian(lambda wc: problem.residual(wc, xi, xi_dot), w, colours)
 
 
 class Discretisation(Protocol):

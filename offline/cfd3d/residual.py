@@ -103,8 +103,8 @@ class EulerResidual3D:
         m = self.mesh
         self.length = float(m.wing.mac if self.length is None else self.length)
         scale = self.length
-        self.centre = np.asarray(self.centre, dtype=float).reshape(2) / scale
-        self._cg3 = np.array([self.centre[0], 0.0, self.centre[1]])
+        self.centre = np.asarray(self.centre, dtype=float).reshape(2)  # m, as given
+        self._cg3 = np.array([self.centre[0], 0.0, self.centre[1]]) / scale
         self.q_inf = freestream_primitive_3d(self.flow.mach, self.flow.alpha, self.gamma)
         self.w_inf = conservative(self.q_inf, self.gamma)
         self.volume = m.volume / scale**3

@@ -47,7 +47,7 @@ def _flow_angle_partials(problem: EulerResidual3D, w: np.ndarray) -> tuple[np.nd
     """``dF/d alpha`` (vector) and ``d loads / d alpha`` at fixed ``w``: one complex step in
     the free stream's direction (the far-field ghosts), the body and its mesh fixed."""
     flow = FlowCondition(problem.flow.mach, problem.flow.alpha + 1j * STEP)
-    stepped = dataclasses.replace(problem, flow=flow, centre=problem.centre * problem.length)
+    stepped = dataclasses.replace(problem, flow=flow)
     res = np.imag(problem.to_vector(stepped.residual(w.astype(complex)))) / STEP
     loads = np.imag(stepped.loads(w.astype(complex))) / STEP
     return res, loads
@@ -79,7 +79,7 @@ def wing_characteristics(
     )
     area = planform.area / mac**2
     q = 0.5 * problem.flow.mach**2
-    x_cg = problem.centre[0] * mac
+    x_cg = problem.centre[0]
     x_ac = x_cg - dload[2] / dload[1] * mac  # N = f_z: the body stays fixed
     faces = problem.wall_face_loads(w + 1j * STEP * problem.to_field(dw))
     base, dfaces = np.real(faces), np.imag(faces) / STEP

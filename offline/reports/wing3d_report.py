@@ -48,7 +48,7 @@ def wing3d_report(build: Wing3DBuild, out_dir: Path, seed: int = 0) -> tuple[dic
 
     moving = np.array([0.03, -0.02, np.radians(4.0)])
     rates = np.array([0.01, -0.004, 0.02])
-    ff = dataclasses.replace(problem, wall="farfield", centre=problem.centre * problem.length)
+    ff = dataclasses.replace(problem, wall="farfield")
     uniform = ff.freestream_state()
     faces = ff.face_fluxes(uniform, moving, rates)
     fs_res = float(
