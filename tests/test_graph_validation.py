@@ -890,8 +890,16 @@ def _check_hostile_run(bundle_level1, seconds, codes, logs, stream, statuses):
         assert finals[name]["final"] == "true", name  # the last status: a clean stop
     assert finals["mpc"]["flight_mode"] == "waveoff", finals["mpc"]
     assert "intrusion" in statuses["mpc"][-1].message, statuses["mpc"][-1].message
-    # the wave-off began within a second of the first forged message (from the start)
-    assert waveoff_step is not None and waveoff_step <= round(1.0 / b.h), waveoff_step
+    # the wave-off is the first plan the MPC decided after its alarm: plans are solved
+    # one MPC step ahead (MPCLoop lookahead 1), so at most two MPC steps after the
+    # substep it was at. When the alarm comes depends on DDS discovery between the
+    # hostile and the graph (over 1 s at load in CI), not on the graph
+    alarm = int(finals["mpc"]["intrusion_step"])
+    s = b.substeps  # substeps per MPC step
+    assert waveoff_step is not None and waveoff_step <= max(alarm, 0) + 2 * s, (
+        waveoff_step,
+        alarm,
+    )
     assert out["waved_off"] and not out["violated"], out["min_margin"]
     return out
 

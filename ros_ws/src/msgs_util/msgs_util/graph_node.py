@@ -61,7 +61,8 @@ publishers of the control topics (:meth:`GraphNode.check_publishers`,
 :data:`msgs_util.topics.WRITERS`): one from another node name or namespace is an
 intruder. Either raises the alarm (:meth:`GraphNode.raise_intrusion`, latched): every
 status from then on is ERROR and says ``INTRUSION``, with ``intrusion``,
-``intrusion_topics`` and ``intruders_<topic>``, and :meth:`GraphNode.on_intrusion` lets
+``intrusion_topics``, ``intrusion_step`` (the node's substep when it was raised) and
+``intruders_<topic>``, and :meth:`GraphNode.on_intrusion` lets
 a node act (the MPC waves off). Parameters are read once: a ``set_parameters`` call
 is refused once the node spins.
 
@@ -161,6 +162,7 @@ class GraphNode(Node):
         # intrusion (module docstring): latched once seen
         self.intrusion = ""  # what was seen first ("": nothing)
         self.intrusion_topics: set[str] = set()
+        self.intrusion_step: int | None = None  # this node's substep when it was raised
         self.intruders: dict[str, set[str]] = {}  # control topic -> foreign publishers
         self._unidentified: dict[bytes, float] = {}  # endpoint GID -> first seen unknown
         self.startup_window = round(STARTUP_WINDOW_S / self.cfg.bundle.h)  # substeps
@@ -401,7 +403,10 @@ class GraphNode(Node):
             "authenticated": self.auth is not None,
             "intrusion": bool(self.intrusion),
             **(
-                {"intrusion_topics": ",".join(sorted(self.intrusion_topics))}
+                {
+                    "intrusion_topics": ",".join(sorted(self.intrusion_topics)),
+                    "intrusion_step": self.intrusion_step,
+                }
                 if self.intrusion
                 else {}
             ),
@@ -498,6 +503,7 @@ class GraphNode(Node):
         newly affected topic, and :meth:`on_intrusion` (the MPC waves off)."""
         if not self.intrusion:
             self.intrusion = what
+            self.intrusion_step = self.current_step()
         new = topic not in self.intrusion_topics
         self.intrusion_topics.add(topic)
         if new:
