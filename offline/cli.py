@@ -115,7 +115,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     rom_stage = build_rom_stage(model, synthesis, cache, _cluster_spec(args))
     rom_section, rom_md = rom_report(rom_stage, out)
-    from offline.reports.scenario_report import handover_report, scenario_report
+    from offline.reports.scenario_report import handover_report, infeasible_runs, scenario_report
     from offline.reports.tightening_report import tightening_report
     from offline.synthesis.controller_stage import BUNDLE_NAME, build_controller_stage
 
@@ -179,6 +179,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     log.info(
         "wrote %s and %s (%.1f s)", out / "report.md", out / "report.json", time.perf_counter() - t0
     )
+    infeasible = infeasible_runs(sc_section)
+    if infeasible:  # a stage result, as a tightening that leaves no room: exit 3
+        print(
+            f"error: scenario(s) {', '.join(infeasible)}: the first QP is infeasible (the "
+            "state handed to the MPC is outside the tightened problem's feasible set); "
+            f"nothing to fly on the graph. The report is in {out / 'report.md'}",
+            file=sys.stderr,
+        )
+        return 3
     return 0
 
 

@@ -32,13 +32,14 @@ import numpy as np
 from offline.reports.scenario_report import NAMES, named
 from offline.reports.tightening_report import UNITS
 from rompc_core.controller_bundle import ControllerBundle
+from rompc_core.simulator import NO_PLAN_TO_SHIFT
 
 FIGURE = "montecarlo_margins.png"
 
 
 # simulate()'s message when the first QP (at t = 0) has no solution: the nominal state
 # handed to the MPC lies outside its feasible set, the precondition of the guarantee
-FIRST_QP_INFEASIBLE = "no earlier ok plan to shift"
+FIRST_QP_INFEASIBLE = NO_PLAN_TO_SHIFT  # in the message of simulate's PlanFailed
 
 
 CONFIDENCE = 0.95

@@ -16,7 +16,13 @@ from offline.synthesis.handover import handover_certificate
 from rompc_core.assembly import loop_parts, scenario_from_bundle
 from rompc_core.controller_bundle import ControllerBundle
 from rompc_core.scenarios import Scenario
-from rompc_core.simulator import CONVERGENCE_BALL, SimulationResult, metrics, simulate
+from rompc_core.simulator import (
+    CONVERGENCE_BALL,
+    PlanFailed,
+    SimulationResult,
+    metrics,
+    simulate,
+)
 from rompc_core.vehicle import INPUTS, RIGID_STATES
 from rompc_core.waveoff import DEFAULT_CLIMB_RATE, DEFAULT_MAX_FALLBACKS, WAVEOFF, WaveOff
 
@@ -153,12 +159,20 @@ def scenario_report(
     ]
     for idx, (key, disturbed) in enumerate(RUNS):
         t0 = time.perf_counter()
-        res = fly(b, key[0], "uniform" if disturbed else "off", duration, seed + idx)
+        try:
+            res = fly(b, key[0], "uniform" if disturbed else "off", duration, seed + idx)
+        except PlanFailed as exc:  # the guarantee's precondition fails: reported, not raised
+            section[key] = infeasible_run(exc)
+            cells = f"NO: first QP {exc.status} at substep {exc.step} |" + " |" * 7
+            lines.append(f"| {key} | {cells}")
+            log.error("scenario %s: %s", key, exc)
+            continue
         wall = time.perf_counter() - t0
         m = metrics(res, constraints=constraints, bounds=bounds, bounds_at="all")
         viol = plan_violation(res, b)
         solve_ms = 1e3 * np.asarray(res.solve_seconds) if len(res.solve_seconds) else [np.nan]
         entry = {
+            "first_qp_feasible": True,
             "converged": m["converged"],
             "violated": m["violated"],
             "min_margin": m["min_margin"],
@@ -174,9 +188,13 @@ def scenario_report(
             "figure": f"scenario_{key}.png",
         }
         if lqr is not None:
-            ref = fly(lqr, key[0], "uniform" if disturbed else "off", duration, seed + idx)
-            entry["settling_time_lqr_s"] = settling_time(ref)
-            entry["converged_lqr"] = metrics(ref, constraints=constraints)["converged"]
+            try:
+                ref = fly(lqr, key[0], "uniform" if disturbed else "off", duration, seed + idx)
+            except PlanFailed:  # LQR's tube leaves no room where the designed one does
+                entry["settling_time_lqr_s"], entry["converged_lqr"] = None, False
+            else:
+                entry["settling_time_lqr_s"] = settling_time(ref)
+                entry["converged_lqr"] = metrics(ref, constraints=constraints)["converged"]
         section[key] = entry
         plot_scenario(
             res,
@@ -198,9 +216,39 @@ def scenario_report(
         )
         log.info("scenario %s: converged %s, violated %s", key, m["converged"], m["violated"])
     lines.append("")
+    if infeasible_runs(section):
+        lines += [
+            (
+                "**A first QP is infeasible**: the state handed to the MPC is outside the "
+                "feasible set of the tightened problem, so the guarantee's precondition "
+                "fails and the run is not flown (the MPC node would wave off). The "
+                "tightening above is what leaves no room."
+            ),
+            "",
+        ]
     for key, _ in RUNS:
-        lines += [f"![Scenario {key}]({section[key]['figure']})", ""]
+        if section[key]["figure"] is not None:
+            lines += [f"![Scenario {key}]({section[key]['figure']})", ""]
     return section, "\n".join(lines)
+
+
+def infeasible_run(exc: PlanFailed) -> dict:
+    """The entry of a run whose first QP failed (``first_qp_feasible`` false): nothing
+    was flown, so it has no margins, settling time or figure."""
+    return {
+        "first_qp_feasible": False,
+        "failure": str(exc),
+        "failed_step": exc.step,
+        "converged": False,
+        "violated": None,
+        "settling_time_s": None,
+        "figure": None,
+    }
+
+
+def infeasible_runs(section: dict) -> list[str]:
+    """The runs of a ``scenarios`` section whose first QP failed."""
+    return [key for key, entry in section.items() if not entry["first_qp_feasible"]]
 
 
 def _settling_cell(entry: dict) -> str:

@@ -173,8 +173,22 @@ def _steps(name: str, seconds: float, dt: float, multiple: int) -> int:
     return n
 
 
-def _failed(k: int, status: str, why: str) -> RuntimeError:
-    return RuntimeError(f"simulate: planner.solve failed at substep {k} ({status}); {why}")
+class PlanFailed(RuntimeError):
+    """A QP the run cannot go on without: the first one (no earlier plan to shift, and no
+    wave-off flown) or any one with ``on_failure='raise'``. ``step``: the substep;
+    ``status``: the solver's."""
+
+    def __init__(self, step: int, status: str, why: str) -> None:
+        super().__init__(f"simulate: planner.solve failed at substep {step} ({status}); {why}")
+        self.step, self.status, self.why = step, status, why
+
+
+# why a first QP that failed stops a run (PlanFailed.why; the Monte Carlo counts it)
+NO_PLAN_TO_SHIFT = "no earlier ok plan to shift"
+
+
+def _failed(k: int, status: str, why: str) -> PlanFailed:
+    return PlanFailed(k, status, why)
 
 
 def simulate(
@@ -319,7 +333,7 @@ def simulate(
             try:
                 plan = mpc.solve()
             except PlannerFailure as exc:
-                raise _failed(k, exc.status, "no earlier ok plan to shift") from None
+                raise _failed(k, exc.status, NO_PLAN_TO_SHIFT) from None
             solve_s.append(time.perf_counter() - t0 if plan.solved else 0.0)
             if on_failure == "raise" and not plan.ok:
                 raise _failed(k, plan.status, "on_failure='raise'")
