@@ -9,6 +9,7 @@ differed by 4e-15.)
 """
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -24,10 +25,15 @@ def cfd_level1():
     return build_cfd_model(CFDConfig(mesh=MeshSpec(level=1)))
 
 
+# the main job's cache (tests/test_pipeline_default.py): the default model is built once
+# per suite, by whichever of the two asks first (the key is its inputs and code digest)
+OFFLINE_CACHE = Path(__file__).resolve().parents[1] / ".cache" / "offline"
+
+
 @pytest.fixture(scope="session")
 def cfd_default():
     """The default level-2 model (n_CFD = 10,240) that the pipeline uses."""
-    return build_cfd_model(CFDConfig())
+    return build_cfd_model(CFDConfig(), cache_dir=OFFLINE_CACHE)
 
 
 @pytest.fixture(scope="session")
@@ -48,17 +54,24 @@ def rom_level1(aero_level1):
 
 
 @pytest.fixture(scope="session")
-def bundle_level1(aero_level1, rom_level1, tmp_path_factory):
-    """Controller bundle of the level-1 model (ROM order 8, the paper's tau = 1000)."""
+def controller_stage_level1(aero_level1, rom_level1, tmp_path_factory):
+    """``(cache_dir, stage, bundle_path)``: the controller stage of the level-1 model (ROM
+    order 8, the paper's tau = 1000), the first build into a cache of its own."""
     from offline.synthesis.controller_stage import build_controller_stage
     from offline.synthesis.settings import ROMSettings, SynthesisConfig
+
+    cache = tmp_path_factory.mktemp("controller_cache")
+    path = tmp_path_factory.mktemp("bundle") / "controller_bundle.npz"
+    config = SynthesisConfig(rom=ROMSettings(order=8))
+    return cache, build_controller_stage(aero_level1, rom_level1, config, cache, path), path
+
+
+@pytest.fixture(scope="session")
+def bundle_level1(controller_stage_level1):
+    """Controller bundle of the level-1 model, as the graph's nodes load it."""
     from rompc_core.controller_bundle import load_controller_bundle
 
-    path = tmp_path_factory.mktemp("bundle") / "controller_bundle.npz"
-    build_controller_stage(
-        aero_level1, rom_level1, SynthesisConfig(rom=ROMSettings(order=8)), None, path
-    )
-    return load_controller_bundle(path)
+    return load_controller_bundle(controller_stage_level1[2])
 
 
 @pytest.fixture(autouse=True)

@@ -16,9 +16,9 @@ CONFIG = SynthesisConfig(rom=ROMSettings(order=8), control=ControlSettings(tau=1
 
 
 @pytest.fixture(scope="module")
-def stage(aero_level1, rom_level1, tmp_path_factory):
-    cache = tmp_path_factory.mktemp("cache")
-    return cache, build_controller_stage(aero_level1, rom_level1, CONFIG, cache)
+def stage(controller_stage_level1):
+    """``(cache_dir, stage)``: the session's level-1 build (CONFIG's), the first in its cache."""
+    return controller_stage_level1[:2]
 
 
 def test_tightened_sets_are_inside_the_original_ones_and_x_f_is_certified(stage):

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import OFFLINE_CACHE
 
 from offline.cli import main
 
@@ -34,7 +35,7 @@ ROM_FIGURES = (
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    cache = Path(__file__).resolve().parents[1] / ".cache" / "offline"
+    cache = OFFLINE_CACHE  # shared with the cfd_default fixture (tests/conftest.py)
     assert main(["run", "--quick", "--out", str(out), "--cache", str(cache)]) == 0
     return json.loads((out / "report.json").read_text()), out
 
