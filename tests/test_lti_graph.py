@@ -107,7 +107,7 @@ def test_either_bundle_kind_loads_and_a_scenario_of_the_other_kind_is_refused(
         make_graph_config(str(bundle_level1_file), scenario="spec")
     other = tmp_path / "other.npz"
     save_bundle(Bundle(arrays={"x": np.zeros(2)}, config={}, meta={"schema": "boat/1"}), other)
-    with pytest.raises(BundleError, match="schema 'boat/1'.*controller/3.*lti-controller/1"):
+    with pytest.raises(BundleError, match="schema 'boat/1'.*controller/4.*lti-controller/1"):
         load_runtime_model(other)
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(BundleError, match="not a readable bundle"):

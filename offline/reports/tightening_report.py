@@ -88,9 +88,14 @@ def tightening_report(tightening: dict, lqr: dict | None = None) -> tuple[dict, 
                 "initial_term_per_unit_error": r["initial_term_per_unit_error"],
                 "first_term": r["first_term"],
                 "omega_tail": r["omega_tail"],
+                # the bounds over the nominal's own box (offline.synthesis.nominal_box)
+                "tightened_over_original_boxes": r["tightened_over_original_boxes"],
+                "slack": r["slack"],
+                "nominal_box": r["nominal_box"],
             }
             for r in rows
         ],
+        "nominal_box_rounds": tightening["nominal_box_rounds"],
         "gain_design": tightening.get("gain_design", "lqr"),
         "rows_lqr": [
             {
@@ -167,7 +172,30 @@ def tightening_report(tightening: dict, lqr: dict | None = None) -> tuple[dict, 
         + " | ".join(f"{r['pct_from_disturbance']:.0f}%" for r in rows)
         + " |",
         *cost,
+        *(
+            [
+                "| Tightened, bounds over the original boxes | "
+                + " | ".join(cell(r, "tightened_over_original_boxes") for r in rows)
+                + " |"
+            ]
+            if tightening["nominal_box_rounds"]
+            else []
+        ),
         "",
+        *(
+            [
+                (
+                    "The error bounds hold over the nominal's own box, the tightened sets "
+                    f"(`control.nominal_box_rounds` = {tightening['nominal_box_rounds']}; "
+                    'docs/synthesis.md, "The nominal\'s own box"): the QP keeps the nominal '
+                    "in them, so the bounds need not cover nominals outside. The last row "
+                    "is the paper's construction, over the original boxes."
+                ),
+                "",
+            ]
+            if tightening["nominal_box_rounds"]
+            else []
+        ),
         (
             f"Fluid kernel: {tightening['fluid_lags']} lags of 0.01 s (truncated at "
             f"{tightening['fluid_kernel_truncation']:.1e} of its peak). First term of §5 "

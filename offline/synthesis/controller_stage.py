@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from offline.progress import progress_bar
 from offline.synthesis.gain_design import parameter_names
 from offline.synthesis.gain_stage import build_gain_stage
 from offline.synthesis.handover import steady_flight_first_term
+from offline.synthesis.nominal_box import refine_tightening
 from offline.synthesis.rom_stage import ROMStage
 from offline.synthesis.settings import SynthesisConfig
 from offline.synthesis.terminal_set import box_rows, terminal_ingredients
@@ -160,6 +162,13 @@ def build_controller_stage(
         first_term=np.abs(first_b).max(axis=1),
         lp_solver=cs.lp_solver,
         progress=progress_bar("error-bound LPs", "LP"),
+        refine=partial(
+            refine_tightening,
+            ad=g.Ad,
+            bd=g.Bd,
+            relaxed=np.concatenate([cons.state_burn_in > cons.state, np.zeros(m, dtype=bool)]),
+            rounds=cs.nominal_box_rounds,
+        ),
     )
     seconds["tightening"] = time.perf_counter() - t0
     z_tight, u_tight = tight.tightened[:N_RIGID], tight.tightened[N_RIGID:]
@@ -192,6 +201,15 @@ def build_controller_stage(
             "initial_term_per_unit_error": float(tight.initial_term[i]),
             "first_term": float(tight.first_term[i]),
             "omega_tail": float(tight.omega_tail[i]),
+            # the nominal's own box (offline.synthesis.nominal_box): what the bounds over
+            # the original boxes gave, and the room the certified tightening leaves over
+            "tightened_over_original_boxes": float(
+                tight.tightened[i]
+                if tight.tightened_over_original is None
+                else tight.tightened_over_original[i]
+            ),
+            "slack": float(0.0 if tight.slack is None else tight.slack[i]),
+            "nominal_box": float(tight.r_box[i]),
         }
         for i, name in enumerate(tight.names)
     ]
@@ -201,6 +219,7 @@ def build_controller_stage(
         "a_eps_spectral_abscissa": float(np.max(gstage.a_eps_eigs.real)),
         "design": _design_summary(gstage, tight.names),
         "tau": cs.tau,
+        "nominal_box_rounds": cs.nominal_box_rounds,
         "fluid_lags": tight.fluid_lags,
         "fluid_kernel_truncation": tight.fluid_truncation,
         "terminal_rows": int(term.terminal_set.G.shape[0]),
@@ -266,6 +285,9 @@ def build_controller_stage(
         "tightening": tightening,
         "seconds": seconds,
         "kernel_truncation": kernel.truncation,
+        # (head states, inputs): the nominal box the error bounds hold over (positions at
+        # their burn-in relaxation); scenario B's pre-intercept nominal must stay in it
+        "r_part_box": [float(v) for v in tight.r_box],
     }
     cfg = {**model.config, "synthesis": config.as_dict()}
     target = path or out_bundle

@@ -44,7 +44,6 @@ from scipy.optimize import linprog
 
 from offline.synthesis.tightening import r_part_box
 from rompc_core.assembly import mpc_data, scenario_from_bundle
-from rompc_core.bounds import ConstraintBounds
 from rompc_core.controller_bundle import ControllerBundle
 from rompc_core.mpc import ROMPC, MPCSolution
 from rompc_core.nominal import NominalROM
@@ -151,14 +150,9 @@ def handover_certificate(b: ControllerBundle) -> HandoverCertificate:
     margin, group, _ = first_qp_margin(planner, x0)
     z_tight = np.asarray(b.z_tight)
     state_t0 = float(np.min((z_tight - np.abs(x0[:N_RIGID])) / z_tight))
-    relax = float(
-        b.config["synthesis"]["constraints"].get(
-            "burn_in_position", ConstraintBounds().burn_in_position
-        )
-    )
-    z_burn_in = np.asarray(b.z_box, dtype=float).copy()
-    z_burn_in[:2] = np.maximum(z_burn_in[:2], relax)
-    _, r_box = r_part_box(b.mpc_A, b.mpc_B, z_burn_in, np.asarray(b.u_box))
+    # the nominal box the error bounds hold over (offline.synthesis.nominal_box)
+    box = np.asarray(b.meta["r_part_box"], dtype=float)
+    _, r_box = r_part_box(b.mpc_A, b.mpc_B, box[:N_RIGID], box[N_RIGID:])
     grid = traj[:: b.substeps]
     r = np.hstack([grid, np.broadcast_to(ubar, (grid.shape[0], ubar.size))])
     usage = np.abs(r) / r_box

@@ -73,6 +73,10 @@ class ControlSettings:
     # the MPC sample times only, which leaves the motion between samples uncovered
     intersample_bounds: bool = True
     lp_solver: str = "banded"  # error-bound LPs: "banded" (own IPM), "ipm" or "simplex" (HiGHS)
+    # the error bounds over the nominal's own (tightened) box, offline.synthesis.
+    # nominal_box: 0 = over the original boxes (the paper's); 1 reuses the LPs'
+    # multipliers (no LP more); each round after the first re-solves the 40 LPs
+    nominal_box_rounds: int = 1
     q_dp_x: float = 10.0
     q_dp_z: float = 10.0
     q_dtheta: float = 1000.0
@@ -111,6 +115,9 @@ class ControlSettings:
             raise ValueError(
                 f"control.lp_solver must be one of {LP_SOLVERS}, got {self.lp_solver!r}"
             )
+        rounds = self.nominal_box_rounds
+        if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+            raise ValueError(f"control.nominal_box_rounds must be an integer >= 0, got {rounds!r}")
 
     @property
     def substep(self) -> float:

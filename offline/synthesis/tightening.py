@@ -84,6 +84,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -306,6 +307,30 @@ def omega_bound(g_w: np.ndarray, w_box: np.ndarray) -> np.ndarray:
     return np.abs(g_w).sum(axis=0) @ w_box
 
 
+def fluid_box_gain(
+    ad: np.ndarray, bd: np.ndarray, n_head: int = N_RIGID, tol: float = 1e-13
+) -> np.ndarray:
+    """``F = sum_l |A_ff^l [A_fr, B_f]|`` (n_tail, n_head + m), entries >= 0: the l1 bound
+    of the ROM's tail states is ``F @ (head box, input box)``, linear in the boxes."""
+    a_ff = ad[n_head:, n_head:]
+    g = np.hstack([ad[n_head:, :n_head], bd[n_head:]])
+    rho = float(np.max(np.abs(np.linalg.eigvals(a_ff)))) if a_ff.size else 0.0
+    if rho >= 1.0:
+        raise TighteningError(
+            f"the ROM's fluid block is not Schur stable at dt (spectral radius {rho:.4f}): "
+            "no bounding box for the fluid states"
+        )
+    gain = np.zeros(g.shape)
+    term = g.copy()
+    for _ in range(100000):
+        inc = np.abs(term)
+        gain += inc
+        if np.max(inc) <= tol * max(np.max(gain), 1e-300):
+            return gain
+        term = a_ff @ term
+    raise TighteningError("fluid state box did not converge")
+
+
 def fluid_state_box(
     ad: np.ndarray,
     bd: np.ndarray,
@@ -317,24 +342,7 @@ def fluid_state_box(
     """l1 bound of the ROM's tail states (the UAV's fluid states) with the ``n_head``
     leading states (the constrained outputs: the UAV's rigid states) and the inputs in
     their boxes."""
-    a_ff = ad[n_head:, n_head:]
-    g = np.hstack([ad[n_head:, :n_head], bd[n_head:]])
-    rho = float(np.max(np.abs(np.linalg.eigvals(a_ff)))) if a_ff.size else 0.0
-    if rho >= 1.0:
-        raise TighteningError(
-            f"the ROM's fluid block is not Schur stable at dt (spectral radius {rho:.4f}): "
-            "no bounding box for the fluid states"
-        )
-    p = np.concatenate([z_box, u_box])
-    box = np.zeros(a_ff.shape[0])
-    term = g.copy()
-    for _ in range(100000):
-        inc = np.abs(term) @ p
-        box += inc
-        if np.max(inc) <= tol * max(np.max(box), 1e-300):
-            return box
-        term = a_ff @ term
-    raise TighteningError("fluid state box did not converge")
+    return fluid_box_gain(ad, bd, n_head, tol) @ np.concatenate([z_box, u_box])
 
 
 def r_part_box(
@@ -437,6 +445,16 @@ class RPartLP:
         aty = self.a_eq_t @ y
         return float(min(np.abs(c - aty) @ self.box, np.abs(c + aty) @ self.box))
 
+    def dual_weights(self, coeff: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``w`` (n + m,) >= 0 with :meth:`dual_bound` ``= w . r_box``: the weak-duality
+        bound for multipliers ``y`` as a linear function of the box, valid for any box
+        (offline.synthesis.nominal_box)."""
+        c = np.ascontiguousarray(coeff).ravel()
+        aty = self.a_eq_t @ y
+        minus, plus = np.abs(c - aty), np.abs(c + aty)
+        w = minus if minus @ self.box <= plus @ self.box else plus
+        return w.reshape(self.shape).sum(axis=0)
+
     def maximise(self, coeff: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """(dual bound, maximising sequence (J, n + m), multipliers y); ``coeff`` in time
         order (J, n + m)."""
@@ -490,15 +508,16 @@ def r_part_lp(
     return value, x
 
 
-def _output_bounds(args) -> tuple[int, np.ndarray, np.ndarray | None]:
-    """Worker: one LP per offset in ``coeffs`` (offsets x J x (n + m)) for one output;
-    the maximising sequences too when asked (the gain design's model, offline.synthesis.
-    gain_design)."""
+def _output_bounds(args) -> tuple[int, np.ndarray, np.ndarray | None, np.ndarray]:
+    """Worker: one LP per offset in ``coeffs`` (offsets x J x (n + m)) for one output:
+    the bounds, the maximising sequences when asked (the gain design's model,
+    offline.synthesis.gain_design) and each bound's dual weights (offsets x (n + m))."""
     o, coeffs, ad, bd, r_box, solver, keep = args
     lp = RPartLP(ad, bd, r_box, coeffs.shape[1], solver=solver)
     solved = [lp.maximise(c) for c in coeffs]
     maximisers = np.array([x for _, x, _ in solved]) if keep else None
-    return o, np.array([b for b, _, _ in solved]), maximisers
+    weights = np.array([lp.dual_weights(c, y) for c, (_, _, y) in zip(coeffs, solved, strict=True)])
+    return o, np.array([b for b, _, _ in solved]), maximisers, weights
 
 
 def check_bounds(result: TighteningResult) -> None:
@@ -530,10 +549,20 @@ class TighteningResult:
     seconds: dict = field(default_factory=dict)
     # (outputs, offsets, J, n + m) maximising nominal sequences, if asked for
     maximisers: np.ndarray | None = None
+    # (outputs, offsets, n + m): each r-part bound as w . (the LPs' box), valid for any box
+    dual_weights: np.ndarray | None = None
+    # (head + inputs,) the box of the nominal the r part is over (positions relaxed)
+    r_box: np.ndarray | None = None
+    # (8,) >= 0: room left between the bound and the tightening (the tightened sets are
+    # then the nominal box of offline.synthesis.nominal_box, not b - bound)
+    slack: np.ndarray | None = None
+    # (8,) the tightened half-widths over the original boxes, when these are refined
+    tightened_over_original: np.ndarray | None = None
 
     @property
     def difference(self) -> np.ndarray:
-        return self.omega_part + self.r_part + self.first_term
+        bound = self.omega_part + self.r_part + self.first_term
+        return bound if self.slack is None else bound + self.slack
 
     @property
     def tightened(self) -> np.ndarray:
@@ -569,6 +598,7 @@ def tighten_constraints(
     kernel: FluidKernel | None = None,
     tau_omega: int | None = None,
     first_term: np.ndarray | None = None,
+    refine: Callable[[TighteningResult, Callable], TighteningResult] | None = None,
 ) -> TighteningResult:
     """The Table 1 analogue (module docstring); raises TighteningError if a bound is too big.
 
@@ -578,7 +608,9 @@ def tighten_constraints(
     cost; the default) or at the MPC sample times only (False).  ``tau_omega``: lags of
     the omega part in MPC steps (default ``2 tau``: histories of up to 2 tau since an
     equilibrium start).  ``first_term`` (8,): the first term to include (module
-    docstring; default none).
+    docstring; default none). ``refine(result, resolve)``: the bounds over the nominal's
+    own box (:func:`offline.synthesis.nominal_box.refine_tightening`), with
+    ``resolve(head_box, input_box)`` the r-part LPs of these responses on another box.
     """
     t0 = time.perf_counter()
     h = dt / substeps
@@ -598,25 +630,34 @@ def tighten_constraints(
         steps=substeps * tau_omega,
     )  # fmt: skip
     t2 = time.perf_counter()
-    result = bounds_from_responses(
-        resp,
-        np.arange(n_out),
-        ad,
-        bd,
-        np.concatenate([z_box, u_box]),
-        z_box_burn_in,
-        u_box,
-        np.concatenate([d_box, v_box]),
-        substeps,
-        tau,
-        names=OUTPUT_NAMES,
-        lp_solver=lp_solver,
-        workers=workers,
-        intersample=intersample,
-        progress=progress,
-        first_term=first_term,
+
+    def over(head_box: np.ndarray, input_box: np.ndarray) -> TighteningResult:
+        return bounds_from_responses(
+            resp,
+            np.arange(n_out),
+            ad,
+            bd,
+            np.concatenate([z_box, u_box]),
+            head_box,
+            input_box,
+            np.concatenate([d_box, v_box]),
+            substeps,
+            tau,
+            names=OUTPUT_NAMES,
+            lp_solver=lp_solver,
+            workers=workers,
+            intersample=intersample,
+            progress=progress,
+            first_term=first_term,
+        )
+
+    result = over(z_box_burn_in, u_box)
+    lps = result.seconds["lps"]
+    if refine is not None:
+        result = refine(result, over)
+    result.seconds.update(
+        fluid_kernel=t1 - t0, responses=t2 - t1, nominal_box=time.perf_counter() - t2 - lps
     )
-    result.seconds.update(fluid_kernel=t1 - t0, responses=t2 - t1)
     result.seconds["total"] = time.perf_counter() - t0
     check_bounds(result)
     return result
@@ -663,20 +704,21 @@ def bounds_from_responses(
         for i, o in enumerate(rows)
     ]  # fmt: skip
     per_offset = np.zeros((n_out, offsets))
+    weights = np.zeros((n_out, offsets, r_box.size))
     maximisers = [None] * n_out
     if workers > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-            for done, (i, b, x) in enumerate(pool.map(_output_bounds, jobs), start=1):
-                per_offset[i], maximisers[i] = b, x
+            for done, (i, b, x, w) in enumerate(pool.map(_output_bounds, jobs), start=1):
+                per_offset[i], maximisers[i], weights[i] = b, x, w
                 if progress is not None:  # in LPs: one per offset of each output
                     progress(done * offsets, n_out * offsets)
     else:
         for done, job in enumerate(jobs, start=1):
-            i, b, x = _output_bounds(job)
-            per_offset[i], maximisers[i] = b, x
+            i, b, x, w = _output_bounds(job)
+            per_offset[i], maximisers[i], weights[i] = b, x, w
             if progress is not None:
                 progress(done * offsets, n_out * offsets)
     t3 = time.perf_counter()
@@ -695,4 +737,6 @@ def bounds_from_responses(
         fluid_truncation=resp.fluid_truncation,
         seconds={"lps": t3 - t2},
         maximisers=np.array(maximisers) if keep_maximisers else None,
+        dual_weights=weights,
+        r_box=np.concatenate([head_box, u_box]),
     )

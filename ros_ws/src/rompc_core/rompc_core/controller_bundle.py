@@ -25,7 +25,9 @@ nodes, the reference simulator and the tests use the very same numbers:
 * ``V_cfd, T_cfd``: the lift of reduced fluid states (for initialising and plots).
 
 ``meta`` holds ``dt, substeps, horizon, tau, trim``, the names and ``model`` (where the
-fluid model came from: our CFD with its grid, or a file with its SHA-256).
+fluid model came from: our CFD with its grid, or a file with its SHA-256), and
+``r_part_box``: the half-widths (rigid states, positions relaxed; inputs) of the nominal
+box the error bounds hold over.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ import numpy as np
 from rompc_core.bundle import BundleError, SchemaBundle, load_schema_bundle, save_schema_bundle
 from rompc_core.systems import DescriptorSystem
 
-SCHEMA = "controller/3"  # 3: meta "model" for "grid"; 2: B's hand-over, rows between samples
+SCHEMA = "controller/4"  # 4: meta "r_part_box"; 3: meta "model" for "grid"; 2: B's hand-over
 FIELDS = (
     "fom_E",
     "fom_A",
@@ -85,7 +87,10 @@ FIELDS = (
     "kernel_hb1",
     "kernel_hbw1",
 )
-META = ("dt", "substeps", "horizon", "tau", "model", "trim", "state_names", "input_names")
+META = (
+    "dt", "substeps", "horizon", "tau", "model", "trim", "state_names", "input_names",
+    "r_part_box",
+)  # fmt: skip
 
 
 class ControllerBundle(SchemaBundle):

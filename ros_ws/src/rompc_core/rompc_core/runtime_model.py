@@ -2,7 +2,7 @@
 
 Two kinds of bundle fly on the node graph:
 
-* ``"uav"``: the UAV's (schema ``controller/3``, :mod:`rompc_core.controller_bundle`): our
+* ``"uav"``: the UAV's (schema ``controller/4``, :mod:`rompc_core.controller_bundle`): our
   rigid body (eq. 4) coupled to an aerodynamic model, the measurement the six rigid-body
   states, the command ``[T_c, M_c]`` about the glideslope trim;
 * ``"lti"``: a generic LTI plant ``E x' = A x + B u + Bw w``, ``y = C x + D u + Dw w``
