@@ -725,7 +725,7 @@ def _tiny_bundle(path: Path, config: dict | None = None, **arrays) -> None:
     meta = {
         "dt": 0.05, "substeps": 5, "horizon": 20, "tau": 1000,
         "model": {"source": "cfd", "grid": [2, 2]}, "trim": {"theta0": 0.0, "thrust0_N": 0.0, "moment0_Nm": 0.0},
-        "state_names": ["x"], "input_names": ["u"], "schema": SCHEMA,
+        "state_names": ["x"], "input_names": ["u"], "r_part_box": [1.0], "schema": SCHEMA,
     }  # fmt: skip
     fields = {f: np.zeros(1) for f in FIELDS} | arrays
     save_bundle(Bundle(arrays=fields, config=config or {"configuration": "tiny"}, meta=meta), path)
@@ -919,6 +919,7 @@ def test_run_graph_refuses_a_bundle_of_another_configuration_before_starting_any
         "trim": {"theta0": 0.0, "thrust0_N": 0.0, "moment0_Nm": 0.0},
         "state_names": ["x"],
         "input_names": ["u"],
+        "r_part_box": [1.0],
     }
     save_controller_bundle(
         bundle, {f: np.zeros(1) for f in FIELDS}, meta, {"configuration": "another"}
