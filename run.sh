@@ -15,7 +15,8 @@
 # Last, the controller on the nonlinear CFD aircraft (docs/nonlinear.md): the experiment
 # (`python -m offline.cli nonlinear`, the `nonlinear` section: open-loop convergence,
 # A and B +- disturbances, the offset sweep, on a 2-worker dask LocalCluster) and
-# scenario A on the graph with the nonlinear plant in lockstep (`graph_nonlinear`).
+# scenario A on the graph with the nonlinear plant in lockstep (`graph_nonlinear`); a
+# model without a nonlinear plant (the 3-D wing, a model from a file) skips that part.
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
 #   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
 #   UAV_ROMPC_SKIP_LANDING=1   no carrier landing (scenario L) on the graph
@@ -99,7 +100,11 @@ if [ "${UAV_ROMPC_SKIP_LANDING:-0}" != "1" ]; then
         --scenario L --sea-state 5 --draws uniform --mode lockstep \
         --section graph_landing >/dev/null
 fi
-if [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ]; then
+if [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ] && [ ! -f "$OUT/nonlinear_aircraft.npz" ]; then
+    # written by the offline job for the 2-D section only (the 3-D wing and a model from
+    # a file have no nonlinear plant yet)
+    echo "run.sh: this model has no nonlinear plant: no nonlinear experiment or graph run"
+elif [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ]; then
     python -m offline.cli nonlinear --out "$OUT"
     "$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \
         --scenario A --mode lockstep --duration "$GRAPH_SECONDS" --plant nonlinear --out "$OUT"

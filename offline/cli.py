@@ -93,7 +93,10 @@ def _take_code_digests() -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     _take_code_digests()
     out = _output_folder(args.out)
-    for name in REPORT_FILES:
+    from rompc_core.nonlinear_file import FILE_NAME as NONLINEAR_FILE
+
+    # an earlier run's nonlinear aircraft belongs to its bundle: only this run's may stay
+    for name in (*REPORT_FILES, NONLINEAR_FILE):
         (out / name).unlink(missing_ok=True)
     t0 = time.perf_counter()
     data = _apply_overrides(load_config(args.config), args)

@@ -112,8 +112,13 @@ def test_a_renumbered_model_from_a_file_gives_the_built_in_models_controller(
     path = tmp_path / "renumbered.npz"
     _plain_npz(path, cfd_level1.model, perm)
     out = tmp_path / "out"
+    out.mkdir()
+    # an earlier run's nonlinear aircraft (the section's, tied to its bundle): run.sh
+    # would fly it against this bundle if it stayed
+    (out / "nonlinear_aircraft.npz").write_bytes(b"of an earlier run")
     argv = ["run", "--model", str(path), "--out", str(out), "--cache", str(tmp_path / "c")]
     assert main([*argv, "--set", "rom.order=8"]) == 0
+    assert not (out / "nonlinear_aircraft.npz").exists()  # a model from a file has none
     report = json.loads((out / "report.json").read_text())
     assert "cfd" not in report and report["model"]["source"] == "file"
     assert report["model"]["n_fluid"] == cfd_level1.model.n_cfd
