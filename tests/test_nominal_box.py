@@ -15,6 +15,7 @@ from offline.synthesis.tightening import (
     fluid_state_box,
     r_part_box,
 )
+from rompc_core.bounds import ConstraintBounds
 from rompc_core.fluid_kernel import fluid_kernel
 from rompc_core.sparse_lu import grid_permutation
 from rompc_core.vehicle import N_RIGID
@@ -72,7 +73,13 @@ def test_the_refined_tightening_is_certified_on_its_box_and_no_row_is_worse(
     print(f"\nnominal box: tightened sets grow by {np.round(100 * gained, 2)} % of the constraint")
     assert gained.sum() > 0.01  # it does something on this model
     box = np.asarray(b.meta["r_part_box"])
-    np.testing.assert_array_equal(box, nominal_box(tightened, box > tightened, box))
+    # the bounds' box: the tightened sets, the positions at their burn-in relaxation
+    relaxed = np.isin(np.arange(box.size), [names.index("dp_x"), names.index("dp_z")])
+    burn_in = ConstraintBounds().burn_in_position
+    # (tightened = original - (bound + slack): the box itself, to round-off)
+    np.testing.assert_allclose(
+        box, nominal_box(tightened, relaxed, np.full(8, burn_in)), rtol=1e-14, atol=0.0
+    )
     rom, g = st.rom, st.gains
     tau = int(b.meta["tau"])
     kern = fluid_kernel(st.fom, H, grid_permutation(mesh.ni, mesh.nj), max_lags=SUB * tau)
