@@ -84,7 +84,11 @@ def test_the_landing_measured_from_the_recording_is_the_reference_approach(lande
     assert landing["deck_max_abs_diff"] < 1e-12
     assert landing["touchdown_point_max_abs_diff"] < 1e-12
     assert landing["matches_reference_outcome"]
-    assert landing["max_abs_diff_from_reference"] == 0.0
+    # the flight is the reference's to the bit (above); the touchdown measured from the
+    # recording takes the ship's attitude back from its quaternion (deck_max_abs_diff,
+    # roundoff), and the crossing's interpolation divides by the hook's ~2 cm descent per
+    # substep: 1e-12 m of deck is ~1e-11 m of touchdown point, bounded here by 1e-9
+    assert landing["max_abs_diff_from_reference"] <= 1e-9
     assert landing["reference"]["outcome"] == landing["outcome"]
     assert not landing["waved_off"]
     assert math.isfinite(landing["sink_rate_mps"]) and landing["sink_rate_mps"] > 0.0

@@ -197,15 +197,17 @@ def test_deck_compensation_reference_rides_the_predicted_deck_from_12_5_s_to_go(
     """``Approach.plan_reference``: None without compensation and until 12.5 s to go, then
     a cosine ramp to full weight by 10 s to go; at full weight the reference of dp_z is
     the deck's displacement at the touchdown point over the 1 s horizon (the harmonic
-    predictor against the deck model itself, over R's z axis), and the reference of
-    dp_z_dot is its derivative.
+    predictor from the carrier's sample of one MPC step before the plan, against the deck
+    model itself, over R's z axis), and the reference of dp_z_dot is its derivative. A
+    plan that needs the deck and has no sample, or a sample from after the plan, is
+    refused.
 
     The predictor's error bound is derived, not chosen: it is linear in the deck's
     sinusoids, and one of amplitude A at w_i, extrapolated from its exact state at w, is
     off by A |sin(w_i tau + p) - sin p cos(w tau) - (w_i / w) cos p sin(w tau)|, at most
     A sqrt((cos w_i tau - cos w tau)^2 + (sin w_i tau - (w_i / w) sin w tau)^2) over p;
-    the sum over the three axes bounds the error at every tau (measured: 6 cm of a 2.5 m
-    amplitude at worst in sea state 6)."""
+    the sum over the three axes bounds the error at every lead tau + 0.05 s (measured: 6 cm
+    of a 2.5 m amplitude at worst in sea state 6)."""
     from rompc_core.landing import COMPENSATION_RAMP, COMPENSATION_START
     from rompc_core.landing_scenario import LandingSpec, landing_setup
 
@@ -217,36 +219,69 @@ def test_deck_compensation_reference_rides_the_predicted_deck_from_12_5_s_to_go(
         b, LandingSpec(sea_state=6, deck_model="lu_liu_2019", seed=2, deck_compensation=True)
     )
     app, t_td = setup.approach, setup.t_td
+    lead = 0.05  # one MPC step: the carrier's sample the graph's MPC has
+
+    def sample(t):
+        return app.deck_sample(t - lead)
+
     assert app.plan_reference(t_td - COMPENSATION_START - 1.5, horizon, n) is None
-    ramp = app.plan_reference(t_td - COMPENSATION_START - 0.5, horizon, n)
+    with pytest.raises(ValueError, match="needs the deck's sample"):
+        app.plan_reference(t_td - 5.0, horizon, n)
+    with pytest.raises(ValueError, match="after the plan"):
+        app.plan_reference(t_td - 5.0, horizon, n, (0.0, 0.0), age=-0.1)
+    t_ramp = t_td - COMPENSATION_START - 0.5
+    ramp = app.plan_reference(t_ramp, horizon, n, sample(t_ramp))
     w = app.compensation_weight(t_td - COMPENSATION_START - 0.5 + 0.05 * np.arange(21))[0]
     assert ramp is not None and w[0] == 0.0 and 0.0 < w[-1] < 1.0
     up = float(setup.geometry.axes()[1][1])
     deck, w_hat = app.deck_motion, app.deck_omega
     lever = {"heave": 1.0, "pitch": deck.carrier.x_td, "roll": -deck.carrier.y_td}
     tau = 0.05 * np.arange(horizon + 1)
+    a_lead = tau + lead
     bound = sum(
         abs(lever[name] * a)
         * np.hypot(
-            np.cos(deck.omega[name] * tau) - np.cos(w_hat * tau),
-            np.sin(deck.omega[name] * tau) - deck.omega[name] / w_hat * np.sin(w_hat * tau),
+            np.cos(deck.omega[name] * a_lead) - np.cos(w_hat * a_lead),
+            np.sin(deck.omega[name] * a_lead) - deck.omega[name] / w_hat * np.sin(w_hat * a_lead),
         )
         for name, a in deck.amplitude.items()
     )
     worst = 0.0
     for t in np.arange(t_td - COMPENSATION_START + COMPENSATION_RAMP, t_td, 0.35):
-        ref = app.plan_reference(t, horizon, n)
+        ref = app.plan_reference(t, horizon, n, sample(t))
         truth = app.deck_motion.motion(t + tau)
         err = np.abs(ref[:, 1] * up - truth["z_td"])
         assert np.all(err <= bound + 1e-12), (t, err, bound)
         worst = max(worst, float(np.max(err)))
         assert np.all(ref[:, [0, 2, 3, 5]] == 0.0) and np.all(ref[:, 6:] == 0.0)
-        assert ref[0, 1] * up == pytest.approx(truth["z_td"][0], abs=1e-12)
-        assert ref[0, 4] * up == pytest.approx(truth["z_td_dot"][0], abs=1e-12)
+        # the carrier's sample is the deck model's touchdown point
+        past = app.deck_motion.motion(np.array([t - lead]))
+        assert sample(t)[0] == pytest.approx(past["z_td"][0], abs=1e-12)
+        assert sample(t)[1] == pytest.approx(past["z_td_dot"][0], abs=1e-12)
         fd = np.gradient(ref[:, 1], tau)
         assert np.max(np.abs(fd[1:-1] - ref[1:-1, 4])) <= 2e-3 * np.max(np.abs(ref[:, 4])) + 1e-6
     print(f"\npredictor error at worst {worst:.4f} m, bound {bound.max():.4f} m")
     assert worst > 0.0  # the three sinusoids are not one harmonic: the check has a target
+
+
+def test_deck_samples_keep_the_carrier_s_recent_deck_and_refuse_an_implausible_one():
+    """``DeckSamples`` (the MPC node's store of the carrier's ``touchdown_point``): a
+    sample is the height over the deck and the vertical velocity; one beyond the bounds,
+    or not finite, is refused naming the field, and old substeps are dropped."""
+    from rompc_core.landing import MAX_DECK_EXCURSION, MAX_DECK_RATE, DeckSamples
+
+    store = DeckSamples(deck_height=18.3, keep=10)
+    store.add(5, 18.3 + 1.25, -0.5)
+    assert store.at(5) == pytest.approx((1.25, -0.5), abs=1e-12) and store.at(4) is None
+    with pytest.raises(ValueError, match="pose.position.z"):
+        store.add(6, 18.3 + MAX_DECK_EXCURSION + 0.1, 0.0)
+    with pytest.raises(ValueError, match="pose.position.z"):
+        store.add(6, float("nan"), 0.0)
+    with pytest.raises(ValueError, match="twist.linear.z"):
+        store.add(6, 18.3, -MAX_DECK_RATE - 0.1)
+    assert store.at(6) is None
+    store.add(16, 18.3, 0.0)
+    assert store.at(5) is None and store.at(16) == (0.0, 0.0)
 
 
 def test_deck_compensation_lands_nearer_the_target_on_the_published_deck_and_keeps_the_box(

@@ -22,7 +22,9 @@ an LTI plant ``"spec"``, the spec's initial state (``rompc_core.lti_bundle.lti_s
 from the ``landing_*`` parameters (sea state, turbulence, wind over deck, range at the
 start, seed): :attr:`GraphConfig.landing` is its :class:`~rompc_core.landing_scenario.
 LandingSetup`, which every node builds alike (the plant its wind and touchdown, the MPC
-its wave-off decision, the carrier its deck motion), and the run lasts until touchdown.
+its wave-off decision and compensation's timing, taking the deck itself from the
+carrier's ``touchdown_point``; the carrier its deck motion), and the run lasts until
+touchdown.
 
 Time: the substep ``k`` runs from 0 at the start of the run; the scenario time is
 ``t = t_start + k h`` (``t_start = -50 s`` in scenario B), and the MPC takes over at

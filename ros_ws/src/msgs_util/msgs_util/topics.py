@@ -36,8 +36,9 @@ DIAGNOSTICS        every node -> recorder           ~1 Hz   status, QP solve tim
 CLOCK              plant -> recorder (lockstep)     100 Hz  simulation time (rosgraph_msgs)
 CARRIER            carrier -> recorder (scenario L) 100 Hz  the ship: heave, pitch, roll and
                                                             their rates, speed (nav_msgs)
-TOUCHDOWN_POINT    carrier -> recorder (scenario L) 100 Hz  the target touchdown point on
-                                                            the moving deck (nav_msgs)
+TOUCHDOWN_POINT    carrier -> mpc, recorder (L)     100 Hz  the target touchdown point on
+                                                            the moving deck (nav_msgs); the
+                                                            MPC's deck-motion compensation
 =================  ==============================  ======  ==================================
 
 The two carrier topics exist in a landing run (scenario L) only, where the carrier node
@@ -122,8 +123,12 @@ READERS: dict[str, tuple[str, ...]] = {
     TOUCHDOWN_POINT: (),
 }
 
-#: The readers a landing run adds (the carrier keeps the plant's time by its ground truth).
-LANDING_READERS: dict[str, tuple[str, ...]] = {GROUND_TRUTH: ("carrier",)}
+#: The readers a landing run adds (the carrier keeps the plant's time by its ground truth;
+#: the MPC takes the deck for its compensation from the touchdown point).
+LANDING_READERS: dict[str, tuple[str, ...]] = {
+    GROUND_TRUTH: ("carrier",),
+    TOUCHDOWN_POINT: ("mpc",),
+}
 
 #: Node names that publish on each control topic (docs/security.md): a publisher of one
 #: of these topics from any other node is an intruder (``msgs_util.graph_node``,

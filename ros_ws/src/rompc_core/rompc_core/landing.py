@@ -15,7 +15,9 @@ touchdown point, flown without flare.  Because R moves through S at constant vel
 nothing needs re-anchoring while the ship holds its course and speed, and every property
 of the tube (``|x - x_bar| <= Delta`` in R) carries over unchanged to this reference.
 With ``compensation`` the MPC's cost, not its constraints, tracks the deck's predicted
-motion over the last 12.5 s (:meth:`Approach.plan_reference`, docs/landing.md section 4).
+motion over the last 12.5 s (:meth:`Approach.plan_reference`, docs/landing.md section 4),
+from the carrier's touchdown-point sample of one MPC step before each plan
+(:class:`DeckSamples` on the graph, :meth:`Approach.deck_sample` in the simulator).
 
 **Touchdown** (:class:`TouchdownMonitor`): the first substep at which the hook is at or
 below the deck under it; the crossing is interpolated linearly within the substep.
@@ -307,14 +309,16 @@ class Approach:
         decision: WaveOffDecision | None,
         mpc_dt: float,
         compensation: bool = False,
+        statistics=None,
     ) -> None:
+        """``statistics``: the deck's (``deck_motion.statistics()``, computed here if None)."""
         self.geometry, self.deck_motion, self.t_td = geometry, deck_motion, float(t_td)
         self.monitor = TouchdownMonitor(geometry, t_td)
         self.decision = decision
         self.mpc_dt = float(mpc_dt)
         self.compensation = bool(compensation)
         if self.compensation:
-            st = deck_motion.statistics()
+            st = deck_motion.statistics() if statistics is None else statistics
             # the harmonic predictor's frequency: the touchdown point's rms frequency
             self.deck_omega = float(st.z_rate_std / st.z_std) if st.z_std > 0 else 1.0
         self.waveoff_reason: str | None = None
@@ -336,41 +340,83 @@ class Approach:
         )
         return np.stack([w, dw])
 
-    def plan_reference(self, t: float, horizon: int, n: int) -> np.ndarray | None:
+    def deck_sample(self, t: float) -> tuple[float, float]:
+        """The carrier's touchdown-point sample at ``t``: the deck's height over its mean and
+        its vertical velocity at the target point (m, m/s), by the carrier node's own
+        formula (``LandingGeometry.deck`` at ``x_target``, less the deck height). The
+        graph's MPC takes the same two numbers from the carrier's ``touchdown_point``
+        (:class:`DeckSamples`), so the simulator's plans equal the graph's to the bit."""
+        z, z_dot = self.geometry.deck(self.geometry.x_target, self.motion_at(t))
+        return z - self.geometry.carrier.deck_height, z_dot
+
+    def compensating(self, t: float, horizon: int) -> bool:
+        """Whether the plan made for time ``t`` (``horizon`` MPC steps) has a reference,
+        and so needs a deck sample (:meth:`plan_reference`)."""
+        if not self.compensation:
+            return False
+        tau = self.mpc_dt * np.arange(horizon + 1)
+        return bool(np.any(self.compensation_weight(t + tau)[0] > 0.0))
+
+    def plan_reference(
+        self,
+        t: float,
+        horizon: int,
+        n: int,
+        sample: tuple[float, float] | None = None,
+        age: float | None = None,
+    ) -> np.ndarray | None:
         """The cost's reference ``r_0 .. r_N`` (N + 1, n) of the plan made for time ``t``
         (docs/landing.md, section 4), or None (no compensation, or not yet).
 
-        The deck's displacement ``z`` and velocity ``z'`` at the touchdown point at ``t``
-        (the carrier's state: here from the deck model every node builds alike) are
-        extrapolated over the horizon as one harmonic at the deck's rms frequency
-        ``omega``: ``z(t + tau) = z cos(omega tau) + z'/omega sin(omega tau)``; the
-        reference raises ``dp_z`` so that the hook rides that much higher
+        ``sample = (z, z')``: the deck's displacement and velocity at the touchdown point
+        ``age`` s before ``t`` (the carrier's ``touchdown_point``; default one MPC step, as
+        on the graph: :meth:`plan_references`). They are extrapolated over the horizon as
+        one harmonic at the deck's rms frequency ``omega``:
+        ``z(t - age + a) = z cos(omega a) + z'/omega sin(omega a)``, ``a = age + tau``;
+        the reference raises ``dp_z`` so that the hook rides that much higher
         (``/ r_z[1]``, R's z axis up), with the consistent ``dp_z_dot``, weighted by
         :meth:`compensation_weight`. Every other state's reference is 0.
         """
-        if not self.compensation:
+        if not self.compensating(t, horizon):
             return None
+        if sample is None:
+            raise ValueError(f"landing: the plan at t = {t:.2f} s needs the deck's sample")
+        z_s, z_dot_s = (float(v) for v in sample)
+        age = self.mpc_dt if age is None else float(age)
+        if not age >= 0.0:
+            raise ValueError(f"landing: a deck sample {age} s old is after the plan's time")
         tau = self.mpc_dt * np.arange(horizon + 1)
         (w, dw) = self.compensation_weight(t + tau)
-        if not np.any(w > 0.0):
-            return None
-        m = self.motion_at(t)
         om = self.deck_omega
-        c, s = np.cos(om * tau), np.sin(om * tau)
-        z = m["z_td"] * c + m["z_td_dot"] / om * s
-        z_dot = -m["z_td"] * om * s + m["z_td_dot"] * c
+        a = age + tau
+        c, s = np.cos(om * a), np.sin(om * a)
+        z = z_s * c + z_dot_s / om * s
+        z_dot = -z_s * om * s + z_dot_s * c
         up = float(self.geometry.axes()[1][1])
         ref = np.zeros((horizon + 1, n))
         ref[:, I_PZ] = w * z / up
         ref[:, I_PZ_DOT] = (w * z_dot + dw * z) / up
         return ref
 
-    def plan_references(self, time_of, horizon: int, n: int):
-        """``reference(k)`` for :class:`rompc_core.loops.MPCLoop` (``time_of(k)``: the
-        scenario time of grid substep ``k``), or None without compensation."""
+    def plan_references(self, time_of, horizon: int, n: int, lead: int, sample_of=None):
+        """``reference(k)`` for :class:`rompc_core.loops.MPCLoop`, or None without
+        compensation: plan ``k`` (at ``time_of(k)``, the scenario time of grid substep
+        ``k``) from the deck sample of substep ``k - lead``, ``lead`` the substeps of one
+        MPC step (the sample the graph's MPC has when it plans one step ahead; its age is
+        ``mpc_dt``, the same number on both sides), ``sample_of(k)``: ``(z, z')`` (default
+        :meth:`deck_sample`, the simulator's; the MPC node's :meth:`DeckSamples.at`)."""
         if not self.compensation:
             return None
-        return lambda k: self.plan_reference(time_of(k), horizon, n)
+        if sample_of is None:
+            sample_of = lambda j: self.deck_sample(time_of(j))
+
+        def reference(k: int) -> np.ndarray | None:
+            t = time_of(k)
+            if not self.compensating(t, horizon):
+                return None
+            return self.plan_reference(t, horizon, n, sample_of(k - lead))
+
+        return reference
 
     def plan_made(self, t: float, plan) -> str | None:
         """The wave-off decision on the plan made at ``t`` (module docstring)."""
@@ -389,3 +435,41 @@ class Approach:
         z, _ = self.geometry.deck(self.geometry.x_target, motion)
         self.deck_log.append((float(t), z))
         return self.monitor.step(t, np.asarray(xi, dtype=float), motion) is not None
+
+
+#: The largest deck excursion and vertical velocity a touchdown-point sample may carry
+#: (m, m/s; sea state 6 of the published deck moves the point 5.4 m at 3 sigma): a
+#: sample beyond them is refused, not flown (docs/security.md).
+MAX_DECK_EXCURSION = 15.0
+MAX_DECK_RATE = 15.0
+
+
+class DeckSamples:
+    """The carrier's touchdown-point samples by substep, as the MPC node receives them
+    (``touchdown_point``: height in the sea frame and vertical velocity), for
+    :meth:`Approach.plan_references`; ``keep``: how many substeps back are kept."""
+
+    def __init__(self, deck_height: float, keep: int) -> None:
+        self.deck_height = float(deck_height)
+        self.keep = int(keep)
+        self._samples: dict[int, tuple[float, float]] = {}
+
+    def add(self, k: int, height: float, rate: float) -> None:
+        """The sample of substep ``k``; ValueError names what is implausible."""
+        z = float(height) - self.deck_height
+        if not (np.isfinite(z) and abs(z) <= MAX_DECK_EXCURSION):
+            raise ValueError(
+                f"touchdown point pose.position.z {height!r} m is not within "
+                f"{MAX_DECK_EXCURSION:g} m of the deck height {self.deck_height:g} m"
+            )
+        if not (np.isfinite(rate) and abs(rate) <= MAX_DECK_RATE):
+            raise ValueError(
+                f"touchdown point twist.linear.z {rate!r} m/s is not within +-{MAX_DECK_RATE:g} m/s"
+            )
+        self._samples[int(k)] = (z, float(rate))
+        for old in [j for j in self._samples if j < k - self.keep]:
+            del self._samples[old]
+
+    def at(self, k: int) -> tuple[float, float] | None:
+        """``(z, z')`` of substep ``k`` (deck over its mean, m; m/s), or None."""
+        return self._samples.get(int(k))

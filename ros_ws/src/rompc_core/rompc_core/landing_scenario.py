@@ -143,5 +143,5 @@ def landing_setup(b, spec: LandingSpec, carrier: Carrier | None = None) -> Landi
             deck_band=DECK_SIGMAS * stats.z_std,
             deck_rate_band=DECK_SIGMAS * stats.z_rate_std,
         )  # fmt: skip
-    approach = Approach(geometry, deck, t_td, decision, mpc_dt, spec.deck_compensation)
+    approach = Approach(geometry, deck, t_td, decision, mpc_dt, spec.deck_compensation, stats)
     return LandingSetup(scenario, duration, wind, approach, geometry, t_td)

@@ -303,7 +303,9 @@ def simulate(
     reference = None
     if approach is not None:
         horizon = int(planner.data.N)
-        reference = approach.plan_references(lambda k: dt * (k - n_pre), horizon, n)
+        # plan k from the deck of one MPC step before it, as on the graph (the carrier's
+        # touchdown_point, which the MPC there has when it plans one step ahead)
+        reference = approach.plan_references(lambda k: dt * (k - n_pre), horizon, n, s)
     mpc = MPCLoop(
         planner, nominal, n_pre, s, lookahead=0, waveoff=waveoff, max_fallbacks=max_fallbacks,
         reference=reference,

@@ -33,7 +33,12 @@ reason starts the wave-off from the next plan, in the same order as
 ``rompc_core.simulator.simulate``, and is logged as an error. With deck-motion
 compensation (``landing_deck_compensation``) each plan's cost reference is the
 approach's (``Approach.plan_references``), the same function of the plan's substep as
-in ``simulate``.
+in ``simulate``, from the deck the carrier published one MPC step before the plan: this
+node subscribes to ``touchdown_point`` (authenticated; its height and vertical velocity,
+refused as ``out_of_bounds`` beyond ``rompc_core.landing.MAX_DECK_EXCURSION`` and
+``MAX_DECK_RATE``) and does not solve a plan with a reference until it has that sample
+(scenario L is lockstep only: the carrier publishes the sample of substep k_j - s on the
+plant's ground truth of that substep, before the plant needs plan j).
 
 Realtime start-up: with the run's key the first authenticated nominal state is accepted
 wherever the run is (``GraphNode.accept_step``); a hand-over later than ``n_pre`` is
@@ -59,6 +64,7 @@ Parameters: the graph's (msgs_util.graph_config) and :data:`PARAMETERS`
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import Float64MultiArray
 
@@ -67,6 +73,7 @@ from msgs_util.convert import ConversionError
 from msgs_util.diagnostics import Status
 from msgs_util.graph_config import GraphConfigError, declare_parameters, parameter_values
 from msgs_util.graph_node import GraphNode, NodeFailure, run_node, summary
+from rompc_core.landing import DeckSamples
 from rompc_core.loops import MPCLoop, Plan, PlannerFailure
 from rompc_core.runtime_model import UAV
 from rompc_core.waveoff import (
@@ -125,6 +132,10 @@ class MPCNode(GraphNode):
         self.create_graph_subscription(
             DiagnosticArray, topics.DIAGNOSTICS, self._on_status, raw=False
         )
+        if self.deck_samples is not None:  # scenario L: the deck for compensation
+            self.create_graph_subscription(
+                Odometry, topics.TOUCHDOWN_POINT, self._on_touchdown_point, raw=False
+            )
 
     def _make_loop(self) -> MPCLoop:
         from rompc_core.faults import FaultyPlanner
@@ -180,11 +191,14 @@ class MPCNode(GraphNode):
         # scenario L with deck-motion compensation: the cost's reference of each plan, the
         # same function of the plan's substep as in rompc_core.simulator.simulate
         landing = self.cfg.landing
-        reference = None
+        reference, self.deck_samples = None, None
         if landing is not None:
+            s = self.cfg.steps_per_solve
+            self.deck_samples = DeckSamples(landing.geometry.carrier.deck_height, keep=4 * s)
             reference = landing.approach.plan_references(
-                self.cfg.scenario_time, int(parts.planner.data.N), parts.nominal.n
-            )
+                self.cfg.scenario_time, int(parts.planner.data.N), parts.nominal.n, s,
+                sample_of=self.deck_samples.at,
+            )  # fmt: skip
         return MPCLoop(
             planner,
             parts.nominal,
@@ -259,10 +273,46 @@ class MPCNode(GraphNode):
         else:
             self._solve_due()
 
+    def _on_touchdown_point(self, msg: Odometry) -> None:
+        """Scenario L: the carrier's deck at one substep (module docstring); a plan that
+        waited for it is solved now."""
+        try:
+            ns, position, velocity = convert.touchdown_point_of(msg)
+            # the carrier follows the plant's ground truth, and may be a few substeps behind
+            # the controller's nominal state that moves k_now; a plan needs the sample of
+            # one MPC step before it (DeckSamples keeps as far back as this accepts)
+            k = self.accept_step(
+                ns, max(self.k_now, 0), "touchdown point", behind=self.deck_samples.keep,
+                anchor=False,
+            )  # fmt: skip
+            try:
+                self.deck_samples.add(k, position[2], velocity[2])
+            except ValueError as exc:
+                raise ConversionError(str(exc), convert.OUT_OF_BOUNDS) from None
+        except ConversionError as exc:
+            return self.reject(topics.TOUCHDOWN_POINT, exc)
+        if self.loop.started:
+            self._solve_due(MAX_CATCH_UP_SOLVES if self.cfg.realtime else None)
+
+    def _deck_ready(self) -> bool:
+        """Whether the next plan has the deck sample it needs (module docstring)."""
+        landing = self.cfg.landing
+        if self.deck_samples is None or not landing.approach.compensation:
+            return True
+        k, s = self.loop.step, self.cfg.steps_per_solve
+        horizon = int(self.cfg.model.parts.planner.data.N)
+        if not landing.approach.compensating(self.cfg.scenario_time(k), horizon):
+            return True
+        return self.deck_samples.at(k - s) is not None
+
     # ------------------------------------------------------------------ solve
     def _solve_due(self, limit: int | None = None) -> None:
         solved: list[Plan] = []
-        while self.loop.due(self.k_now) and (limit is None or len(solved) < limit):
+        while (
+            self.loop.due(self.k_now)
+            and self._deck_ready()
+            and (limit is None or len(solved) < limit)
+        ):
             try:
                 plan = self.loop.solve()
             except PlannerFailure as exc:
