@@ -149,6 +149,24 @@ def test_settings_name_the_field():
         ControlSettings(gain_max_row_increase=1.5)
     with pytest.raises(ValueError, match="control.gain_iterations"):
         ControlSettings(gain_iterations=0)
+    with pytest.raises(ValueError, match="control.estimator_gust_w20_knots"):
+        ControlSettings(estimator_gust_w20_knots=-1.0)
+    with pytest.raises(ValueError, match="control.estimator_gust_altitude_m"):
+        ControlSettings(estimator_gust_altitude_m=0.0)
+
+
+def test_the_landing_configuration_file_is_a_valid_synthesis_configuration():
+    """``configs/landing.yaml`` (docs/landing.md section 3.1) loads, changes only the
+    control weights and the estimator's gust from the defaults, and the gust is on."""
+    from pathlib import Path
+
+    from offline.config import load_config, synthesis_config_from_dict
+
+    data = load_config(Path(__file__).resolve().parents[1] / "configs/landing.yaml")
+    assert set(data) == {"control"}
+    cs = synthesis_config_from_dict(data).control
+    assert cs.estimator_gust_w20_knots > 0.0
+    assert cs.q_dp_z > ControlSettings().q_dp_z and cs.q_dtheta_dot > ControlSettings().q_dtheta_dot
 
 
 def test_the_report_sets_the_designs_side_by_side_and_checks_the_targets(bundle_level1):

@@ -115,3 +115,71 @@ def test_error_system_reproduces_the_closed_loop_equations(setup):
     np.testing.assert_allclose(
         eps_dot, np.concatenate([e_dot, delta_dot]), rtol=1e-9, atol=1e-9 * np.abs(eps_dot).max()
     )
+
+
+def test_rom_gust_input_gives_the_fom_s_quasi_steady_gust_load(setup):
+    """``rom_gust_input``: a constant gust with the body held, once the fluid has settled,
+    pushes the ROM's rigid body as it pushes the FOM's (the basis matches the fluid's
+    zero-frequency moments, and the gust enters as the air-relative velocity)."""
+    from offline.synthesis.gains import rom_gust_input
+    from rompc_core.gust import gust_input
+
+    fom, a, _, _, rom, mesh = setup
+    e = sp.csr_matrix(fom.E)
+    assert sp.triu(e, 1).nnz == 0 and sp.tril(e, -1).nnz == 0  # E = diag(I, M, A0)
+    bg_std = gust_input(fom) / e.diagonal()[:, None]  # standard form: E^-1 Bg
+    lu = OrderedLU(a[N_RIGID:, N_RIGID:], grid_permutation(mesh.ni, mesh.nj))
+    bg_rom = rom_gust_input(rom.Ar)
+    assert not np.any(bg_rom[:3])
+    for g in (np.array([1.0, 0.0]), np.array([0.0, 1.0])):
+        w = -lu.solve(bg_std[N_RIGID:] @ g)
+        acc_full = (a[:N_RIGID, N_RIGID:] @ w + bg_std[:N_RIGID] @ g)[3:6]
+        xf = -np.linalg.solve(rom.Ar[N_RIGID:, N_RIGID:], bg_rom[N_RIGID:] @ g)
+        acc_rom = (rom.Ar[:N_RIGID, N_RIGID:] @ xf + bg_rom[:N_RIGID] @ g)[3:6]
+        np.testing.assert_allclose(acc_rom, acc_full, rtol=1e-6, atol=1e-9 * np.abs(acc_full).max())
+        assert np.abs(acc_full).max() > 0.1  # a 1 m/s gust moves this 40 kg aircraft
+
+
+def test_a_gust_aware_estimator_estimates_a_gusty_flight_better(setup):
+    """``estimator_gain(gust_noise=)``: L stays stabilising, and in a flight whose process
+    noise is the Dryden gust's (white at its intensity) plus the paper's disturbance,
+    its steady estimation error covariance is below the paper's L's (Kalman optimality:
+    trace and every rigid-body variance)."""
+    import scipy.linalg as sla
+
+    from offline.synthesis.gains import estimator_gain, gust_process_noise
+
+    *_, rom, _ = setup
+    gust = gust_process_noise(rom, 15.0, 30.0, 30.48, np.radians(-1.3))
+    assert np.all(np.linalg.eigvalsh(0.5 * (gust + gust.T)) > -1e-9 * np.abs(gust).max())
+    l_paper = estimator_gain(rom.Ar, rom.Cr, rom.Bdr, D_MAX, V_MAX)
+    l_gust = estimator_gain(rom.Ar, rom.Cr, rom.Bdr, D_MAX, V_MAX, gust_noise=gust)
+    assert not np.allclose(l_gust, l_paper)
+    qe = rom.Bdr @ np.diag(D_MAX**2) @ rom.Bdr.T + 1e-6 * np.eye(rom.n) + gust
+    re = np.diag(V_MAX**2)
+    cov = {}
+    for name, lg in (("paper", l_paper), ("gust", l_gust)):
+        acl = rom.Ar - lg @ rom.Cr
+        assert np.max(np.linalg.eigvals(acl).real) < 0.0
+        cov[name] = sla.solve_continuous_lyapunov(acl, -(qe + lg @ re @ lg.T))
+    assert np.trace(cov["gust"]) < np.trace(cov["paper"])
+    assert np.all(np.diag(cov["gust"])[:N_RIGID] <= np.diag(cov["paper"])[:N_RIGID] * (1 + 1e-9))
+
+
+def test_dryden_white_noise_intensity_is_the_integral_of_the_autocovariance():
+    """``white_noise_intensity``: pi times the one-sided Dryden PSD at zero frequency, and
+    the numerical integral of each component's autocovariance."""
+    from rompc_core.turbulence import DrydenParameters, dryden_psd, white_noise_intensity
+
+    p = DrydenParameters.low_altitude(30.0, 7.7)
+    v = 30.48
+    w = white_noise_intensity(p, v)
+    assert w[0] == pytest.approx(np.pi * dryden_psd("u", np.zeros(1), p.sigma_u, p.length_u, v)[0])
+    assert w[1] == pytest.approx(np.pi * dryden_psd("w", np.zeros(1), p.sigma_w, p.length_w, v)[0])
+    tau = np.linspace(0.0, 400.0, 400_001)
+    r_u = p.sigma_u**2 * np.exp(-v * tau / p.length_u)
+    r_w = p.sigma_w**2 * (1 - v * tau / (2 * p.length_w)) * np.exp(-v * tau / p.length_w)
+    assert w[0] == pytest.approx(2 * np.trapezoid(r_u, tau), rel=1e-6)
+    assert w[1] == pytest.approx(2 * np.trapezoid(r_w, tau), rel=1e-6)
+    with pytest.raises(ValueError, match="airspeed must be positive"):
+        white_noise_intensity(p, 0.0)

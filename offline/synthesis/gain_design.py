@@ -106,6 +106,7 @@ class WeightMap:
     d_max: np.ndarray
     v_max: np.ndarray
     eps: float = 1e-6
+    gust_noise: np.ndarray | None = None  # the wind's process weight of L (gains module)
 
     @property
     def size(self) -> int:
@@ -127,6 +128,7 @@ class WeightMap:
             np.asarray(self.d_max) * e(th[9:12]),
             np.asarray(self.v_max) * e(th[12:18]),
             eps=self.eps * e(th[18]),
+            gust_noise=self.gust_noise,
         )
         return k, lgain
 

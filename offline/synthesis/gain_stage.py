@@ -21,7 +21,7 @@ from offline.artifacts import code_digest, config_hash
 from offline.synthesis.error_system import assemble_error_system, error_system_eigenvalues
 from offline.synthesis.gain_design import GainDesign, GainDesignError, WeightMap, optimise_gains
 from offline.synthesis.gains import Gains
-from offline.synthesis.rom_stage import ROMStage
+from offline.synthesis.rom_stage import ROMStage, estimator_gust_noise
 from offline.synthesis.settings import SynthesisConfig
 from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
 from rompc_core.fluid_kernel import FluidKernel
@@ -96,6 +96,7 @@ def build_gain_stage(
     weights = WeightMap(
         rom, np.array(cs.q_rigid), cs.q_fluid, np.diag(cs.r_input),
         config.disturbance.box, config.noise.box,
+        gust_noise=estimator_gust_noise(model, rom, cs),
     )  # fmt: skip
     log.info("gains: optimising K and L for the tightening (%d steps)", cs.gain_iterations)
     design = optimise_gains(

@@ -9,7 +9,12 @@
   weight ``Bd^r diag(d_max^2) Bd^r^T + eps I`` and measurement weight ``diag(v_max^2)``:
   the disturbance and noise boxes of paper V play the role of one-sigma levels.
   The paper leaves L's weights unstated; these make L as aggressive as the
-  measurements' quality allows.
+  measurements' quality allows. With ``control.estimator_gust_w20_knots`` the
+  process weight also has the wind: ``Bg^r G Bg^r^T``, ``Bg^r`` the ROM's gust input
+  (:func:`rom_gust_input`, as :func:`rompc_core.gust.gust_input` is the FOM's) and ``G``
+  the Dryden gust's white-noise intensity in R (:func:`gust_process_noise`), so the
+  estimate follows a gust's effect instead of taking it for a slow disturbance
+  (docs/landing.md section 3).
 """
 
 from __future__ import annotations
@@ -20,7 +25,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from offline.rom import ReducedOrderModel
+from rompc_core.gust import AIR_RATE_COLUMNS
 from rompc_core.systems import zoh
+from rompc_core.turbulence import KNOT, DrydenParameters, white_noise_intensity
 from rompc_core.vehicle import N_RIGID
 
 # paper V: Q^f = diag(10, 10, 1000, 100, 100, 100, 0.001 ...), R^f = I
@@ -52,6 +59,41 @@ def dlqr(
     return -np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a), p
 
 
+def rom_gust_input(ar: np.ndarray) -> np.ndarray:
+    """``Bg^r`` (n_rom x 2) of the ROM ``A^r``: ``-A^r`` in the air-relative velocity
+    columns ``dp_x_dot, dp_z_dot``, the kinematic rows zero (:mod:`rompc_core.gust`, whose
+    argument holds for the ROM: its first six states are the rigid body's,
+    ``xi' = xi_dot`` its first rows, and every other dependence on ``xi_dot`` is
+    aerodynamic). These columns carry the static correction (:mod:`offline.rom`): the
+    truncated modes' quasi-static response to the air-relative motion, which a gust
+    changes as it changes ``xi_dot``; so the quasi-steady gust load is the FOM's (tested)."""
+    ar = np.asarray(ar, dtype=float)
+    want = np.zeros((3, ar.shape[1]))
+    want[:, 3:6] = np.eye(3)
+    if not np.array_equal(ar[:3], want):
+        raise ValueError("rom_gust_input: rows 0..2 of the ROM must be xi' = xi_dot")
+    bg = -ar[:, AIR_RATE_COLUMNS].copy()
+    bg[:3] = 0.0
+    return bg
+
+
+def gust_process_noise(
+    rom: ReducedOrderModel, w20_knots: float, altitude_m: float, v0: float, theta0: float
+) -> np.ndarray:
+    """``Bg^r G Bg^r^T`` (n_rom x n_rom): the Dryden gust of ``w20_knots`` at
+    ``altitude_m`` (MIL-F-8785C low altitude) as white process noise of its zero-frequency
+    intensity (:func:`rompc_core.turbulence.white_noise_intensity`), the longitudinal and
+    vertical components turned into R by the trim attitude ``theta0`` as the approach's
+    wind is (:func:`rompc_core.approach_wind.to_relative_frame`)."""
+    params = DrydenParameters.low_altitude(altitude_m, w20_knots * KNOT)
+    w = white_noise_intensity(params, v0)
+    c, s = np.cos(theta0), np.sin(theta0)
+    rot = np.array([[c, -s], [s, c]])
+    g = rot @ np.diag(w) @ rot.T
+    bg = rom_gust_input(rom.Ar)
+    return bg @ g @ bg.T
+
+
 def estimator_gain(
     a: np.ndarray,
     c: np.ndarray,
@@ -59,9 +101,13 @@ def estimator_gain(
     d_max: np.ndarray,
     v_max: np.ndarray,
     eps: float = 1e-6,
+    gust_noise: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``L`` with ``A - L C`` Hurwitz: the dual LQR with the weights of the module docstring."""
+    """``L`` with ``A - L C`` Hurwitz: the dual LQR with the weights of the module docstring
+    (``gust_noise``: the wind's process weight, :func:`gust_process_noise`)."""
     qe = bd @ np.diag(np.asarray(d_max) ** 2) @ bd.T + eps * np.eye(a.shape[0])
+    if gust_noise is not None:
+        qe = qe + 0.5 * (gust_noise + gust_noise.T)
     re = np.diag(np.asarray(v_max) ** 2)
     p = sla.solve_continuous_are(a.T, c.T, qe, re)
     return p @ c.T @ np.linalg.inv(re)
@@ -87,11 +133,12 @@ def design_gains(
     r_input: np.ndarray | None = None,
     q_rigid=Q_RIGID,
     q_fluid: float = Q_FLUID,
+    gust_noise: np.ndarray | None = None,
 ) -> Gains:
-    """K, L and the ZOH ROM of paper V.B."""
+    """K, L and the ZOH ROM of paper V.B (``gust_noise``: :func:`estimator_gain`'s)."""
     q = state_weight(rom, q_rigid, q_fluid)
     r = np.eye(rom.Br.shape[1]) if r_input is None else r_input
     k, p = lqr(rom.Ar, rom.Br, q, r)
-    lgain = estimator_gain(rom.Ar, rom.Cr, rom.Bdr, d_max, v_max)
+    lgain = estimator_gain(rom.Ar, rom.Cr, rom.Bdr, d_max, v_max, gust_noise=gust_noise)
     ad, bd = zoh(rom.Ar, rom.Br, dt)
     return Gains(K=k, L=lgain, P_lqr=p, Q=q, R=r, Ad=ad, Bd=bd, dt=dt)

@@ -53,9 +53,10 @@ from offline.synthesis.error_system import (
     assemble_error_system,
     error_system_eigenvalues,
 )
-from offline.synthesis.gains import Gains, design_gains
+from offline.synthesis.gains import Gains, design_gains, gust_process_noise
 from offline.synthesis.settings import ROMSettings, SynthesisConfig
 from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
+from rompc_core.landing_scenario import SOUND_SPEED_SEA_LEVEL
 from rompc_core.sparse_lu import OrderedLU
 from rompc_core.systems import DescriptorSystem
 
@@ -280,6 +281,25 @@ class ROMStage:
     seconds: float
 
 
+def estimator_gust_noise(model: AeroVehicleModel, rom, cs) -> np.ndarray | None:
+    """The wind's process weight of L (:func:`offline.synthesis.gains.gust_process_noise`)
+    when ``control.estimator_gust_w20_knots`` > 0, at the trim's airspeed and attitude
+    (None: the paper's L). ValueError for a model without a trim (an imported one)."""
+    if cs.estimator_gust_w20_knots <= 0.0:
+        return None
+    meta = model.aero.meta
+    if "mach" not in meta or "theta0_rad" not in meta:
+        raise ValueError(
+            "control.estimator_gust_w20_knots needs our CFD model's trim (mach, theta0_rad); "
+            "this model has none: set it to 0"
+        )
+    v0 = float(meta["mach"]) * SOUND_SPEED_SEA_LEVEL
+    return gust_process_noise(
+        rom, cs.estimator_gust_w20_knots, cs.estimator_gust_altitude_m, v0,
+        float(meta["theta0_rad"]),
+    )  # fmt: skip
+
+
 def build_rom_stage(
     model: AeroVehicleModel,
     config: SynthesisConfig,
@@ -303,6 +323,7 @@ def build_rom_stage(
         r_input=cs.r_input,
         q_rigid=cs.q_rigid,
         q_fluid=cs.q_fluid,
+        gust_noise=estimator_gust_noise(model, rom, cs),
     )
     err = assemble_error_system(a, b, bw, fom.C, rom, gains.K, gains.L)
     eps_eigs = error_system_eigenvalues(err, model.fluid_order)

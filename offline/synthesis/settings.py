@@ -108,10 +108,19 @@ class ControlSettings:
     gain_trust_radius: float = 1.0  # in the log weights (a factor e) and 0.1 1/s shifts
     gain_max_row_increase: float = 0.05  # no row more than this above its LQR bound
     gain_evaluations: int = 300  # model evaluations per trust-region step
+    # L sees the wind (docs/landing.md section 3): the Dryden gust of this W20 (kt) at
+    # this altitude (m) as process noise of the Kalman design; 0 = the paper's L
+    estimator_gust_w20_knots: float = 0.0
+    estimator_gust_altitude_m: float = 30.0
 
     def __post_init__(self) -> None:
         check_positive("control", self, ("dt", "q_fluid", "r_thrust", "r_moment"))
-        check_positive("control", self, ("gain_trust_radius",))
+        check_positive("control", self, ("gain_trust_radius", "estimator_gust_altitude_m"))
+        if not (np.isfinite(self.estimator_gust_w20_knots) and self.estimator_gust_w20_knots >= 0):
+            raise ValueError(
+                "control.estimator_gust_w20_knots must be a wind speed >= 0 kt, got "
+                f"{self.estimator_gust_w20_knots}"
+            )
         if self.gain_design not in GAIN_DESIGNS:
             raise ValueError(
                 f"control.gain_design must be one of {GAIN_DESIGNS}, got {self.gain_design!r}"

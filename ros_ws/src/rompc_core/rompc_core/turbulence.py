@@ -69,6 +69,20 @@ class DrydenParameters:
         )
 
 
+def white_noise_intensity(params: DrydenParameters, v: float) -> np.ndarray:
+    """``(W_u, W_w)`` (m^2/s): the intensity of the white noise whose spectrum equals the
+    Dryden spectra at zero frequency, ``pi Phi(0)``, i.e. the integral of each
+    component's autocovariance: ``2 sigma_u^2 L_u / V`` and ``sigma_w^2 L_w / V``
+    (the vertical autocovariance ``sigma^2 (1 - V|t|/(2L)) exp(-V|t|/L)`` integrates to
+    half the longitudinal one's). A Kalman design takes the gust as process noise of
+    this intensity (:mod:`offline.synthesis.gains`)."""
+    if not (np.isfinite(v) and v > 0.0):
+        raise ValueError(f"turbulence: the airspeed must be positive, got {v}")
+    return np.array(
+        [2.0 * params.sigma_u**2 * params.length_u / v, params.sigma_w**2 * params.length_w / v]
+    )
+
+
 def dryden_psd(component: str, omega: np.ndarray, sigma: float, length: float, v: float):
     """One-sided ``Phi_u`` or ``Phi_w`` (m^2/s^2 per rad/s) of the module docstring."""
     x = length * np.asarray(omega, dtype=float) / v
