@@ -319,3 +319,50 @@ def test_deck_compensation_lands_nearer_the_target_on_the_published_deck_and_kee
     )
     assert sum(errors[True]) < sum(errors[False])
     assert max(errors[True]) <= (2.0 / 3.0) * max(errors[False])
+
+
+@pytest.fixture(scope="module")
+def landing_bundle_level1(aero_level1, tmp_path_factory):
+    """The controller of ``configs/landing.yaml`` on the level-1 model (ROM order 8)."""
+    import dataclasses
+    from pathlib import Path
+
+    from offline.config import load_config, synthesis_config_from_dict
+    from offline.synthesis.controller_stage import build_controller_stage
+    from offline.synthesis.rom_stage import build_rom_stage
+    from offline.synthesis.settings import ROMSettings
+    from rompc_core.controller_bundle import load_controller_bundle
+
+    data = load_config(Path(__file__).resolve().parents[1] / "configs/landing.yaml")
+    config = dataclasses.replace(synthesis_config_from_dict(data), rom=ROMSettings(order=8))
+    rom = build_rom_stage(aero_level1, config, None)
+    path = tmp_path_factory.mktemp("landing_bundle") / "controller_bundle.npz"
+    build_controller_stage(aero_level1, rom, config, tmp_path_factory.mktemp("cache"), path)
+    return load_controller_bundle(path)
+
+
+def test_the_landing_controller_lands_nearer_the_target_in_turbulence(
+    bundle_level1, landing_bundle_level1
+):
+    """``configs/landing.yaml`` (docs/landing.md section 3.1) against the paper's gains on
+    the same eight approaches in light turbulence, sea state 5: every one traps, the rms
+    touchdown error is at most half the paper's gains' (measured 4.4 m against 14.9 m),
+    and the pitch-rate peaks are lower on the whole."""
+    from rompc_core.landing_scenario import LandingSpec
+
+    errors, peaks, outcomes = {}, {}, {}
+    for name, b in (("paper", bundle_level1), ("landing", landing_bundle_level1)):
+        errors[name], peaks[name], outcomes[name] = [], [], []
+        for seed in range(8):
+            spec = LandingSpec(sea_state=5, w20_knots=15.0, start_range=400.0, seed=seed)
+            setup, res = _fly_l(b, spec)
+            td = setup.approach.monitor.touchdown
+            assert td is not None and np.all(np.isfinite(res.xi))
+            errors[name].append(td.error)
+            outcomes[name].append(td.outcome)
+            peaks[name].append(float(np.max(np.abs(res.xi[:, 5]))))
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
+    print(f"\nrms touchdown error {rms}, outcomes {outcomes}")
+    assert outcomes["landing"] == ["trap"] * 8
+    assert rms["landing"] <= 0.5 * rms["paper"]
+    assert np.mean(peaks["landing"]) < np.mean(peaks["paper"])
