@@ -26,6 +26,7 @@ COPY scripts ./scripts
 COPY offline ./offline
 COPY ros_ws ./ros_ws
 COPY bench ./bench
+COPY configs ./configs
 COPY tests ./tests
 COPY docs ./docs
 # the same installation as on a fresh machine: .venv with the pins, the four ROS packages
