@@ -282,6 +282,10 @@ def test_deck_samples_keep_the_carrier_s_recent_deck_and_refuse_an_implausible_o
     assert store.at(6) is None
     store.add(16, 18.3, 0.0)
     assert store.at(5) is None and store.at(16) == (0.0, 0.0)
+    store.add(3, 18.3 + 1.0, 0.0)  # far behind the newest (a slow carrier, a replay)
+    store.add(12, 18.3 + 0.5, 0.1)  # within the window, after a newer one
+    assert store.at(3) is None and store.at(12) == pytest.approx((0.5, 0.1))
+    assert store.at(16) == (0.0, 0.0)
 
 
 def test_deck_compensation_lands_nearer_the_target_on_the_published_deck_and_keeps_the_box(

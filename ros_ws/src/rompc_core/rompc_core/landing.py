@@ -453,9 +453,11 @@ class DeckSamples:
         self.deck_height = float(deck_height)
         self.keep = int(keep)
         self._samples: dict[int, tuple[float, float]] = {}
+        self.newest = -1
 
     def add(self, k: int, height: float, rate: float) -> None:
-        """The sample of substep ``k``; ValueError names what is implausible."""
+        """The sample of substep ``k`` (one more than ``keep`` behind the newest is
+        dropped: no plan needs it); ValueError names what is implausible."""
         z = float(height) - self.deck_height
         if not (np.isfinite(z) and abs(z) <= MAX_DECK_EXCURSION):
             raise ValueError(
@@ -466,8 +468,12 @@ class DeckSamples:
             raise ValueError(
                 f"touchdown point twist.linear.z {rate!r} m/s is not within +-{MAX_DECK_RATE:g} m/s"
             )
-        self._samples[int(k)] = (z, float(rate))
-        for old in [j for j in self._samples if j < k - self.keep]:
+        k = int(k)
+        if k < self.newest - self.keep:
+            return
+        self._samples[k] = (z, float(rate))
+        self.newest = max(self.newest, k)
+        for old in [j for j in self._samples if j < self.newest - self.keep]:
             del self._samples[old]
 
     def at(self, k: int) -> tuple[float, float] | None:

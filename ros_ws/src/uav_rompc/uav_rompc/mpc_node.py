@@ -63,6 +63,8 @@ Parameters: the graph's (msgs_util.graph_config) and :data:`PARAMETERS`
 
 from __future__ import annotations
 
+import sys
+
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -278,12 +280,16 @@ class MPCNode(GraphNode):
         waited for it is solved now."""
         try:
             ns, position, velocity = convert.touchdown_point_of(msg)
-            # the carrier follows the plant's ground truth, and may be a few substeps behind
-            # the controller's nominal state that moves k_now; a plan needs the sample of
-            # one MPC step before it (DeckSamples keeps as far back as this accepts)
+            # The carrier follows the plant's ground truth, which may run ahead of k_now (the
+            # controller's nominal state) by up to two MPC steps in lockstep: the MPC has
+            # published the plans up to k_now + s, so the controller and the plant reach
+            # at most k_now + 2 s. A slow carrier may lag any amount behind while no plan
+            # waits for it: an old sample is no fault, DeckSamples drops it (and a replay
+            # of an old authentic one changes nothing).
+            s = self.cfg.steps_per_solve
             k = self.accept_step(
-                ns, max(self.k_now, 0), "touchdown point", behind=self.deck_samples.keep,
-                anchor=False,
+                ns, max(self.k_now, 0), "touchdown point", behind=sys.maxsize,
+                ahead=2 * s + 1, anchor=False,
             )  # fmt: skip
             try:
                 self.deck_samples.add(k, position[2], velocity[2])
