@@ -199,8 +199,7 @@ def test_deck_compensation_reference_rides_the_predicted_deck_from_12_5_s_to_go(
     the deck's displacement at the touchdown point over the 1 s horizon (the harmonic
     predictor from the carrier's sample of one MPC step before the plan, against the deck
     model itself, over R's z axis), and the reference of dp_z_dot is its derivative. A
-    plan that needs the deck and has no sample, or a sample from after the plan, is
-    refused.
+    plan that needs the deck and has no sample is refused.
 
     The predictor's error bound is derived, not chosen: it is linear in the deck's
     sinusoids, and one of amplitude A at w_i, extrapolated from its exact state at w, is
@@ -227,8 +226,6 @@ def test_deck_compensation_reference_rides_the_predicted_deck_from_12_5_s_to_go(
     assert app.plan_reference(t_td - COMPENSATION_START - 1.5, horizon, n) is None
     with pytest.raises(ValueError, match="needs the deck's sample"):
         app.plan_reference(t_td - 5.0, horizon, n)
-    with pytest.raises(ValueError, match="after the plan"):
-        app.plan_reference(t_td - 5.0, horizon, n, (0.0, 0.0), age=-0.1)
     t_ramp = t_td - COMPENSATION_START - 0.5
     ramp = app.plan_reference(t_ramp, horizon, n, sample(t_ramp))
     w = app.compensation_weight(t_td - COMPENSATION_START - 0.5 + 0.05 * np.arange(21))[0]

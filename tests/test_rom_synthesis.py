@@ -129,7 +129,7 @@ def test_rom_gust_input_gives_the_fom_s_quasi_steady_gust_load(setup):
     assert sp.triu(e, 1).nnz == 0 and sp.tril(e, -1).nnz == 0  # E = diag(I, M, A0)
     bg_std = gust_input(fom) / e.diagonal()[:, None]  # standard form: E^-1 Bg
     lu = OrderedLU(a[N_RIGID:, N_RIGID:], grid_permutation(mesh.ni, mesh.nj))
-    bg_rom = rom_gust_input(rom.Ar)
+    bg_rom = rom_gust_input(rom)
     assert not np.any(bg_rom[:3])
     for g in (np.array([1.0, 0.0]), np.array([0.0, 1.0])):
         w = -lu.solve(bg_std[N_RIGID:] @ g)

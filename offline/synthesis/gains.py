@@ -23,10 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
 from offline.rom import ReducedOrderModel
-from rompc_core.gust import AIR_RATE_COLUMNS
-from rompc_core.systems import zoh
+from rompc_core.approach_wind import to_relative_frame
+from rompc_core.gust import gust_input
+from rompc_core.systems import DescriptorSystem, zoh
 from rompc_core.turbulence import KNOT, DrydenParameters, white_noise_intensity
 from rompc_core.vehicle import N_RIGID
 
@@ -59,22 +61,16 @@ def dlqr(
     return -np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a), p
 
 
-def rom_gust_input(ar: np.ndarray) -> np.ndarray:
-    """``Bg^r`` (n_rom x 2) of the ROM ``A^r``: ``-A^r`` in the air-relative velocity
-    columns ``dp_x_dot, dp_z_dot``, the kinematic rows zero (:mod:`rompc_core.gust`, whose
-    argument holds for the ROM: its first six states are the rigid body's,
-    ``xi' = xi_dot`` its first rows, and every other dependence on ``xi_dot`` is
-    aerodynamic). These columns carry the static correction (:mod:`offline.rom`): the
-    truncated modes' quasi-static response to the air-relative motion, which a gust
-    changes as it changes ``xi_dot``; so the quasi-steady gust load is the FOM's (tested)."""
-    ar = np.asarray(ar, dtype=float)
-    want = np.zeros((3, ar.shape[1]))
-    want[:, 3:6] = np.eye(3)
-    if not np.array_equal(ar[:3], want):
-        raise ValueError("rom_gust_input: rows 0..2 of the ROM must be xi' = xi_dot")
-    bg = -ar[:, AIR_RATE_COLUMNS].copy()
-    bg[:3] = 0.0
-    return bg
+def rom_gust_input(rom: ReducedOrderModel) -> np.ndarray:
+    """``Bg^r`` (n_rom x 2): :func:`rompc_core.gust.gust_input` of the ROM as the standard
+    form system it is (``E = I``), i.e. ``-A^r`` in the air-relative velocity columns with
+    the kinematic rows zero. Its argument holds for the ROM: the first six states are the
+    rigid body's, ``xi' = xi_dot`` its first rows, and every other dependence on
+    ``xi_dot`` is aerodynamic. These columns carry the static correction
+    (:mod:`offline.rom`): the truncated modes' quasi-static response to the air-relative
+    motion, which a gust changes as it changes ``xi_dot``; so the quasi-steady gust load
+    is the FOM's (tested)."""
+    return gust_input(DescriptorSystem(sp.eye(rom.n), rom.Ar, rom.Br, rom.Cr))
 
 
 def gust_process_noise(
@@ -87,10 +83,9 @@ def gust_process_noise(
     wind is (:func:`rompc_core.approach_wind.to_relative_frame`)."""
     params = DrydenParameters.low_altitude(altitude_m, w20_knots * KNOT)
     w = white_noise_intensity(params, v0)
-    c, s = np.cos(theta0), np.sin(theta0)
-    rot = np.array([[c, -s], [s, c]])
+    rot = to_relative_frame(np.eye(2)[0], np.eye(2)[1], theta0).T  # columns: head, up in R
     g = rot @ np.diag(w) @ rot.T
-    bg = rom_gust_input(rom.Ar)
+    bg = rom_gust_input(rom)
     return bg @ g @ bg.T
 
 

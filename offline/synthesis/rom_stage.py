@@ -54,7 +54,7 @@ from offline.synthesis.error_system import (
     error_system_eigenvalues,
 )
 from offline.synthesis.gains import Gains, design_gains, gust_process_noise
-from offline.synthesis.settings import ROMSettings, SynthesisConfig
+from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from rompc_core.bundle import Bundle, BundleError, load_bundle, save_bundle
 from rompc_core.landing_scenario import SOUND_SPEED_SEA_LEVEL
 from rompc_core.sparse_lu import OrderedLU
@@ -281,7 +281,9 @@ class ROMStage:
     seconds: float
 
 
-def estimator_gust_noise(model: AeroVehicleModel, rom, cs) -> np.ndarray | None:
+def estimator_gust_noise(
+    model: AeroVehicleModel, rom: ReducedOrderModel, cs: ControlSettings
+) -> np.ndarray | None:
     """The wind's process weight of L (:func:`offline.synthesis.gains.gust_process_noise`)
     when ``control.estimator_gust_w20_knots`` > 0, at the trim's airspeed and attitude
     (None: the paper's L). ValueError for a model without a trim (an imported one)."""

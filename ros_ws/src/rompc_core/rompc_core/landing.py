@@ -363,16 +363,15 @@ class Approach:
         horizon: int,
         n: int,
         sample: tuple[float, float] | None = None,
-        age: float | None = None,
     ) -> np.ndarray | None:
         """The cost's reference ``r_0 .. r_N`` (N + 1, n) of the plan made for time ``t``
         (docs/landing.md, section 4), or None (no compensation, or not yet).
 
         ``sample = (z, z')``: the deck's displacement and velocity at the touchdown point
-        ``age`` s before ``t`` (the carrier's ``touchdown_point``; default one MPC step, as
-        on the graph: :meth:`plan_references`). They are extrapolated over the horizon as
+        one MPC step ``T`` before ``t`` (the carrier's ``touchdown_point``, as the graph's
+        MPC has it: :meth:`plan_references`). They are extrapolated over the horizon as
         one harmonic at the deck's rms frequency ``omega``:
-        ``z(t - age + a) = z cos(omega a) + z'/omega sin(omega a)``, ``a = age + tau``;
+        ``z(t - T + a) = z cos(omega a) + z'/omega sin(omega a)``, ``a = T + tau``;
         the reference raises ``dp_z`` so that the hook rides that much higher
         (``/ r_z[1]``, R's z axis up), with the consistent ``dp_z_dot``, weighted by
         :meth:`compensation_weight`. Every other state's reference is 0.
@@ -382,13 +381,10 @@ class Approach:
         if sample is None:
             raise ValueError(f"landing: the plan at t = {t:.2f} s needs the deck's sample")
         z_s, z_dot_s = (float(v) for v in sample)
-        age = self.mpc_dt if age is None else float(age)
-        if not age >= 0.0:
-            raise ValueError(f"landing: a deck sample {age} s old is after the plan's time")
         tau = self.mpc_dt * np.arange(horizon + 1)
         (w, dw) = self.compensation_weight(t + tau)
         om = self.deck_omega
-        a = age + tau
+        a = self.mpc_dt + tau
         c, s = np.cos(om * a), np.sin(om * a)
         z = z_s * c + z_dot_s / om * s
         z_dot = -z_s * om * s + z_dot_s * c
