@@ -16,11 +16,13 @@
 # (`python -m offline.cli nonlinear`, the `nonlinear` section: open-loop convergence,
 # A and B +- disturbances, the offset sweep, on a 2-worker dask LocalCluster) and
 # scenario A on the graph with the nonlinear plant in lockstep (`graph_nonlinear`); a
-# model without a nonlinear plant (the 3-D wing, a model from a file) skips that part.
+# model from a file has no nonlinear plant and skips that part, and on the 3-D wing
+# (about an hour) it runs only with UAV_ROMPC_NONLINEAR_3D=1.
 #   UAV_ROMPC_SKIP_GRAPH=1     the offline pipeline only (no graph run at all)
 #   UAV_ROMPC_SKIP_REALTIME=1  the lockstep graph run, not the realtime one
 #   UAV_ROMPC_SKIP_LANDING=1   no carrier landing (scenario L) on the graph
 #   UAV_ROMPC_SKIP_NONLINEAR=1 no nonlinear experiment and no nonlinear graph run
+#   UAV_ROMPC_NONLINEAR_3D=1   the nonlinear experiment and graph run on the 3-D wing too
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=scripts/setup_env.sh
@@ -101,9 +103,16 @@ if [ "${UAV_ROMPC_SKIP_LANDING:-0}" != "1" ]; then
         --section graph_landing >/dev/null
 fi
 if [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ] && [ ! -f "$OUT/nonlinear_aircraft.npz" ]; then
-    # written by the offline job for the 2-D section only (the 3-D wing and a model from
-    # a file have no nonlinear plant yet)
+    # written by the offline job for our CFD models (a model from a file has none)
     echo "run.sh: this model has no nonlinear plant: no nonlinear experiment or graph run"
+elif [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ] && [ "${UAV_ROMPC_NONLINEAR_3D:-0}" != "1" ] &&
+    [ "$(python -c 'import sys; from rompc_core.bundle import bundle_schema
+print(bundle_schema(sys.argv[1]))' "$OUT/nonlinear_aircraft.npz")" = "nonlinear-aircraft-3d/1" ]; then
+    # the 3-D wing's nonlinear plant takes about 80 ms a substep (docs/nonlinear.md): its
+    # experiment and graph run take most of an hour, so they are separate commands
+    echo "run.sh: the 3-D wing's nonlinear experiment and graph run are separate commands" \
+        "(docs/nonlinear.md): UAV_ROMPC_NONLINEAR_3D=1 ./run.sh, or" \
+        "python -m offline.cli nonlinear --out $OUT"
 elif [ "${UAV_ROMPC_SKIP_NONLINEAR:-0}" != "1" ]; then
     python -m offline.cli nonlinear --out "$OUT"
     "$ROOT/scripts/run_graph.sh" --bundle "$OUT/controller_bundle.npz" --config-hash "$hash" \

@@ -53,12 +53,12 @@ def one_level(
     """Characteristics of one level (runs in the child process)."""
     from offline.cfd.build import peak_rss_mb
     from offline.cfd.steady import SteadyOptions, SteadySolver
-    from offline.cfd3d.derivatives import nondimensional_derivatives_3d
     from offline.cfd3d.mesh import Mesh3DSpec, build_mesh3d
-    from offline.cfd3d.residual import EulerResidual3D
     from offline.cfd3d.verify import wing_characteristics
     from offline.wing3d.vehicle import FlyingWing, equivalent_planform
+    from rompc_core.euler.derivatives3d import nondimensional_derivatives_3d
     from rompc_core.euler.residual import FlowCondition
+    from rompc_core.euler.residual3d import EulerResidual3D
     from rompc_core.sparse_lu import OrderedLU
 
     wing = FlyingWing()

@@ -138,7 +138,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     tight_section["seconds_stage"] = time.perf_counter() - t_ctrl
     tight_section["cached"] = ctrl.cached
-    if isinstance(build, CFDBuild):  # the nonlinear plant's file, tied to this bundle's FOM
+    if build is not None:  # the nonlinear plant's file, tied to this bundle's FOM
         from offline.nonlinear.model import write_nonlinear_aircraft
 
         write_nonlinear_aircraft(build, ctrl.bundle.fom(), out)
@@ -243,7 +243,7 @@ def _settling_target(tight_section: dict, sc_section: dict) -> None:
 
 def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
     """Our CFD build (built or cached) and the ``cfd`` report section: the 2-D section
-    or, with ``cfd.model = wing3d``, the 3-D wing (which has no nonlinear plant yet)."""
+    or, with ``cfd.model = wing3d``, the 3-D wing."""
     from offline.cfd3d.build import Wing3DConfig, build_wing3d_model
 
     if isinstance(config, Wing3DConfig):

@@ -10,8 +10,8 @@ import pytest
 from offline.aero_model import model_from_wing3d
 from offline.cfd.verify import fluid_eigenvalues, jacobian_errors, linear_vs_nonlinear
 from offline.cfd3d.build import Wing3DConfig, build_wing3d_model
-from offline.cfd3d.derivatives import nondimensional_derivatives_3d
 from offline.cfd3d.mesh import Mesh3DSpec
+from rompc_core.euler.derivatives3d import nondimensional_derivatives_3d
 from rompc_core.sparse_lu import OrderedLU
 
 
@@ -70,9 +70,9 @@ def test_wing_characteristics_are_consistent(build0):
     """The aerodynamic centre does not depend on the moment reference, and the span
     loading (face loads differentiated by a complex step) integrates to the lift slope
     of the summed load derivatives (a second code path)."""
-    from offline.cfd3d.residual import EulerResidual3D
     from offline.cfd3d.verify import wing_characteristics
     from offline.wing3d.vehicle import equivalent_planform
+    from rompc_core.euler.residual3d import EulerResidual3D
 
     build, _ = build0
     plan = equivalent_planform(build.config.vehicle)

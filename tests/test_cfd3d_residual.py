@@ -9,8 +9,8 @@ import pytest
 
 from offline.cfd.steady import SteadySolver
 from offline.cfd3d.mesh import Mesh3DSpec, build_mesh3d
-from offline.cfd3d.residual import EulerResidual3D
 from rompc_core.euler.residual import FlowCondition
+from rompc_core.euler.residual3d import EulerResidual3D
 
 MACH = 30.48 / 340.29
 CG = np.array([0.62, 0.0])  # m, on the root chord

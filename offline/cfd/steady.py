@@ -68,7 +68,7 @@ class SteadyResult:
 class Discretisation(Protocol):
     """What the steady solver needs of a residual: the 2-D section's
     (:class:`rompc_core.euler.residual.EulerResidual`) and the 3-D wing's
-    (:class:`offline.cfd3d.residual.EulerResidual3D`)."""
+    (:class:`rompc_core.euler.residual3d.EulerResidual3D`)."""
 
     gamma: float
 

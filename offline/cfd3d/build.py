@@ -1,10 +1,10 @@
 """The 3-D wing's CFD stage: O-H mesh -> steady solve and glideslope trim -> eqs. (3)-(4).
 
 The same stage as the 2-D section's (:mod:`offline.cfd.build`), on the mAEWing2 half
-span (:mod:`offline.cfd3d.mesh`, :mod:`offline.cfd3d.residual`): the trim of
+span (:mod:`offline.cfd3d.mesh`, :mod:`rompc_core.euler.residual3d`): the trim of
 :func:`offline.cfd.trim.trim_subject` with :class:`Wing3DTrim`, the operators assembled
 by :func:`offline.cfd.linearise.assemble_linear_model` from exact 3-D derivatives
-(:mod:`offline.cfd3d.derivatives`), cached by the configuration and the code's digest.
+(:mod:`rompc_core.euler.derivatives3d`), cached by the configuration and the code's digest.
 
 The vehicle is :class:`offline.wing3d.vehicle.FlyingWing` (mass, pitch inertia and c.g.
 from the public sources of docs/wing3d.md); the thrust line is the fans' axis, above
@@ -32,14 +32,14 @@ from offline.cfd.build import finish_model, load_cached_model, log_trim
 from offline.cfd.linearise import LinearAeroModel, assemble_linear_model
 from offline.cfd.steady import SteadyOptions, SteadyResult, SteadySolver
 from offline.cfd.trim import TrimResult, trim_subject
-from offline.cfd3d.derivatives import nondimensional_derivatives_3d
 from offline.cfd3d.mesh import Mesh3D, Mesh3DSpec, build_mesh3d
-from offline.cfd3d.residual import EulerResidual3D
 from offline.uav import FlightCondition
 from offline.wing3d.vehicle import FlyingWing
 from rompc_core import nonlinear_aircraft
+from rompc_core.euler.derivatives3d import nondimensional_derivatives_3d
 from rompc_core.euler.flux import FluxOptions
 from rompc_core.euler.residual import FlowCondition
+from rompc_core.euler.residual3d import EulerResidual3D
 
 log = logging.getLogger(__name__)
 
@@ -51,9 +51,7 @@ DEFAULT_CD0 = 0.15
 #: missing); not the report's checks (``verify.py``) or the panel method
 SOURCES = (
     "cfd3d/build.py",
-    "cfd3d/derivatives.py",
     "cfd3d/mesh.py",
-    "cfd3d/residual.py",
     "cfd/build.py",
     "cfd/linearise.py",
     "cfd/mesh.py",
@@ -155,7 +153,8 @@ class Wing3DTrim:
     def cfd_loads(self, problem: EulerResidual3D, w: np.ndarray) -> np.ndarray:
         return self.load_scale() @ problem.loads(w)
 
-    def _parasite_constant(self) -> float:
+    def parasite_constant(self) -> float:
+        """``k = rho S cd0 / 2`` of the parasite drag ``k |v| v`` (N s^2 / m^2)."""
         return 0.5 * self.flight.density * self.wing.area * self.cd0
 
     def _air(self, alpha: float) -> np.ndarray:
@@ -163,12 +162,12 @@ class Wing3DTrim:
 
     def parasite(self, alpha: float) -> np.ndarray:
         return nonlinear_aircraft.parasite_drag(
-            self._parasite_constant(), self._air(alpha), np.zeros(2)
+            self.parasite_constant(), self._air(alpha), np.zeros(2)
         )
 
     def parasite_rate(self, alpha: float) -> np.ndarray:
         return nonlinear_aircraft.parasite_drag_derivative(
-            self._parasite_constant(), self._air(alpha), np.zeros(2)
+            self.parasite_constant(), self._air(alpha), np.zeros(2)
         )
 
     @property

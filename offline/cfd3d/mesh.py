@@ -77,6 +77,8 @@ from typing import Literal
 import numpy as np
 
 from offline.wing3d.vehicle import FlyingWing, equivalent_planform
+from rompc_core.euler.geometry3d import ARRAYS as GEOMETRY_ARRAYS
+from rompc_core.euler.geometry3d import CellGeometry3D
 
 #: NACA 4-digit thickness coefficients with the closed trailing edge (times 5 t)
 NACA_COEFFICIENTS = (0.2969, -0.1260, -0.3516, 0.2843, -0.1036)
@@ -301,6 +303,17 @@ class Mesh3D:
     def k_tip(self) -> int:
         """Number of cell layers with a wall face (wing and cap); the slit beyond."""
         return self.spec.nk_wing + self.spec.nk_cap
+
+    @property
+    def mac(self) -> float:
+        """The wing's mean aerodynamic chord (m): the solver's unit of length."""
+        return float(self.wing.mac)
+
+    def geometry(self) -> CellGeometry3D:
+        """What the residual reads of this mesh, without the generator
+        (:class:`rompc_core.euler.geometry3d.CellGeometry3D`; the nonlinear aircraft's file)."""
+        arrays = {name: getattr(self, name) for name in GEOMETRY_ARRAYS}
+        return CellGeometry3D(**arrays, k_tip=self.k_tip, mac=self.mac)
 
     @property
     def farfield_radius(self) -> float:

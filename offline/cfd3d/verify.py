@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offline.cfd3d.residual import EulerResidual3D
 from offline.theory.vortex_lattice import Planform, strip_span_efficiency
 from rompc_core.euler.derivatives import NondimensionalDerivatives
 from rompc_core.euler.jacobian import STEP
 from rompc_core.euler.residual import FlowCondition
+from rompc_core.euler.residual3d import EulerResidual3D
 from rompc_core.sparse_lu import OrderedLU
 
 

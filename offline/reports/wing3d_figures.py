@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from offline.cfd3d.mesh import Mesh3D
-from offline.cfd3d.residual import EulerResidual3D
+from rompc_core.euler.residual3d import EulerResidual3D
 
 #: stations (2 y / b) of the chordwise Cp curves
 CP_STATIONS = (0.2, 0.5, 0.8)

@@ -23,12 +23,12 @@ from offline.cfd.build import peak_rss_mb
 from offline.cfd.verify import jacobian_errors, linear_vs_nonlinear
 from offline.cfd3d import panel_method
 from offline.cfd3d.build import Wing3DBuild
-from offline.cfd3d.derivatives import nondimensional_derivatives_3d
 from offline.cfd3d.verify import wing_characteristics
 from offline.reports import wing3d_figures
 from offline.reports.section2d_reference import SECTION2D_TRIM
 from offline.theory import vortex_lattice
 from offline.wing3d.vehicle import equivalent_planform
+from rompc_core.euler.derivatives3d import nondimensional_derivatives_3d
 from rompc_core.sparse_lu import OrderedLU
 
 #: the paper's glideslope trim (section V); the 2-D section's is SECTION2D_TRIM

@@ -13,11 +13,21 @@ and the descriptor form ``E x' = g(x, u, d)`` with ``E = diag(I_3, M, A0)``::
                 + [0, 0, M_c + T dz] + d
     A0 dw'   = -(L^2 / t_s) F(w, S_xi xi, S_rate xi_dot)
 
-* ``F`` and ``f_cfd`` are the residual and the wall loads of
-  :class:`rompc_core.euler.residual.EulerResidual` on the rigidly moved mesh, scaled
-  to SI exactly as :mod:`offline.cfd.linearise` scales their derivatives
-  (``S_xi = diag(1/L, 1/L, 1)``, ``S_rate = diag(1/c, 1/c, L/c)``, loads times
-  ``rho c^2 L`` (``rho c^2 L^2`` for the moment) times the span, ``t_s = L/c``);
+* ``F`` and ``f_cfd`` are the residual and the wall loads on the rigidly moved mesh,
+  scaled to SI exactly as :mod:`offline.cfd.linearise` scales their derivatives
+  (``S_xi = diag(1/L, 1/L, 1)``, ``S_rate = diag(1/c, 1/c, L/c)``, ``t_s = L/c``), of
+  one of our two CFD models, chosen by the mesh's geometry:
+
+  - the 2-D section (:class:`rompc_core.euler.geometry.CellGeometry`,
+    :class:`rompc_core.euler.residual.EulerResidual`): ``L`` the chord, the c.g.
+    ``x_cg`` chords aft of the leading edge on the chord line, loads per unit span
+    times ``rho c^2 L`` (``rho c^2 L^2`` for the moment) times the span, and
+    ``A0 = L^2 diag(areas)``;
+  - the 3-D wing (:class:`rompc_core.euler.geometry3d.CellGeometry3D`,
+    :class:`rompc_core.euler.residual3d.EulerResidual3D`): ``L`` the MAC, the c.g. at
+    ``(x_cg, z_cg)`` metres in the mesh's frame, the whole aircraft's loads (both
+    halves) times ``rho c^2 L^2`` (``rho c^2 L^3`` for the moment), and
+    ``A0 = L^3 diag(volumes)`` (:mod:`offline.cfd3d.build`);
 * R is inertial (it moves along the glideslope at constant V0, axes the body's at
   trim), so gravity is the constant ``m g [sin theta0, -cos theta0, 0]``;
 * the thrust ``T = T_c0 + u_0`` acts along the body's nose, rotated by ``theta``:
@@ -41,10 +51,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from rompc_core.euler.derivatives import WALL_STENCIL, nondimensional_derivatives
+from rompc_core.euler.derivatives3d import nondimensional_derivatives_3d
 from rompc_core.euler.flux import FluxOptions
 from rompc_core.euler.geometry import CellGeometry
+from rompc_core.euler.geometry3d import CellGeometry3D
 from rompc_core.euler.jacobian import colour_cells
 from rompc_core.euler.residual import EulerResidual, FlowCondition
+from rompc_core.euler.residual3d import EulerResidual3D
+from rompc_core.sparse_lu import grid_permutation
 from rompc_core.vehicle import N_RIGID
 
 
@@ -73,8 +87,8 @@ class AircraftConstants:
     theta0: float  # trim pitch attitude of R
     thrust0: float  # T_c0
     moment0: float  # M_c0
-    x_cg: float  # chords aft of the leading edge
-    chord: float
+    x_cg: float  # 2-D: chords aft of the leading edge; 3-D: m aft of the apex
+    chord: float  # the solver's length L (m): the chord, or the 3-D wing's MAC
     span: float
     density: float
     sound_speed: float
@@ -84,6 +98,7 @@ class AircraftConstants:
     dz_thrust: float
     gravity: float
     parasite_k: float  # rho S cd0 / 2
+    z_cg: float = 0.0  # 3-D: m above the wing's plane (the 2-D section's c.g. is on its chord)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -113,38 +128,75 @@ class NonlinearAircraft:
 
     def __init__(
         self,
-        geometry: CellGeometry,
+        geometry: CellGeometry | CellGeometry3D,
         constants: AircraftConstants,
         w0: np.ndarray,
         flux: FluxOptions | None = None,
     ) -> None:
         self.constants = c = constants
-        self.problem = EulerResidual(
-            mesh=geometry,
-            flow=FlowCondition(mach=c.mach, alpha=c.alpha0),
-            centre=np.array([c.x_cg, 0.0]),
-            options=flux or FluxOptions(),
-        )
+        flow = FlowCondition(mach=c.mach, alpha=c.alpha0)
+        L, a = c.chord, c.sound_speed
+        if isinstance(geometry, CellGeometry3D):
+            self.dimension = 3
+            self.problem = EulerResidual3D(
+                mesh=geometry,
+                flow=flow,
+                centre=np.array([c.x_cg, c.z_cg]),
+                options=flux or FluxOptions(),
+                length=L,
+            )
+            force = c.density * a**2 * L**2
+        elif isinstance(geometry, CellGeometry):
+            if c.z_cg != 0.0:
+                raise ValueError(
+                    f"aircraft.z_cg must be 0 for the 2-D section (its c.g. is on the chord), "
+                    f"got {c.z_cg}"
+                )
+            self.dimension = 2
+            self.problem = EulerResidual(
+                mesh=geometry,
+                flow=flow,
+                centre=np.array([c.x_cg, 0.0]),
+                options=flux or FluxOptions(),
+            )
+            force = c.density * a**2 * L * c.span
+        else:
+            raise TypeError(f"aircraft geometry must be a CellGeometry(3D), got {type(geometry)}")
         self.n_fluid = geometry.n_cfd
         w0 = np.asarray(w0, dtype=float).ravel()
         if w0.shape != (self.n_fluid,) or not np.all(np.isfinite(w0)):
             raise ValueError(f"aircraft.w0 must be {self.n_fluid} finite numbers, got {w0.shape}")
         self.w0 = w0
-        L, a = c.chord, c.sound_speed
         self._s_xi = np.array([1.0 / L, 1.0 / L, 1.0])
         self._s_rate = np.array([1.0 / a, 1.0 / a, L / a])
-        force = c.density * a**2 * L * c.span
         self._load_scale = np.array([force, force, force * L])
-        self._fluid_scale = L**2 / c.time_scale
+        measure = L**self.dimension
+        self._fluid_scale = measure / c.time_scale
         self._air = c.v0 * np.array([np.cos(c.alpha0), np.sin(c.alpha0)])
         weight = c.mass * c.gravity
         self._gravity = np.array([weight * np.sin(c.theta0), -weight * np.cos(c.theta0), 0.0])
         self._mass = np.array([c.mass, c.mass, c.inertia_y])
         self.e_diagonal = np.concatenate(
-            [np.ones(3), self._mass, L**2 * self.problem.cell_areas_vector()]
+            [np.ones(3), self._mass, measure * self.problem.mass_vector()]
         )
-        self._colours = colour_cells(geometry.ni, geometry.nj)
-        self._wall_colours = colour_cells(geometry.ni, geometry.nj, WALL_STENCIL)
+        if self.dimension == 2:
+            self._colours = colour_cells(geometry.ni, geometry.nj)
+            self._wall_colours = colour_cells(geometry.ni, geometry.nj, WALL_STENCIL)
+
+    def fluid_order(self) -> np.ndarray:
+        """The fill-reducing order of the fluid unknowns that the model's FOM was
+        factorised in (:mod:`rompc_core.sparse_lu`): the 2-D grid's nested dissection, or
+        the 3-D cell graph's (``EulerResidual3D.fill_order``, as ``offline.aero_model``)."""
+        if self.dimension == 3:
+            return self.problem.fill_order()
+        g = self.problem.mesh
+        return grid_permutation(g.ni, g.nj)
+
+    def _derivatives(self, w: np.ndarray, xi: np.ndarray, rate: np.ndarray):
+        p = self.problem
+        if self.dimension == 3:
+            return nondimensional_derivatives_3d(p, w, xi, rate)
+        return nondimensional_derivatives(p, w, self._colours, xi, rate, self._wall_colours)
 
     @property
     def n(self) -> int:
@@ -211,9 +263,7 @@ class NonlinearAircraft:
         p = self.problem
         xi, xi_dot = x[:3], self.air_rates(x[3:6], wind)
         w = p.to_field(self.w0 + x[N_RIGID:])
-        d = nondimensional_derivatives(
-            p, w, self._colours, self._s_xi * xi, self._s_rate * xi_dot, self._wall_colours
-        )
+        d = self._derivatives(w, self._s_xi * xi, self._s_rate * xi_dot)
         ls = self._load_scale[:, None]
         f_xi = ls * d.dL_dxi * self._s_xi
         thrust = c.thrust0 + u[0]

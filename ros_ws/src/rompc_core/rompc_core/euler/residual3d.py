@@ -6,11 +6,15 @@
 components) times the face area, on second-order MUSCL states
 (:func:`rompc_core.euler.reconstruction.muscl_pair`, index space, every direction).  The
 face's grid speed is its exact swept volume per area, ``(v(x_f).S + omega.M) / |S|``
-(:func:`offline.cfd3d.mesh.face_volume_fluxes`), which makes the scheme preserve a
+(docs/cfd.md section 19), which makes the scheme preserve a
 uniform flow on the rigidly moving mesh to roundoff (the geometric conservation law,
 docs/cfd.md section 19).
 
-Boundaries, by two ghost layers per direction (:meth:`Mesh3D.boundaries` names them):
+The mesh is a :class:`rompc_core.euler.geometry3d.CellGeometry3D` (or the generator's
+``offline.cfd3d.mesh.Mesh3D``, which has the same attributes), so the nonlinear
+aircraft runs it without the mesh generator.
+
+Boundaries, by two ghost layers per direction (``Mesh3D.boundaries`` names them):
 
 * ``wall`` (``j = 0`` on the wing and the tip cap): slip wall moving with the mesh, as the
   2-D section (:mod:`rompc_core.euler.residual`): the flux is ``[0, p_w S, p_w v_g.S]``
@@ -41,9 +45,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from offline.cfd3d.mesh import Mesh3D
 from rompc_core.euler.flux import FluxOptions, roe_flux
 from rompc_core.euler.gas import GAMMA, conservative, freestream_primitive_3d, primitive
+from rompc_core.euler.geometry3d import CellGeometry3D
 from rompc_core.euler.jacobian import colour_pattern, pattern_jacobian
 from rompc_core.euler.reconstruction import muscl_pair
 from rompc_core.euler.residual import WALL_KINDS, FlowCondition
@@ -64,7 +68,7 @@ def _dot(u, v):
 
 
 def _rotation(theta) -> np.ndarray:
-    """``Rot(theta)`` about +y, nose-up (:class:`offline.cfd3d.mesh.RigidMotion`); complex-safe."""
+    """``Rot(theta)`` about +y, nose-up (``offline.cfd3d.mesh.RigidMotion``); complex-safe."""
     c, s = np.cos(theta), np.sin(theta)
     z, o = 0.0 * c, 1.0 + 0.0 * c
     return np.array([[c, z, s], [z, o, z], [-s, z, c]])
@@ -89,7 +93,7 @@ class EulerResidual3D:
     ``wall = "farfield"`` replaces the wing by free stream (free-stream preservation).
     """
 
-    mesh: Mesh3D
+    mesh: CellGeometry3D
     flow: FlowCondition
     centre: np.ndarray
     options: FluxOptions = field(default_factory=FluxOptions)
@@ -101,7 +105,7 @@ class EulerResidual3D:
         if self.wall not in WALL_KINDS:
             raise ValueError(f"wall must be one of {WALL_KINDS}, got {self.wall!r}")
         m = self.mesh
-        self.length = float(m.wing.mac if self.length is None else self.length)
+        self.length = float(m.mac if self.length is None else self.length)
         scale = self.length
         self.centre = np.asarray(self.centre, dtype=float).reshape(2)  # m, as given
         self._cg3 = np.array([self.centre[0], 0.0, self.centre[1]]) / scale
@@ -304,6 +308,18 @@ class EulerResidual3D:
         xi_dot = np.zeros(3) if xi_dot is None else xi_dot
         fi, fj, fk, *_ = self._face_fluxes(w, xi, xi_dot)
         return self._divergence(fi, fj, fk)
+
+    def residual_and_loads(
+        self, w: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(F(w, xi, xi_dot), loads(w, xi, xi_dot))`` from one evaluation of the faces:
+        what the nonlinear plant needs every Newton iteration (equal to :meth:`residual`
+        and :meth:`loads`, tested)."""
+        if self.wall != "slip":
+            raise ValueError("residual_and_loads: the problem has no wall (wall = 'farfield')")
+        fi, fj, fk, wall, normal, arm = self._face_fluxes(w, xi, xi_dot)
+        loads = 2.0 * self._loads_from_wall(wall, normal, arm).sum(axis=(1, 2))
+        return self._divergence(fi, fj, fk), loads
 
     # -- loads --------------------------------------------------------------------
     def wall_face_loads(

@@ -2,7 +2,7 @@
 
 The same quantities as the 2-D section's :func:`rompc_core.euler.derivatives.
 nondimensional_derivatives`, in the same :class:`NondimensionalDerivatives`: coloured
-complex steps on the cell pattern of :class:`offline.cfd3d.residual.EulerResidual3D`
+complex steps on the cell pattern of :class:`rompc_core.euler.residual3d.EulerResidual3D`
 for the fluid columns (:func:`rompc_core.euler.jacobian.pattern_jacobian`), one complex
 step per rigid-body coordinate for the others.  The loads are the whole aircraft's (both
 halves).
@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from offline.cfd3d.residual import EulerResidual3D
 from rompc_core.euler.derivatives import NondimensionalDerivatives
 from rompc_core.euler.jacobian import colour_pattern, complex_step_columns, pattern_jacobian
+from rompc_core.euler.residual3d import EulerResidual3D
 
 
 def wall_load_pattern(problem: EulerResidual3D) -> sp.csr_matrix:
