@@ -114,10 +114,12 @@ def snapshot_rom_seconds(level: int, cache: str, workers: int) -> dict:
     from offline.dask_cluster import ClusterSpec
     from offline.synthesis.rom_stage import build_rom_stage
 
-    data = {"mesh": {"level": level}, "rom": {"method": "frequency_pod"}}
+    data = {"cfd": {"model": "section2d"}, "mesh": {"level": level}}
+    data["rom"] = {"method": "frequency_pod"}
     model = model_from_cfd(build_cfd_model(cfd_model_config_from_dict(data), cache_dir=cache))
     t0 = time.perf_counter()
-    stage = build_rom_stage(model, synthesis_config_from_dict(data), None, ClusterSpec(workers))
+    synthesis = synthesis_config_from_dict(data, model="section2d")
+    stage = build_rom_stage(model, synthesis, None, ClusterSpec(workers))
     return {
         "workers": workers,
         "seconds": time.perf_counter() - t0,
@@ -133,6 +135,7 @@ def one_size(level: int, timeout: float, snapshot_workers: list[int]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         cache, out = Path(tmp) / "cache", Path(tmp) / "out"
         cmd = [sys.executable, "-m", "offline.cli", "run", "--quick", "--level", str(level)]
+        cmd += ["--set", "cfd.model=section2d"]  # the section's levels (issue 15)
         cmd += ["--cache", str(cache), "--out", str(out)]
         t0 = time.perf_counter()
         code, peak, last = run_stages(cmd, env, timeout)

@@ -32,6 +32,7 @@ from offline.config import (
     ConfigError,
     cfd_config_from_dict,
     cfd_model_config_from_dict,
+    cfd_model_name,
     load_config,
     synthesis_config_from_dict,
 )
@@ -48,10 +49,11 @@ REPORT_FILES = ("report.json", "report.md")
 LTI_BUNDLE_NAME = "lti_controller_bundle.npz"
 
 
-def _apply_overrides(data: dict, args: argparse.Namespace) -> dict:
+def _apply_overrides(data: dict, args: argparse.Namespace, model_level: bool = True) -> dict:
+    """``--set`` overrides, then ``--level``: the mesh level of the chosen CFD model
+    (``mesh3d.level`` for the wing, ``mesh.level`` for the section; ``model_level``
+    False: always ``mesh.level``, for the commands that build the section only)."""
     data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
-    if args.level is not None:
-        data.setdefault("mesh", {})["level"] = args.level
     for item in args.set or []:
         key, sep, value = item.partition("=")
         section, dot, name = key.partition(".")
@@ -61,6 +63,9 @@ def _apply_overrides(data: dict, args: argparse.Namespace) -> dict:
         if not isinstance(data[section], dict):
             raise ConfigError(f"config: {section} must be a mapping")
         data[section][name] = yaml.safe_load(value)
+    if args.level is not None:
+        wing = model_level and cfd_model_name(data) == "wing3d"
+        data.setdefault("mesh3d" if wing else "mesh", {})["level"] = args.level
     return data
 
 
@@ -105,8 +110,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     data = _apply_overrides(load_config(args.config), args)
     if args.spec is not None:
         return _lti_job(args, data, out, t0)
-    config = cfd_model_config_from_dict(data)
-    synthesis = synthesis_config_from_dict(data)  # every section checked before long stages
+    # every section checked before long stages; an imported model takes the plain
+    # synthesis defaults and no CFD section (_imported_model says so)
+    imported = args.model is not None
+    config = None if imported else cfd_model_config_from_dict(data)
+    synthesis = synthesis_config_from_dict(data, model=None if imported else cfd_model_name(data))
     cache = None if args.no_cache else Path(args.cache)
     build = None
     log.info("stage cfd")  # the stage markers that bench.scale attributes memory by
@@ -118,8 +126,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         model = model_from_cfd(build) if isinstance(build, CFDBuild) else model_from_wing3d(build)
     from offline.reports.rom_report import rom_report
+    from offline.synthesis.controller_stage import start_fluid_kernel
     from offline.synthesis.rom_stage import build_rom_stage
 
+    kernel_job = start_fluid_kernel(model, synthesis, cache)  # beside the ROM stage
     log.info("stage rom")
     rom_stage = build_rom_stage(model, synthesis, cache, _cluster_spec(args))
     rom_section, rom_md = rom_report(rom_stage, out)
@@ -129,8 +139,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     t_ctrl = time.perf_counter()
     log.info("stage controller")
-    ctrl = build_controller_stage(model, rom_stage, synthesis, cache, out_bundle=out / BUNDLE_NAME)
-    lqr = _lqr_stage(model, rom_stage, synthesis, cache, out)
+    ctrl = build_controller_stage(
+        model, rom_stage, synthesis, cache, out_bundle=out / BUNDLE_NAME, kernel_job=kernel_job
+    )
+    lqr = _lqr_stage(model, rom_stage, synthesis, cache, out, kernel_job)
     tight_section, tight_md = tightening_report(
         ctrl.tightening,
         lqr=None if lqr is None else lqr.tightening,
@@ -208,7 +220,7 @@ LQR_BUNDLE_NAME = "controller_bundle_lqr.npz"
 TARGET_SETTLING_RATIO = 1.5
 
 
-def _lqr_stage(model, rom_stage, synthesis, cache: Path | None, out: Path):
+def _lqr_stage(model, rom_stage, synthesis, cache: Path | None, out: Path, kernel_job=None):
     """With optimised gains, the controller stage of the LQR gains too (its own bundle,
     ``out/controller_bundle_lqr.npz``): the report sets the two side by side."""
     if synthesis.control.gain_design == "lqr":
@@ -219,7 +231,9 @@ def _lqr_stage(model, rom_stage, synthesis, cache: Path | None, out: Path):
     lqr = dataclasses.replace(
         synthesis, control=dataclasses.replace(synthesis.control, gain_design="lqr")
     )
-    return build_controller_stage(model, rom_stage, lqr, cache, out_bundle=out / LQR_BUNDLE_NAME)
+    return build_controller_stage(
+        model, rom_stage, lqr, cache, out_bundle=out / LQR_BUNDLE_NAME, kernel_job=kernel_job
+    )
 
 
 def _settling_target(tight_section: dict, sc_section: dict) -> None:
@@ -437,7 +451,8 @@ def cmd_cfd(args: argparse.Namespace) -> int:
     """Build the CFD model only and save it to ``--model``."""
     from offline.cfd.storage import save_linear_model
 
-    config = cfd_config_from_dict(_apply_overrides(load_config(args.config), args))
+    data = _apply_overrides(load_config(args.config), args, model_level=False)
+    config = cfd_config_from_dict(data)
     build = build_cfd_model(config, cache_dir=None if args.no_cache else Path(args.cache))
     save_linear_model(build.model, args.model)
     log.info("saved linear aero model to %s", args.model)

@@ -36,13 +36,24 @@ _SECTIONS = {
 }
 #: our CFD models: the 2-D section scaled by the span, the 3-D flying wing
 CFD_MODELS = ("section2d", "wing3d")
+#: the model the main job builds when ``cfd.model`` is not given (issue 14)
+DEFAULT_CFD_MODEL = "wing3d"
+#: synthesis defaults that differ by CFD model, under what a configuration sets. The
+#: wing's Hankel tail at 20 fluid states is 2-10 times ``rom.tail_tol``, so its order
+#: comes from the tail criterion (``rom.order`` 0: 35 states on the default mesh,
+#: docs/cfd.md section 20); an LU of the wing costs about 45 solves, so each serves 32
+#: ADI steps (``rom.shift_reuse``, docs/benchmarks.md). Not for an imported model.
+MODEL_SYNTHESIS_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
+    "section2d": {},
+    "wing3d": {"rom": {"order": 0, "shift_reuse": 32}},
+}
 
 
 @dataclasses.dataclass(frozen=True)
 class CFDModelChoice:
     """The ``cfd`` section: which of our CFD models the main job builds."""
 
-    model: str = "section2d"
+    model: str = DEFAULT_CFD_MODEL
 
     def __post_init__(self) -> None:
         if self.model not in CFD_MODELS:
@@ -102,8 +113,9 @@ def _build(section: str, cls: type, values: Any) -> Any:
 
 
 def cfd_model_config_from_dict(data: dict | None) -> CFDConfig | Wing3DConfig:
-    """The configuration of the CFD model that ``cfd.model`` chooses (default the 2-D
-    section); the other model's sections are refused, naming them."""
+    """The configuration of the CFD model that ``cfd.model`` chooses (default
+    :data:`DEFAULT_CFD_MODEL`, the 3-D wing); the other model's sections are refused,
+    naming them."""
     data = data or {}
     if not isinstance(data, dict):
         raise ConfigError("config: top level must be a mapping")
@@ -160,13 +172,28 @@ def cfd_config_from_dict(data: dict | None) -> CFDConfig:
     return CFDConfig(**{name: _build(name, cls, data.get(name)) for name, cls in _SECTIONS.items()})
 
 
-def synthesis_config_from_dict(data: dict | None) -> SynthesisConfig:
-    """The synthesis sections of a config mapping (the others are checked by
-    :func:`cfd_config_from_dict`)."""
+def cfd_model_name(data: dict | None) -> str:
+    """The CFD model that ``data`` chooses (``cfd.model``, default :data:`DEFAULT_CFD_MODEL`)."""
     data = data or {}
-    return SynthesisConfig(
-        **{name: _build(name, cls, data.get(name)) for name, cls in _SYNTHESIS_SECTIONS.items()}
-    )
+    if not isinstance(data, dict):
+        raise ConfigError("config: top level must be a mapping")
+    return _build("cfd", CFDModelChoice, data.get("cfd")).model
+
+
+def synthesis_config_from_dict(data: dict | None, model: str | None = None) -> SynthesisConfig:
+    """The synthesis sections of a config mapping (the others are checked by
+    :func:`cfd_config_from_dict`), over the defaults of our CFD model ``model``
+    (:data:`MODEL_SYNTHESIS_DEFAULTS`; None: the plain defaults, as for an imported
+    model)."""
+    data = data or {}
+    defaults = MODEL_SYNTHESIS_DEFAULTS[model] if model is not None else {}
+    sections = {}
+    for name, cls in _SYNTHESIS_SECTIONS.items():
+        given = data.get(name)
+        if name in defaults and (given is None or isinstance(given, dict)):
+            given = {**defaults[name], **(given or {})}
+        sections[name] = _build(name, cls, given)
+    return SynthesisConfig(**sections)
 
 
 def load_config(path: str | Path | None) -> dict:

@@ -5,7 +5,9 @@
 # 1,108 runs of each of scenarios A and B on a dask LocalCluster and check the
 # guarantee. Writes montecarlo.json/.md/_margins.png into out/ (another folder with
 # --out DIR); --gains lqr|optimised builds the bundle with that gain design
-# (control.gain_design, docs/synthesis.md §7; default: the configuration's, LQR); the
+# (control.gain_design, docs/synthesis.md §7; default: the configuration's, LQR);
+# --cfd-model section2d|wing3d builds it on that CFD model (cfd.model; default the 3-D
+# wing; the committed campaigns of docs/montecarlo.md are the 2-D section's); the
 # other arguments go to `python -m offline.cli montecarlo`, e.g.
 #   scripts/montecarlo.sh --workers 8
 #   scripts/montecarlo.sh --scheduler tcp://10.0.0.5:8786
@@ -20,9 +22,20 @@ cd "$ROOT"
 
 OUT="out"
 GAINS=()
+MODEL=()
 args=()
 while [ $# -gt 0 ]; do
     case "$1" in
+    --cfd-model | --cfd-model=*)
+        if [ "$1" = --cfd-model ]; then value="${2:-}" && shift; else value="${1#--cfd-model=}"; fi
+        case "$value" in
+        section2d | wing3d) MODEL=(--set "cfd.model=$value") ;;
+        *)
+            echo "montecarlo.sh: --cfd-model expects section2d or wing3d, got '$value'" >&2
+            exit 2
+            ;;
+        esac
+        ;;
     --gains | --gains=*)
         if [ "$1" = --gains ]; then value="${2:-}" && shift; else value="${1#--gains=}"; fi
         case "$value" in
@@ -49,5 +62,5 @@ for ((i = 0; i < ${#args[@]}; i++)); do
     esac
 done
 
-python -m offline.cli run --out "$OUT" --quick "${GAINS[@]}"
+python -m offline.cli run --out "$OUT" --quick "${MODEL[@]}" "${GAINS[@]}"
 python -m offline.cli montecarlo --bundle "$OUT/controller_bundle.npz" --out "$OUT" "${args[@]}"

@@ -25,14 +25,26 @@ def cfd_level1():
     return build_cfd_model(CFDConfig(mesh=MeshSpec(level=1)))
 
 
-# the main job's cache (tests/test_pipeline_default.py): the default model is built once
-# per suite, by whichever of the two asks first (the key is its inputs and code digest)
+@pytest.fixture(scope="session")
+def wing3d_level0(tmp_path_factory):
+    """The 3-D wing on its coarsest mesh (level 0, n_CFD = 1,280): seconds to build."""
+    from offline.cfd3d.build import Wing3DConfig, build_wing3d_model
+    from offline.cfd3d.mesh import Mesh3DSpec
+
+    cache = tmp_path_factory.mktemp("cfd3d_level0")
+    return build_wing3d_model(Wing3DConfig(mesh=Mesh3DSpec(level=0)), cache_dir=cache)
+
+
+# the main job's cache (tests/test_pipeline_section2d.py): the section's default mesh is
+# built once per suite, by whichever of the two asks first (the key is its inputs and
+# code digest)
 OFFLINE_CACHE = Path(__file__).resolve().parents[1] / ".cache" / "offline"
 
 
 @pytest.fixture(scope="session")
-def cfd_default():
-    """The default level-2 model (n_CFD = 10,240) that the pipeline uses."""
+def cfd_section_level2():
+    """The 2-D section on its default mesh (level 2, n_CFD = 10,240), as its main job
+    builds it (tests/test_pipeline_section2d.py)."""
     return build_cfd_model(CFDConfig(), cache_dir=OFFLINE_CACHE)
 
 

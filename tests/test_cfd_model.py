@@ -90,17 +90,17 @@ def test_aero_loads_do_not_depend_on_translation(cfd_level1):
     np.testing.assert_allclose(model.E0[:, :2], 0.0, atol=1e-6 * model.meta["thrust0_N"])
 
 
-def test_linear_model_predicts_the_nonlinear_load_change(cfd_default):
-    problem, w0, d = _derivs(cfd_default)
+def test_linear_model_predicts_the_nonlinear_load_change(cfd_section_level2):
+    problem, w0, d = _derivs(cfd_section_level2)
     result = linear_vs_nonlinear(problem, w0, d, dtheta=np.radians(0.1))
     assert result.force_rel_err <= 0.01, result
     assert result.moment_rel_err <= 0.02, result
 
 
-def test_lift_slope_matches_thin_airfoil_theory_with_corrections(cfd_default):
-    problem, _, d = _derivs(cfd_default)
+def test_lift_slope_matches_thin_airfoil_theory_with_corrections(cfd_section_level2):
+    problem, _, d = _derivs(cfd_section_level2)
     slope = lift_slope(problem, d)
-    theory = lift_slope_theory(problem.flow.mach, cfd_default.config.mesh.thickness)
+    theory = lift_slope_theory(problem.flow.mach, cfd_section_level2.config.mesh.thickness)
     assert abs(slope - theory) / theory <= 0.05, (slope, theory)
 
 

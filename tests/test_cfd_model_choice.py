@@ -1,5 +1,6 @@
-"""The ``cfd.model`` switch of the configuration: the 2-D section (default) or the 3-D
-wing, each with its own sections; the other model's sections are refused by name."""
+"""The ``cfd.model`` switch of the configuration: the 3-D wing (default) or the 2-D
+section, each with its own sections; the other model's sections are refused by name;
+the synthesis defaults that differ by model, under what a configuration sets."""
 
 from __future__ import annotations
 
@@ -7,15 +8,24 @@ import pytest
 
 from offline.cfd.build import CFDConfig
 from offline.cfd3d.build import DEFAULT_CD0, Wing3DConfig
-from offline.config import ConfigError, cfd_config_from_dict, cfd_model_config_from_dict
+from offline.config import (
+    ConfigError,
+    cfd_config_from_dict,
+    cfd_model_config_from_dict,
+    cfd_model_name,
+    synthesis_config_from_dict,
+)
 
 
-def test_the_section_is_the_default_and_the_wing_is_chosen_with_its_sections():
-    assert isinstance(cfd_model_config_from_dict({}), CFDConfig)
+def test_the_wing_is_the_default_and_the_section_is_chosen_with_its_sections():
+    assert isinstance(cfd_model_config_from_dict({}), Wing3DConfig)
+    assert cfd_model_name({}) == "wing3d"
+    assert cfd_model_name({"cfd": {"model": "section2d"}}) == "section2d"
     assert isinstance(cfd_model_config_from_dict({"cfd": {"model": "section2d"}}), CFDConfig)
+    section = cfd_model_config_from_dict({"cfd": {"model": "section2d"}, "mesh": {"level": 1}})
+    assert section.mesh.level == 1
     config = cfd_model_config_from_dict(
         {
-            "cfd": {"model": "wing3d"},
             "mesh3d": {"level": 0, "farfield_mac": 30},
             "wing3d": {"cd0": 0.1},
             "flight": {"v0": 28.0},
@@ -31,10 +41,10 @@ def test_the_section_is_the_default_and_the_wing_is_chosen_with_its_sections():
 @pytest.mark.parametrize(
     ("data", "names"),
     [
-        ({"cfd": {"model": "wing3d"}, "uav": {"mass": 20}}, ["uav", "section2d"]),
+        ({"uav": {"mass": 20}}, ["uav", "section2d"]),  # the default model is the wing
         ({"cfd": {"model": "wing3d"}, "mesh": {"level": 1}}, ["mesh", "section2d"]),
-        ({"mesh3d": {"level": 1}}, ["mesh3d", "wing3d"]),
-        ({"wing3d": {"cd0": 0.1}}, ["wing3d"]),
+        ({"cfd": {"model": "section2d"}, "mesh3d": {"level": 1}}, ["mesh3d", "wing3d"]),
+        ({"cfd": {"model": "section2d"}, "wing3d": {"cd0": 0.1}}, ["wing3d"]),
         ({"cfd": {"model": "wing2d"}}, ["cfd.model", "wing3d"]),
         ({"cfd": {"model": "wing3d"}, "mesh3d": {"level": 9}}, ["mesh3d.level"]),
         ({"cfd": {"model": "wing3d"}, "wing3d": {"cd0": -1}}, ["wing3d.cd0"]),
@@ -53,3 +63,14 @@ def test_commands_that_build_the_section_only_refuse_the_wing():
     with pytest.raises(ConfigError, match="2-D section only"):
         cfd_config_from_dict({"cfd": {"model": "wing3d"}})
     assert isinstance(cfd_config_from_dict({"cfd": {"model": "section2d"}}), CFDConfig)
+
+
+def test_the_synthesis_defaults_follow_the_model_under_what_the_configuration_sets():
+    wing, section = (synthesis_config_from_dict({}, model=m).rom for m in ("wing3d", "section2d"))
+    plain = synthesis_config_from_dict({}).rom  # an imported model: the plain defaults
+    assert (wing.order, wing.shift_reuse) == (0, 32)  # the tail criterion, 32 ADI steps per LU
+    assert (section.order, section.shift_reuse) == (plain.order, plain.shift_reuse) == (20, 8)
+    given = synthesis_config_from_dict({"rom": {"order": 40}}, model="wing3d").rom
+    assert (given.order, given.shift_reuse) == (40, 32)
+    with pytest.raises(ConfigError, match="rom.order"):
+        synthesis_config_from_dict({"rom": {"order": "many"}}, model="wing3d")

@@ -10,6 +10,7 @@ import pytest
 from offline import cli
 
 ROOT = Path(__file__).resolve().parents[1]
+SECTION = ("--set", "cfd.model=section2d")
 
 
 def _run(tmp_path, *args):
@@ -24,11 +25,15 @@ def _run(tmp_path, *args):
 @pytest.mark.parametrize(
     "args, field",
     [
-        (["--set", "uav.chord=0"], "uav.chord"),
-        (["--level", "0"], "mesh.level"),
+        ([*SECTION, "--set", "uav.chord=0"], "uav.chord"),
+        ([*SECTION, "--level", "0"], "mesh.level"),
+        (["--level", "9"], "mesh3d.level"),  # the default model, the 3-D wing
+        (["--set", "wing3d.cd0=-1"], "wing3d.cd0"),
+        (["--set", "uav.chord=0"], "cfd.model=section2d"),  # the section's, not the wing's
         (["--set", "flight.v0=400"], "flight.v0"),
-        (["--set", "uav.mass=heavy"], "uav.mass"),
-        (["--set", "mesh.levl=2"], "mesh.levl"),
+        ([*SECTION, "--set", "uav.mass=heavy"], "uav.mass"),
+        ([*SECTION, "--set", "mesh.levl=2"], "mesh.levl"),
+        (["--set", "mesh3d.levl=2"], "mesh3d.levl"),
         (["--set", "graph.mode=realtime"], "unknown section(s) graph"),
         (["--set", "scenario.name=B"], "unknown section(s) scenario"),
     ],
@@ -42,7 +47,7 @@ def test_invalid_parameter_is_named_and_leaves_no_report(tmp_path, capsys, args,
 
 
 def test_a_solve_that_does_not_converge_fails_cleanly(tmp_path, capsys):
-    code, out = _run(tmp_path, "--level", "1", "--set", "steady.max_iter=2")
+    code, out = _run(tmp_path, *SECTION, "--level", "1", "--set", "steady.max_iter=2")
     assert code == 3
     err = capsys.readouterr().err
     assert "did not converge" in err and "steady.max_iter" in err
@@ -60,6 +65,7 @@ def test_bad_input_exits_non_zero_from_the_shell(tmp_path):
             "--out",
             str(tmp_path / "o"),
             "--no-cache",
+            *SECTION,
             "--set",
             "uav.span=-1",
         ],

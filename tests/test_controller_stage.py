@@ -98,3 +98,36 @@ def test_the_cache_key_changes_with_the_code_that_made_the_bundle(aero_level1, m
     monkeypatch.undo()
     code_digest.cache_clear()
     assert controller_stage.synthesis_key(aero_level1, CONFIG) == before
+
+
+def test_the_kernel_started_beside_the_rom_stage_is_the_stages_own(aero_level1, rom_level1):
+    """``start_fluid_kernel`` (the main job starts it before the ROM stage): the same
+    kernel as the stage computes itself, given only for the FOM, substep and lags it
+    was started with, and not started at all when the stage's bundle is cached."""
+    import dataclasses
+
+    from offline.synthesis.controller_stage import BackgroundKernel, start_fluid_kernel
+    from rompc_core.fluid_kernel import fluid_kernel
+
+    cs = CONFIG.control
+    job = start_fluid_kernel(aero_level1, CONFIG, None)
+    assert isinstance(job, BackgroundKernel)
+    fom, lags = rom_level1.fom, cs.substeps * cs.tau
+    got = job.result(fom, cs.substep, lags)
+    ref = fluid_kernel(fom, cs.substep, aero_level1.fluid_order, max_lags=lags)
+    np.testing.assert_array_equal(got.f, ref.f)
+    np.testing.assert_array_equal(got.sigma, ref.sigma)
+    assert job.result(fom, 2.0 * cs.substep, lags) is None  # another substep
+    other = dataclasses.replace(fom, A=fom.A * (1.0 + 1e-12))
+    assert job.result(other, cs.substep, lags) is None  # another FOM
+
+
+def test_no_kernel_is_started_for_a_cached_stage(aero_level1, rom_level1, stage, tmp_path):
+    from offline.synthesis.controller_stage import start_fluid_kernel, synthesis_key
+
+    cache = stage[0]
+    assert (cache / f"controller-{synthesis_key(aero_level1, CONFIG)}.npz").is_file()
+    assert start_fluid_kernel(aero_level1, CONFIG, cache) is None
+    job = start_fluid_kernel(aero_level1, CONFIG, tmp_path)  # an empty cache: started
+    cs = CONFIG.control
+    assert job.result(rom_level1.fom, cs.substep, cs.substeps * cs.tau).lags > 10

@@ -1,6 +1,8 @@
 """The nonlinear plant (issue 19): the nonlinear aircraft against its linearisation, the
 trim and the free stream as steady states, discrete conservation, the Newton solve and
-the file that carries it to the plant."""
+the file that carries it to the plant. The checks that hold for any CFD model run on
+both of ours (``models``): the 2-D section (level 1) and the 3-D wing (level 0,
+n_CFD 1,280; its own checks in tests/test_nonlinear_wing3d.py)."""
 
 import dataclasses
 
@@ -23,10 +25,25 @@ def model(cfd_level1):
     return cfd_level1, assemble_fom(cfd_level1.model), nonlinear_aircraft(cfd_level1)
 
 
+@pytest.fixture(scope="module")
+def wing_model(wing3d_level0):
+    """(build, linear FOM, nonlinear aircraft) of the level-0 wing."""
+    return wing3d_level0, assemble_fom(wing3d_level0.model), nonlinear_aircraft(wing3d_level0)
+
+
+@pytest.fixture(params=["section2d", "wing3d"])
+def models(request):
+    """Either CFD model's (build, linear FOM, nonlinear aircraft)."""
+    return request.getfixturevalue("model" if request.param == "section2d" else "wing_model")
+
+
 def _plant(model, **kw):
     build, fom, aircraft = model
-    order = grid_permutation(build.mesh.ni, build.mesh.nj)
-    return NonlinearPlant(aircraft, fom, dt=0.01, order=order, **kw)
+    if aircraft.dimension == 2:  # the order the section's FOM is factorised in
+        np.testing.assert_array_equal(
+            aircraft.fluid_order(), grid_permutation(build.mesh.ni, build.mesh.nj)
+        )
+    return NonlinearPlant(aircraft, fom, dt=0.01, order=aircraft.fluid_order(), **kw)
 
 
 def _state(aircraft, rng, scale=1.0):
@@ -36,8 +53,8 @@ def _state(aircraft, rng, scale=1.0):
     return x
 
 
-def test_one_pass_residual_and_loads_equal_the_separate_ones(model, rng=None):
-    _, _, aircraft = model
+def test_one_pass_residual_and_loads_equal_the_separate_ones(models):
+    _, _, aircraft = models
     p = aircraft.problem
     rng = np.random.default_rng(3)
     w = p.to_field(aircraft.w0 * (1.0 + 1e-3 * rng.standard_normal(aircraft.n_fluid)))
@@ -47,15 +64,15 @@ def test_one_pass_residual_and_loads_equal_the_separate_ones(model, rng=None):
     np.testing.assert_allclose(loads, p.loads(w, xi, xi_dot), rtol=1e-13, atol=1e-15)
 
 
-def test_the_jacobian_at_trim_is_the_linear_fom(model):
-    _, fom, aircraft = model
+def test_the_jacobian_at_trim_is_the_linear_fom(models):
+    _, fom, aircraft = models
     j = aircraft.jacobian(np.zeros(aircraft.n), np.zeros(2))
     a = sp.csr_matrix(fom.A)
     assert abs(j - a).max() <= 1e-12 * abs(a).max()
 
 
-def test_the_jacobian_anywhere_matches_finite_differences(model):
-    _, _, aircraft = model
+def test_the_jacobian_anywhere_matches_finite_differences(models):
+    _, _, aircraft = models
     rng = np.random.default_rng(5)
     x = _state(aircraft, rng)
     u = np.array([15.0, -4.0])
@@ -72,12 +89,12 @@ def test_the_jacobian_anywhere_matches_finite_differences(model):
     assert abs(j - j0).max() > 1e-3 * abs(j0).max()
 
 
-def test_trim_is_a_steady_state_of_the_plant(model):
-    _, _, aircraft = model
+def test_trim_is_a_steady_state_of_the_plant(models):
+    _, _, aircraft = models
     g0 = aircraft.rhs(np.zeros(aircraft.n), np.zeros(2))
     weight = aircraft.constants.mass * aircraft.constants.gravity
     assert np.abs(g0[3:6]).max() <= 1e-6 * weight  # the trim's tolerance (offline.cfd.trim)
-    plant = _plant(model)
+    plant = _plant(models)
     plant.reset(np.zeros(aircraft.n))
     for _ in range(50):
         plant.advance(np.zeros(2))
@@ -85,10 +102,10 @@ def test_trim_is_a_steady_state_of_the_plant(model):
     assert max(plant.iterations) <= 2
 
 
-def test_the_free_stream_is_steady_on_the_moving_mesh(model):
+def test_the_free_stream_is_steady_on_the_moving_mesh(models):
     """Geometric conservation: with the wall replaced by far field the free stream stays
     a solution whatever the rigid motion (translation, rotation, rates)."""
-    _, _, aircraft = model
+    _, _, aircraft = models
     free = dataclasses.replace(aircraft.problem, wall="farfield")
     w = free.freestream_state()
     for xi, rate in ((np.array([0.5, -0.3, 0.2]), np.array([0.01, -0.02, 0.05])),
@@ -115,8 +132,8 @@ def test_the_discrete_scheme_conserves_mass_and_energy(model):
     assert np.abs(fj[0, :, 0]).max() == 0.0  # no mass through the wall
 
 
-def test_small_perturbations_approach_the_linear_fom_quadratically(model):
-    plant = _plant(model, tol=1e-12)
+def test_small_perturbations_approach_the_linear_fom_quadratically(models):
+    plant = _plant(models, tol=1e-12)
     r = open_loop_convergence(plant, eps=(0.0625, 0.125, 0.25, 0.5), seconds=0.5)
     assert 1.8 <= r["slope"] <= 2.2, r
     rel = np.asarray(r["max_abs_difference"]) / np.asarray(r["max_abs_linear"])
@@ -124,23 +141,23 @@ def test_small_perturbations_approach_the_linear_fom_quadratically(model):
     assert np.all(np.diff(rel) > 0.0)  # and the relative difference grows with the offset
 
 
-def test_newton_converges_with_refreshes_far_from_trim_and_refuses_what_it_cannot(model):
-    _, _, aircraft = model
+def test_newton_converges_with_refreshes_far_from_trim_and_refuses_what_it_cannot(models):
+    _, _, aircraft = models
     rng = np.random.default_rng(11)
     x = _state(aircraft, rng, scale=0.5)
     x[6:] = 0.0
-    plant = _plant(model)
+    plant = _plant(models)
     z, it = plant.step(x, np.array([10.0, 2.0]))
     resid = plant._e * (z - x) - plant.dt * aircraft.rhs(z, np.array([10.0, 2.0]))
     assert np.abs(resid).max() <= 1e-6 * np.abs(plant.dt * aircraft.rhs(x, np.zeros(2))).max()
     assert it <= plant.max_iterations
-    stuck = _plant(model, max_iterations=1, refresh_after=None)
+    stuck = _plant(models, max_iterations=1, refresh_after=None)
     with pytest.raises(NonlinearPlantError, match="did not converge"):
         stuck.step(x, np.array([10.0, 2.0]))
 
 
-def test_the_file_round_trips_and_refuses_another_fom(model, tmp_path):
-    build, fom, aircraft = model
+def test_the_file_round_trips_and_refuses_another_fom(models, tmp_path):
+    build, fom, aircraft = models
     path = write_nonlinear_aircraft(build, fom, tmp_path)
     loaded, digest = load_nonlinear_aircraft(path)
     assert digest == fom_digest(fom)

@@ -1,14 +1,15 @@
-"""The main job on the default model (about 4 min from an empty cache, in CI too).
+"""The main job on the 2-D section (about 4 min from an empty cache, in CI too).
 
-What issue 3 asks to be shown on the default model: A_eps stable on the full-size
-error system, the Table 1 analogue, and scenario A converging with no constraint
-violated, the nominal plans inside the tightened sets and the observed errors below
-their bounds. And what issue 13 asks: the default job does not change. Its figures
-are compared with ``tests/data/default_job_golden.json`` (trim, reduction, Table 1,
-the closed-loop margins), written from the report of the commit it names; a change
-that moves them beyond round-off fails here until the file is rewritten on purpose::
+What issue 3 asks to be shown on the section: A_eps stable on the full-size error
+system, the Table 1 analogue, and scenario A converging with no constraint violated,
+the nominal plans inside the tightened sets and the observed errors below their
+bounds. And what issue 13 asks: the section's job does not change (it was the default
+job until the 3-D wing became the default, issue 14). Its figures are compared with
+``tests/data/section2d_job_golden.json`` (trim, reduction, Table 1, the closed-loop
+margins), written from the report of the commit it names; a change that moves them
+beyond round-off fails here until the file is rewritten on purpose::
 
-    UAV_ROMPC_WRITE_GOLDEN=1 .venv/bin/python -m pytest tests/test_pipeline_default.py
+    UAV_ROMPC_WRITE_GOLDEN=1 .venv/bin/python -m pytest tests/test_pipeline_section2d.py
 """
 
 import json
@@ -22,7 +23,7 @@ from conftest import OFFLINE_CACHE
 
 from offline.cli import main
 
-GOLDEN = Path(__file__).parent / "data" / "default_job_golden.json"
+GOLDEN = Path(__file__).parent / "data" / "section2d_job_golden.json"
 # the offline figures are deterministic sums: round-off; the closed-loop margins pass
 # through 8,000 QP solves and an active-set decision each: round-off amplified
 OFFLINE_RTOL, CLOSED_LOOP_RTOL = 1e-9, 1e-6
@@ -35,8 +36,9 @@ ROM_FIGURES = (
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    cache = OFFLINE_CACHE  # shared with the cfd_default fixture (tests/conftest.py)
-    assert main(["run", "--quick", "--out", str(out), "--cache", str(cache)]) == 0
+    cache = OFFLINE_CACHE  # shared with the cfd_section_level2 fixture (tests/conftest.py)
+    argv = ["run", "--quick", "--set", "cfd.model=section2d", "--out", str(out)]
+    assert main([*argv, "--cache", str(cache)]) == 0
     return json.loads((out / "report.json").read_text()), out
 
 

@@ -1,5 +1,5 @@
 """The section's reference figures beside the wing's (offline/reports/section2d_reference.py)
-are those of the section's committed default job (tests/data/default_job_golden.json)."""
+are those of the section's committed default job (tests/data/section2d_job_golden.json)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from offline.reports.section2d_reference import SECTION2D_DIFFERENCE, SECTION2D_TRIM
 
-GOLDEN = Path(__file__).parent / "data" / "default_job_golden.json"
+GOLDEN = Path(__file__).parent / "data" / "section2d_job_golden.json"
 
 
 def test_the_reference_is_the_sections_committed_default_job():

@@ -2,7 +2,7 @@
 
 What ``./run.sh`` gives on the NACA 0012 section (mesh level 2, n_CFD 10,240, LQR gains,
 bounds over the nominal's own box): the glideslope trim and the Table 1 analogue's error
-bounds (SI).  Copies of ``tests/data/default_job_golden.json``; the golden test of the
+bounds (SI).  Copies of ``tests/data/section2d_job_golden.json``; the golden test of the
 section's job (``tests/test_section2d_reference.py``) fails when they drift apart, so a
 change of the section's figures is a change here too.
 """

@@ -3,11 +3,17 @@ ingredients, the QP data, scenario data and the controller bundle the nodes load
 
 Cached as one bundle keyed by the fluid model's key and the whole synthesis
 configuration: a second run with the same configuration loads it in a second.
+
+The fluid kernel needs only the FOM, so the main job starts it before the ROM stage,
+in a thread beside it (:func:`start_fluid_kernel`; SuperLU's solves release the GIL).
+On the 3-D wing it is about 46 s of one core that the ROM stage's balanced truncation
+and check grid would otherwise wait for in this stage.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -17,6 +23,7 @@ import numpy as np
 
 from offline.aero_model import AeroVehicleModel
 from offline.artifacts import code_digest, config_hash
+from offline.fom import assemble_fom
 from offline.progress import progress_bar
 from offline.synthesis.gain_design import parameter_names
 from offline.synthesis.gain_stage import build_gain_stage
@@ -36,6 +43,7 @@ from rompc_core.controller_bundle import (
 from rompc_core.estimator import ReducedOrderEstimator
 from rompc_core.fluid_kernel import FluidKernel, fluid_kernel
 from rompc_core.nominal import NominalROM
+from rompc_core.nonlinear_plant import fom_digest
 from rompc_core.plant import ConvolutionPlant
 from rompc_core.scenarios import SCENARIO_B_LEAD, flight_from_meta, scenario_b
 from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
@@ -67,6 +75,51 @@ class ControllerStage:
     cached: bool
 
 
+class BackgroundKernel:
+    """:func:`rompc_core.fluid_kernel.fluid_kernel` of a FOM, computed in a thread;
+    :meth:`result` waits for it and checks that it is the kernel of the FOM the stage
+    asks for (:func:`fom_digest`). Not a daemon thread: a job that fails before the
+    controller stage waits for it at exit (at most the kernel's time) and keeps its exit
+    code (a daemon thread still running at interpreter shutdown can turn it into 120)."""
+
+    def __init__(self, fom, h: float, order: np.ndarray, max_lags: int) -> None:
+        self.digest, self.h, self.max_lags = fom_digest(fom), float(h), int(max_lags)
+        self._kernel: FluidKernel | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(fom, order), name="fluid-kernel")
+        self._thread.start()
+
+    def _run(self, fom, order) -> None:
+        try:
+            self._kernel = fluid_kernel(fom, self.h, order, max_lags=self.max_lags)
+        except Exception as exc:  # noqa: BLE001 (re-raised by result() in the stage's thread)
+            self._error = exc
+
+    def result(self, fom, h: float, max_lags: int) -> FluidKernel | None:
+        """The kernel, if it is that of ``fom`` at ``(h, max_lags)`` (else None)."""
+        if (fom_digest(fom), float(h), int(max_lags)) != (self.digest, self.h, self.max_lags):
+            return None
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._kernel
+
+
+def start_fluid_kernel(
+    model: AeroVehicleModel, config: SynthesisConfig, cache: Path | None
+) -> BackgroundKernel | None:
+    """Start the fluid kernel of the controller stage now, in a thread (module docstring),
+    unless the stage's bundle is cached and will not need it."""
+    path = cache / f"controller-{synthesis_key(model, config)}.npz" if cache else None
+    if path is not None and path.is_file():
+        return None
+    cs = config.control
+    log.info("controller: fluid kernel started beside the ROM stage")
+    return BackgroundKernel(
+        assemble_fom(model.aero), cs.substep, model.fluid_order, cs.substeps * cs.tau
+    )
+
+
 def _scenario_b(model: AeroVehicleModel, stage: ROMStage, kernel: FluidKernel):
     """Scenario B (paper V.C.2): the FOM's and the ROM's steady states of the
     V = 35 m/s, gamma = -2 deg flight, and the loads of the FOM's fluid state."""
@@ -88,8 +141,11 @@ def build_controller_stage(
     config: SynthesisConfig,
     cache: Path | None,
     out_bundle: Path | None = None,
+    kernel_job: BackgroundKernel | None = None,
 ) -> ControllerStage:
-    """Everything after the ROM; writes the bundle to ``out_bundle`` (and the cache)."""
+    """Everything after the ROM; writes the bundle to ``out_bundle`` (and the cache).
+    ``kernel_job``: the fluid kernel started by :func:`start_fluid_kernel` (used if it
+    is this stage's: the same FOM, substep and lags)."""
     key = synthesis_key(model, config)
     path = cache / f"controller-{key}.npz" if cache else None
     if path is not None and path.is_file():
@@ -108,9 +164,13 @@ def build_controller_stage(
     n, m = rom.Br.shape
 
     t0 = time.perf_counter()
-    log.info("controller: fluid kernel of the backward-Euler FOM at h = %g s", h)
-    kernel = fluid_kernel(stage.fom, h, model.fluid_order, max_lags=cs.substeps * cs.tau)
-    seconds["fluid_kernel"] = time.perf_counter() - t0
+    max_lags = cs.substeps * cs.tau
+    kernel = None if kernel_job is None else kernel_job.result(stage.fom, h, max_lags)
+    if kernel is None:
+        log.info("controller: fluid kernel of the backward-Euler FOM at h = %g s", h)
+        kernel = fluid_kernel(stage.fom, h, model.fluid_order, max_lags=max_lags)
+    seconds["fluid_kernel"] = time.perf_counter() - t0  # the wait, if started earlier
+    seconds["fluid_kernel_compute"] = kernel.seconds
 
     t0 = time.perf_counter()
     gstage = build_gain_stage(

@@ -69,6 +69,16 @@ class CellGeometry:
         return {name: getattr(self, name) for name in ARRAYS}
 
 
+def check_shapes(arrays: dict[str, np.ndarray], shapes: dict, where: str) -> None:
+    """ValueError naming the first array of ``shapes`` with another shape or a
+    non-finite entry (the 2-D and the 3-D geometry's loaders)."""
+    for name, shape in shapes.items():
+        if arrays[name].shape != shape:
+            raise ValueError(f"{where}: {name} must have shape {shape}, got {arrays[name].shape}")
+        if not np.all(np.isfinite(arrays[name])):
+            raise ValueError(f"{where}: {name} has non-finite entries")
+
+
 def geometry_from_arrays(arrays: dict[str, np.ndarray], where: str = "geometry") -> CellGeometry:
     """A :class:`CellGeometry` from stored arrays, with the shapes checked (ValueError
     naming the array and the expected shape)."""
@@ -85,11 +95,7 @@ def geometry_from_arrays(arrays: dict[str, np.ndarray], where: str = "geometry")
         "jface_mid": (2, ni, nj + 1), "iface_normal": (2, ni, nj),
         "iface_length": (ni, nj), "iface_mid": (2, ni, nj), "wall_distance": (ni, 2),
     }  # fmt: skip
-    for name, shape in shapes.items():
-        if a[name].shape != shape:
-            raise ValueError(f"{where}: {name} must have shape {shape}, got {a[name].shape}")
-        if not np.all(np.isfinite(a[name])):
-            raise ValueError(f"{where}: {name} has non-finite entries")
+    check_shapes(a, shapes, where)
     if np.any(a["area"] <= 0.0):
         raise ValueError(f"{where}: area must be positive (a folded cell)")
     return CellGeometry(**a)

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rompc_core.euler.geometry import check_shapes
+
 #: the geometry's arrays, in the order of the dataclass fields
 ARRAYS = (
     "nodes",
@@ -94,11 +96,7 @@ def geometry3d_from_arrays(
         "kface_area": faces_k, "kface_centre": faces_k, "kface_moment": faces_k,
         "y_stations": (nk + 1,),
     }  # fmt: skip
-    for name, shape in shapes.items():
-        if a[name].shape != shape:
-            raise ValueError(f"{where}: {name} must have shape {shape}, got {a[name].shape}")
-        if not np.all(np.isfinite(a[name])):
-            raise ValueError(f"{where}: {name} has non-finite entries")
+    check_shapes(a, shapes, where)
     if np.any(a["volume"] <= 0.0):
         raise ValueError(f"{where}: volume must be positive (a folded cell)")
     if isinstance(k_tip, bool) or not isinstance(k_tip, int | np.integer) or not 0 < k_tip <= nk:
