@@ -6,8 +6,8 @@ configuration: a second run with the same configuration loads it in a second.
 
 The fluid kernel needs only the FOM, so the main job starts it before the ROM stage,
 in a thread beside it (:func:`start_fluid_kernel`; SuperLU's solves release the GIL).
-On the 3-D wing it is about 46 s of one core that the ROM stage's balanced truncation
-and check grid would otherwise wait for in this stage.
+On the 3-D wing it is about 20 s of two threads (about 40 s of one core) that this
+stage would otherwise wait for after the ROM stage (docs/benchmarks.md).
 """
 
 from __future__ import annotations

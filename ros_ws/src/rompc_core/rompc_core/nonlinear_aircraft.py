@@ -11,7 +11,7 @@ and the descriptor form ``E x' = g(x, u, d)`` with ``E = diag(I_3, M, A0)``::
     xi'      = xi_dot
     M xi_dot' = f_cfd(w, xi, xi_dot) + f_par(xi_dot) + f_grav + f_thr(T, theta)
                 + [0, 0, M_c + T dz] + d
-    A0 dw'   = -(L^2 / t_s) F(w, S_xi xi, S_rate xi_dot)
+    A0 dw'   = -(L^d / t_s) F(w, S_xi xi, S_rate xi_dot)     (d = 2 or 3, below)
 
 * ``F`` and ``f_cfd`` are the residual and the wall loads on the rigidly moved mesh,
   scaled to SI exactly as :mod:`offline.cfd.linearise` scales their derivatives
@@ -58,7 +58,6 @@ from rompc_core.euler.geometry3d import CellGeometry3D
 from rompc_core.euler.jacobian import colour_cells
 from rompc_core.euler.residual import EulerResidual, FlowCondition
 from rompc_core.euler.residual3d import EulerResidual3D
-from rompc_core.sparse_lu import grid_permutation
 from rompc_core.vehicle import N_RIGID
 
 
@@ -185,12 +184,9 @@ class NonlinearAircraft:
 
     def fluid_order(self) -> np.ndarray:
         """The fill-reducing order of the fluid unknowns that the model's FOM was
-        factorised in (:mod:`rompc_core.sparse_lu`): the 2-D grid's nested dissection, or
-        the 3-D cell graph's (``EulerResidual3D.fill_order``, as ``offline.aero_model``)."""
-        if self.dimension == 3:
-            return self.problem.fill_order()
-        g = self.problem.mesh
-        return grid_permutation(g.ni, g.nj)
+        factorised in (:mod:`rompc_core.sparse_lu`): the residual's own ``fill_order``,
+        the 2-D grid's or the 3-D cell graph's nested dissection (as ``offline.aero_model``)."""
+        return self.problem.fill_order()
 
     def _derivatives(self, w: np.ndarray, xi: np.ndarray, rate: np.ndarray):
         p = self.problem

@@ -42,6 +42,8 @@ FIELDS = (*geometry.ARRAYS, "w0")
 FIELDS_3D = (*geometry3d.ARRAYS, "w0")
 META = ("constants", "flux", "fom_digest")
 META_3D = (*META, "geometry")
+#: each schema's fields and meta keys
+LAYOUTS = {SCHEMA: (FIELDS, META), SCHEMA_3D: (FIELDS_3D, META_3D)}
 
 
 def save_nonlinear_aircraft(
@@ -56,11 +58,10 @@ def save_nonlinear_aircraft(
     """Write the file (atomically); ``fom``: the linear FOM at the same trim."""
     arrays = dict(mesh.arrays(), w0=np.asarray(w0, dtype=float).ravel())
     meta = {"constants": constants.as_dict(), "flux": asdict(flux), "fom_digest": fom_digest(fom)}
-    if isinstance(mesh, CellGeometry3D):
+    schema = SCHEMA_3D if isinstance(mesh, CellGeometry3D) else SCHEMA
+    if schema == SCHEMA_3D:
         meta["geometry"] = {"k_tip": int(mesh.k_tip), "mac": float(mesh.mac)}
-        fields, meta_keys, schema = FIELDS_3D, META_3D, SCHEMA_3D
-    else:
-        fields, meta_keys, schema = FIELDS, META, SCHEMA
+    fields, meta_keys = LAYOUTS[schema]
     save_schema_bundle(
         path, arrays, meta, config, fields=fields, meta_keys=meta_keys, schema=schema,
         what="nonlinear aircraft",
@@ -69,14 +70,13 @@ def save_nonlinear_aircraft(
 
 def load_nonlinear_aircraft(path: str | os.PathLike) -> tuple[NonlinearAircraft, str]:
     """``(aircraft, fom_digest)`` from the file; :class:`BundleError` names what is wrong."""
-    three_d = os.path.isfile(path) and bundle_schema(path) == SCHEMA_3D
+    # the 3-D schema by its header; anything else (a missing file too) is checked as 2-D
+    schema = SCHEMA_3D if bundle_schema(path) == SCHEMA_3D else SCHEMA
+    fields_, meta_keys = LAYOUTS[schema]
     b = load_schema_bundle(
-        path,
-        fields=FIELDS_3D if three_d else FIELDS,
-        meta_keys=META_3D if three_d else META,
-        schema=SCHEMA_3D if three_d else SCHEMA,
+        path, fields=fields_, meta_keys=meta_keys, schema=schema,
         missing_hint="python -m offline.cli run writes it next to the controller bundle",
-    )
+    )  # fmt: skip
     const = b.meta["constants"]
     names = {f.name for f in fields(AircraftConstants)}
     if not isinstance(const, dict) or set(const) != names:
@@ -86,7 +86,7 @@ def load_nonlinear_aircraft(path: str | os.PathLike) -> tuple[NonlinearAircraft,
     if not isinstance(flux, dict) or set(flux) != flux_names:
         raise BundleError(f"{path}: meta flux must hold exactly {', '.join(sorted(flux_names))}")
     try:
-        if three_d:
+        if schema == SCHEMA_3D:
             info = b.meta["geometry"]
             if not isinstance(info, dict) or set(info) != {"k_tip", "mac"}:
                 raise ValueError("meta geometry must hold exactly k_tip, mac")

@@ -5,10 +5,9 @@
 (:func:`rompc_core.euler.flux.roe_flux`, the 2-D scheme's flux with three velocity
 components) times the face area, on second-order MUSCL states
 (:func:`rompc_core.euler.reconstruction.muscl_pair`, index space, every direction).  The
-face's grid speed is its exact swept volume per area, ``(v(x_f).S + omega.M) / |S|``
-(docs/cfd.md section 19), which makes the scheme preserve a
-uniform flow on the rigidly moving mesh to roundoff (the geometric conservation law,
-docs/cfd.md section 19).
+face's grid speed is its exact swept volume per area, ``(v(x_f).S + omega.M) / |S|``,
+which makes the scheme preserve a uniform flow on the rigidly moving mesh to roundoff
+(the geometric conservation law, docs/cfd.md section 19).
 
 The mesh is a :class:`rompc_core.euler.geometry3d.CellGeometry3D` (or the generator's
 ``offline.cfd3d.mesh.Mesh3D``, which has the same attributes), so the nonlinear
