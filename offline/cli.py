@@ -17,6 +17,7 @@ import logging
 import os
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -117,19 +118,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     synthesis = synthesis_config_from_dict(data, model=None if imported else cfd_model_name(data))
     cache = None if args.no_cache else Path(args.cache)
     build = None
+    from offline.synthesis.controller_stage import start_fluid_kernel
+
     log.info("stage cfd")  # the stage markers that bench.scale attributes memory by
     if args.model is not None:
         model, cfd_section, cfd_md = _imported_model(args.model, data)
+        kernel_job = start_fluid_kernel(model, synthesis, cache)  # beside the ROM stage
     else:
-        build, cfd_section, cfd_md = _cfd_model(config, cache, out, args)
+        build, cfd_checks = _cfd_model(config, cache, out, args)
         from offline.aero_model import model_from_cfd, model_from_wing3d
 
         model = model_from_cfd(build) if isinstance(build, CFDBuild) else model_from_wing3d(build)
+        # beside the CFD checks and the ROM stage
+        kernel_job = start_fluid_kernel(model, synthesis, cache)
+        cfd_section, cfd_md = cfd_checks()
     from offline.reports.rom_report import rom_report
-    from offline.synthesis.controller_stage import start_fluid_kernel
     from offline.synthesis.rom_stage import build_rom_stage
 
-    kernel_job = start_fluid_kernel(model, synthesis, cache)  # beside the ROM stage
     log.info("stage rom")
     rom_stage = build_rom_stage(model, synthesis, cache, _cluster_spec(args))
     rom_section, rom_md = rom_report(rom_stage, out)
@@ -256,16 +261,20 @@ def _settling_target(tight_section: dict, sc_section: dict) -> None:
 
 
 def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
-    """Our CFD build (built or cached) and the ``cfd`` report section: the 2-D section
-    or, with ``cfd.model = wing3d``, the 3-D wing."""
+    """Our CFD build (built or cached) and the function that makes its ``cfd`` report
+    section: the 2-D section or, with ``cfd.model = wing3d``, the 3-D wing. The wing's
+    panel-method reference needs only the geometry, so it runs in a thread beside the
+    build (the trim's factorisations release the GIL)."""
     from offline.cfd3d.build import Wing3DConfig, build_wing3d_model
 
     if isinstance(config, Wing3DConfig):
-        from offline.reports.wing3d_report import wing3d_report
+        from offline.reports.wing3d_report import panel_reference, wing3d_report
 
+        pool = ThreadPoolExecutor(1, thread_name_prefix="panel-method")
+        panel = pool.submit(panel_reference, config)
+        pool.shutdown(wait=False)
         build3d = build_wing3d_model(config, cache_dir=cache)
-        section, md = wing3d_report(build3d, out, seed=args.seed)
-        return build3d, section, md
+        return build3d, lambda: wing3d_report(build3d, out, seed=args.seed, panel=panel.result())
     from offline.reports.cfd_report import cfd_report
 
     build = build_cfd_model(config, cache_dir=cache)
@@ -274,8 +283,7 @@ def _cfd_model(config, cache: Path | None, out: Path, args: argparse.Namespace):
     levels = tuple(sorted({1, 2, 3, config.mesh.level}))
     if args.quick:
         levels = (config.mesh.level,)
-    section, md = cfd_report(build, out, seed=args.seed, convergence_levels=levels)
-    return build, section, md
+    return build, lambda: cfd_report(build, out, seed=args.seed, convergence_levels=levels)
 
 
 def _imported_model(path: str, data: dict):

@@ -15,7 +15,7 @@ import yaml
 from offline.cfd.build import CFDConfig
 from offline.cfd.mesh import MeshSpec
 from offline.cfd.steady import SteadyOptions
-from offline.cfd3d.build import Wing3DConfig, Wing3DOptions
+from offline.cfd3d.build import WING_STEADY, Wing3DConfig, Wing3DOptions
 from offline.cfd3d.mesh import Mesh3DSpec
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from offline.uav import FlightCondition, UAVParams
@@ -80,9 +80,11 @@ _SYNTHESIS_SECTIONS = {
 }
 
 
-def _build(section: str, cls: type, values: Any) -> Any:
+def _build(section: str, cls: type, values: Any, base: Any = None) -> Any:
+    """``cls`` from the mapping ``values``; the keys it does not give keep the
+    defaults of ``base`` (an instance of ``cls``) or of ``cls``."""
     if values is None:
-        return cls()
+        return cls() if base is None else base
     if not isinstance(values, dict):
         raise ConfigError(f"config: {section} must be a mapping, got {type(values).__name__}")
     known = {f.name: f for f in dataclasses.fields(cls)}
@@ -107,7 +109,7 @@ def _build(section: str, cls: type, values: Any) -> Any:
             value = float(value)
         typed[key] = value
     try:
-        return cls(**typed)
+        return cls(**typed) if base is None else dataclasses.replace(base, **typed)
     except ValueError as exc:
         raise ConfigError(f"config: {exc}") from exc
 
@@ -130,7 +132,11 @@ def cfd_model_config_from_dict(data: dict | None) -> CFDConfig | Wing3DConfig:
     if choice.model == "section2d":
         return cfd_config_from_dict({k: v for k, v in data.items() if k != "cfd"})
     _check_top_level(data, {"cfd", "mesh3d", "wing3d", *_SHARED_SECTIONS})
-    shared = {name: _build(name, cls, data.get(name)) for name, cls in _SHARED_SECTIONS.items()}
+    defaults = {"steady": WING_STEADY}  # the wing's own steady tolerance
+    shared = {
+        name: _build(name, cls, data.get(name), defaults.get(name))
+        for name, cls in _SHARED_SECTIONS.items()
+    }
     options = _build("wing3d", Wing3DOptions, data.get("wing3d"))
     mesh = _build("mesh3d", Mesh3DSpec, data.get("mesh3d"))
     try:

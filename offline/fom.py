@@ -18,6 +18,8 @@ The fluid subsystem that balanced truncation reduces (paper III.E, V.A) is
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -107,6 +109,7 @@ def rightmost_eigenvalues(
     shifts: tuple[float, ...] = (0.5, 0.01, -3.0),
     k: int = 8,
     n_head: int = N_RIGID,
+    workers: int = 3,
 ) -> np.ndarray:
     """Eigenvalues of sparse ``a`` nearest each shift (shift-invert), by decreasing real part.
 
@@ -118,17 +121,36 @@ def rightmost_eigenvalues(
     keep the factorisations real (SuperLU's complex LU is about 20 times slower
     here); the eigenvalues nearest a real shift include the complex pairs of the
     slow rigid-body/fluid modes.
+
+    The shifts run in up to ``workers`` threads: SuperLU's factorisation and solves
+    release the GIL (two factorisations of the wing's fluid matrix took 4.72 s in two
+    threads against 9.30 s one after the other), and ARPACK (scipy's C port) keeps its
+    state per call; each shift's start vector is seeded, so the result does not depend on
+    the threads.
     """
-    found = []
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise ValueError(f"rightmost_eigenvalues: workers must be an integer >= 1, got {workers!r}")
     n = a.shape[0]
-    for sigma in shifts:
+
+    def near(sigma: float) -> np.ndarray:
         lu = BorderedLU(a - sigma * sp.eye(n), order, n_head=n_head)
         opinv = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
-        found.append(
-            spla.eigs(
-                a, k=k, sigma=sigma, which="LM", OPinv=opinv, return_eigenvectors=False, tol=1e-9
-            )
+        return spla.eigs(
+            a,
+            k=k,
+            sigma=sigma,
+            which="LM",
+            OPinv=opinv,
+            return_eigenvectors=False,
+            tol=1e-9,
+            rng=np.random.default_rng(0),  # ARPACK's start vector, seeded
         )
+
+    if workers == 1 or len(shifts) == 1:
+        found = [near(sigma) for sigma in shifts]
+    else:
+        with ThreadPoolExecutor(min(workers, len(shifts))) as pool:
+            found = list(pool.map(near, shifts))
     lam = np.concatenate(found)
     lam = lam[lam.imag >= -1e-9 * np.maximum(np.abs(lam), 1.0)]
     lam = np.unique(np.round(lam, 7))

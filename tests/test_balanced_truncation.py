@@ -169,6 +169,23 @@ def test_shifted_solver_and_nested_dissection():
     assert solver.n_factorizations == 2
 
 
+def test_shifted_solver_diagonal_pivots_fall_back_to_partial_pivoting():
+    """The default diagonal pivots fail on a matrix whose diagonal vanishes at the shift
+    (a rotation block: no stable LU without row swaps); the backward-error check catches
+    it and the solve is redone with partial pivoting, accurately."""
+    rng = np.random.default_rng(5)
+    n = 40
+    rot = sp.kron(sp.identity(n // 2), sp.csr_matrix([[0.0, 1.0], [-1.0, 0.0]]))
+    a = (rot + 1e-14 * sp.identity(n)).tocsr()
+    e = sp.identity(n, format="csr")
+    b = rng.standard_normal((n, 2))
+    solver = ShiftedSolver(a, e)
+    assert solver.pivot_threshold == 0.0
+    x = solver.solve(0.0, b)  # A + 0 E = A: the diagonal is 1e-14
+    assert np.allclose(a.toarray() @ x, b, rtol=0, atol=1e-12 * np.abs(b).max())
+    assert solver.n_factorizations == 2  # the diagonal one, then the pivoted one
+
+
 # ---------------------------------------------------------- analytic Gramians
 
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 import pytest
 
 from offline.cfd.build import CFDConfig
-from offline.cfd3d.build import DEFAULT_CD0, Wing3DConfig
+from offline.cfd.steady import SteadyOptions
+from offline.cfd3d.build import DEFAULT_CD0, WING_STEADY, Wing3DConfig
 from offline.config import (
     ConfigError,
     cfd_config_from_dict,
@@ -36,6 +37,22 @@ def test_the_wing_is_the_default_and_the_section_is_chosen_with_its_sections():
     assert config.mesh.level == 0 and config.mesh.farfield_mac == 30.0
     assert config.cd0 == 0.1 and config.flight.v0 == 28.0
     assert cfd_model_config_from_dict({"cfd": {"model": "wing3d"}}).cd0 == DEFAULT_CD0
+
+
+def test_the_wing_has_its_own_steady_tolerance_under_what_the_configuration_sets():
+    """The wing's steady solves stop at 1e-10 (its roundoff floor is about 1e-11,
+    ``WING_STEADY``); the section keeps the shared 1e-11; given keys override either,
+    and the others keep the model's defaults."""
+    assert cfd_model_config_from_dict({}).steady == WING_STEADY
+    assert WING_STEADY.rel_tol == 1e-10
+    assert Wing3DConfig().steady == WING_STEADY
+    section = cfd_model_config_from_dict({"cfd": {"model": "section2d"}})
+    assert section.steady == SteadyOptions() and section.steady.rel_tol == 1e-11
+    wing = cfd_model_config_from_dict({"steady": {"max_iter": 30}})
+    assert wing.steady.rel_tol == 1e-10 and wing.steady.max_iter == 30
+    assert cfd_model_config_from_dict({"steady": {"rel_tol": 1e-9}}).steady.rel_tol == 1e-9
+    with pytest.raises(ConfigError, match="steady.rel_tol"):
+        cfd_model_config_from_dict({"steady": {"rel_tol": 2.0}})
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,9 @@ from offline.reports.scenario_report import fly, named, plan_violation
 from offline.synthesis.controller_stage import build_controller_stage
 from offline.synthesis.settings import ControlSettings, ROMSettings, SynthesisConfig
 from rompc_core.assembly import loop_parts, scenario_from_bundle
+from rompc_core.scenarios import flight_from_meta, scenario_b
 from rompc_core.simulator import metrics
+from rompc_core.vehicle import N_RIGID
 
 # the paper's tau = 1000; order 8 keeps the LPs small (16 variables per step); the same
 # configuration as the session fixture bundle_level1
@@ -120,6 +122,17 @@ def test_the_kernel_started_beside_the_rom_stage_is_the_stages_own(aero_level1, 
     assert job.result(fom, 2.0 * cs.substep, lags) is None  # another substep
     other = dataclasses.replace(fom, A=fom.A * (1.0 + 1e-12))
     assert job.result(other, cs.substep, lags) is None  # another FOM
+    # then scenario B's loads, for exactly the fluid state the stage's scenario B has
+    sc = scenario_b(
+        fom, rom_level1.rom.Ar, rom_level1.rom.Br, **flight_from_meta(aero_level1.aero.meta),
+        order=aero_level1.fluid_order,
+    )  # fmt: skip
+    w0 = sc.xf0[N_RIGID:]
+    free = job.free_response(got, w0)
+    np.testing.assert_array_equal(free, got.free_response(w0, got.lags))
+    assert np.abs(free).max() > 0.0
+    assert job.free_response(got, w0 * (1.0 + 1e-12)) is None  # another state
+    assert job.free_response(ref, w0) is None  # another kernel object
 
 
 def test_no_kernel_is_started_for_a_cached_stage(aero_level1, rom_level1, stage, tmp_path):

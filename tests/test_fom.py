@@ -1,6 +1,7 @@
 """The FOM of eqs. (5)-(6): block structure, standard form, bordered solves, spectrum."""
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from offline.fom import assemble_fom, fluid_subsystem, rightmost_eigenvalues, standard_form
@@ -50,7 +51,13 @@ def test_bordered_lu_solves_fom_shaped_systems_exactly(cfd_level1):
 def test_positions_are_integrators_and_the_rest_is_reported(cfd_level1):
     mesh = cfd_level1.mesh
     a, _, _ = standard_form(assemble_fom(cfd_level1.model))
-    lam = rightmost_eigenvalues(a, grid_permutation(mesh.ni, mesh.nj))
+    order = grid_permutation(mesh.ni, mesh.nj)
+    lam = rightmost_eigenvalues(a, order)
     # the loads do not depend on where the wing is: p_x and p_z are pure integrators
     assert np.sum(np.abs(lam) < 1e-8) >= 1
     assert lam[0].real >= -1e-8
+    # the shifts in threads (the default) give what one after the other gives, bit for
+    # bit: each shift's ARPACK start vector is seeded
+    np.testing.assert_array_equal(rightmost_eigenvalues(a, order, workers=1), lam)
+    with pytest.raises(ValueError, match="workers"):
+        rightmost_eigenvalues(a, order, workers=0)

@@ -200,7 +200,7 @@ def fluid_eigenvalues(
             opinv = spla.LinearOperator(op.shape, matvec=lu.solve, dtype=op.dtype)
         vals = spla.eigs(
             op, k=k, sigma=sigma, which="LM", return_eigenvectors=False, tol=1e-8, OPinv=opinv,
-            ncv=min(ncv, op.shape[0] - 1),
+            ncv=min(ncv, op.shape[0] - 1), rng=np.random.default_rng(0),  # seeded start vector
         )  # fmt: skip
         found.append(vals)
     lam = np.concatenate(found)

@@ -87,13 +87,22 @@ class Wing3DOptions:
             raise ValueError(f"wing3d.cd0 must be in [0, 1], got {self.cd0}")
 
 
+#: The wing's steady tolerance. Its residual's roundoff floor on the default mesh is
+#: about 1e-11 of the free stream's (chord steps stall at 1.0-1.7e-11, a fresh Newton
+#: step reaches 0.9e-11), so the shared 1e-11 cost every trim solve after the first a
+#: factorisation that only moved the residual along that floor; at 1e-10 the trim ends
+#: on chord steps, three factorisations fewer, its force imbalance 2e-8 N of a 171 N
+#: weight (docs/cfd.md section 20).
+WING_STEADY = SteadyOptions(rel_tol=1e-10)
+
+
 @dataclass(frozen=True)
 class Wing3DConfig:
     """Everything that determines the 3-D model (and so its cache key)."""
 
     mesh: Mesh3DSpec = field(default_factory=Mesh3DSpec)
     flux: FluxOptions = field(default_factory=FluxOptions)
-    steady: SteadyOptions = field(default_factory=SteadyOptions)
+    steady: SteadyOptions = WING_STEADY
     flight: FlightCondition = field(default_factory=FlightCondition)
     cd0: float = DEFAULT_CD0
     vehicle: FlyingWing = field(default_factory=FlyingWing)

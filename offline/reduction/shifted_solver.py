@@ -2,9 +2,15 @@
 
 **Factorisations.**  One sparse LU of ``A + p E`` per distinct shift (complex for
 complex shifts), after a fill-reducing nested-dissection ordering of the pattern of
-``A + E`` computed once (:func:`rompc_core.sparse_lu.nested_dissection`) and with threshold pivoting;
-the first solve with every factorisation is checked by its backward error and a
-factorisation that fails it is redone with partial pivoting.  Fixed (cyclic)
+``A + E`` computed once (:func:`rompc_core.sparse_lu.nested_dissection`), with diagonal
+pivots by default (``pivot_threshold = 0``), as the other sparse LUs of the fluid
+(:mod:`rompc_core.sparse_lu`); the first solve with every factorisation is checked by
+its backward error and a factorisation that fails it is redone with partial pivoting.
+Threshold pivoting (``pivot_threshold = 0.01``, the default until 2026-12-25) swapped
+rows of the wing's ``i omega E - A`` up to ``omega`` = 100 and filled 28-30 M
+nonzeros in L + U instead of the 17.0 M of the ordering, 10-11 s a factorisation
+instead of about 4 s; with diagonal pivots every point of the ROM stage's check grid
+passed the backward-error check (docs/benchmarks.md).  Fixed (cyclic)
 shifts keep their factors; projection shifts are dropped after their last use.
 (On a loaded machine threaded OpenBLAS makes SuperLU's complex factorisations many
 times slower; a single BLAS thread, ``OPENBLAS_NUM_THREADS=1``, is the faster
@@ -53,7 +59,7 @@ class ShiftedSolver:
         E=None,
         *,
         ordering: str = "nd",
-        pivot_threshold: float = 0.01,
+        pivot_threshold: float = 0.0,
         backward_tol: float = 1e-11,
     ) -> None:
         self.A = _as_square_sparse("A", A)

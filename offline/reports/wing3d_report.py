@@ -22,7 +22,8 @@ import numpy as np
 from offline.cfd.build import peak_rss_mb
 from offline.cfd.verify import jacobian_errors, linear_vs_nonlinear
 from offline.cfd3d import panel_method
-from offline.cfd3d.build import Wing3DBuild
+from offline.cfd3d.build import Wing3DBuild, Wing3DConfig
+from offline.cfd3d.mesh import HalfWing
 from offline.cfd3d.verify import wing_characteristics
 from offline.reports import wing3d_figures
 from offline.reports.section2d_reference import SECTION2D_TRIM
@@ -78,8 +79,22 @@ def committed_convergence(build: Wing3DBuild, path: Path = CONVERGENCE_RESULT) -
     }
 
 
-def wing3d_report(build: Wing3DBuild, out_dir: Path, seed: int = 0) -> tuple[dict, str]:
-    """Run the wing's checks; return the ``cfd`` section and its Markdown."""
+def panel_reference(config: Wing3DConfig) -> panel_method.PanelResult:
+    """The thick-wing reference of the report: the panel method on the meshed half wing
+    of ``config`` (its geometry and Mach number only, so the main job computes it in a
+    thread beside the CFD build)."""
+    half = HalfWing.equivalent(config.vehicle, config.mesh.cap_width)
+    return panel_method.solve_wing(half=half, grid=PANEL_GRID, mach=config.flight.mach)
+
+
+def wing3d_report(
+    build: Wing3DBuild,
+    out_dir: Path,
+    seed: int = 0,
+    panel: panel_method.PanelResult | None = None,
+) -> tuple[dict, str]:
+    """Run the wing's checks; return the ``cfd`` section and its Markdown. ``panel``:
+    :func:`panel_reference` of the build's configuration, if already computed."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -108,7 +123,8 @@ def wing3d_report(build: Wing3DBuild, out_dir: Path, seed: int = 0) -> tuple[dic
     char = wing_characteristics(problem, w0, d, plan, lu)
 
     mach = cfg.flight.mach
-    panel = panel_method.solve_wing(half=build.mesh.wing, grid=PANEL_GRID, mach=mach)
+    if panel is None:
+        panel = panel_reference(cfg)
     vlm = vortex_lattice.solve(plan, n_chord=16, n_span=64, mach=mach)
     ref_loading = np.interp(char.eta, panel.eta, panel.span_loading)
     inner = char.eta < 0.95

@@ -7,7 +7,9 @@ configuration: a second run with the same configuration loads it in a second.
 The fluid kernel needs only the FOM, so the main job starts it before the ROM stage,
 in a thread beside it (:func:`start_fluid_kernel`; SuperLU's solves release the GIL).
 On the 3-D wing it is about 20 s of two threads (about 40 s of one core) that this
-stage would otherwise wait for after the ROM stage (docs/benchmarks.md).
+stage would otherwise wait for after the ROM stage (docs/benchmarks.md). The same
+thread then computes the loads of scenario B's fluid state (a chain of one solve per
+lag, 14 s on the wing), which also need only the FOM.
 """
 
 from __future__ import annotations
@@ -45,7 +47,14 @@ from rompc_core.fluid_kernel import FluidKernel, fluid_kernel
 from rompc_core.nominal import NominalROM
 from rompc_core.nonlinear_plant import fom_digest
 from rompc_core.plant import ConvolutionPlant
-from rompc_core.scenarios import SCENARIO_B_LEAD, flight_from_meta, scenario_b
+from rompc_core.scenarios import (
+    SCENARIO_B_FLIGHT,
+    SCENARIO_B_LEAD,
+    flight_from_meta,
+    linear_steady_state,
+    relative_velocity,
+    scenario_b,
+)
 from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
 
 log = logging.getLogger(__name__)
@@ -75,34 +84,73 @@ class ControllerStage:
     cached: bool
 
 
-class BackgroundKernel:
-    """:func:`rompc_core.fluid_kernel.fluid_kernel` of a FOM, computed in a thread;
-    :meth:`result` waits for it and checks that it is the kernel of the FOM the stage
-    asks for (:func:`fom_digest`). Not a daemon thread: a job that fails before the
-    controller stage waits for it at exit (at most the kernel's time) and keeps its exit
-    code (a daemon thread still running at interpreter shutdown can turn it into 120)."""
+def scenario_b_fluid_state(fom, meta: dict, order: np.ndarray) -> np.ndarray:
+    """The fluid part of scenario B's initial FOM state (the FOM's steady state of the
+    V = 35 m/s, gamma = -2 deg flight), as :func:`rompc_core.scenarios.scenario_b` sets it."""
+    f = flight_from_meta(meta)
+    dp_dot = relative_velocity(*SCENARIO_B_FLIGHT, f["v0"], f["gamma0"], f["theta0"])
+    return linear_steady_state(fom, dp_dot, order=order).x[N_RIGID:]
 
-    def __init__(self, fom, h: float, order: np.ndarray, max_lags: int) -> None:
+
+class BackgroundKernel:
+    """:func:`rompc_core.fluid_kernel.fluid_kernel` of a FOM, computed in a thread, and
+    then, given the model's trim ``meta``, the loads of scenario B's fluid state
+    (:meth:`FluidKernel.free_response` of :func:`scenario_b_fluid_state`).
+
+    :meth:`result` waits for the kernel and checks that it is the kernel of the FOM the
+    stage asks for (:func:`fom_digest`); :meth:`free_response` gives the loads only for
+    the very fluid state they were computed from. Not a daemon thread: a job that fails
+    before the controller stage waits for it at exit (at most the thread's time) and
+    keeps its exit code (a daemon thread still running at interpreter shutdown can turn
+    it into 120)."""
+
+    def __init__(
+        self, fom, h: float, order: np.ndarray, max_lags: int, meta: dict | None = None
+    ) -> None:
         self.digest, self.h, self.max_lags = fom_digest(fom), float(h), int(max_lags)
         self._kernel: FluidKernel | None = None
+        self._free: tuple[np.ndarray, np.ndarray] | None = None
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, args=(fom, order), name="fluid-kernel")
+        self._kernel_done = threading.Event()
+        self._thread = threading.Thread(
+            target=self._run, args=(fom, order, meta), name="fluid-kernel"
+        )
         self._thread.start()
 
-    def _run(self, fom, order) -> None:
+    def _run(self, fom, order, meta) -> None:
         try:
             self._kernel = fluid_kernel(fom, self.h, order, max_lags=self.max_lags)
         except Exception as exc:  # noqa: BLE001 (re-raised by result() in the stage's thread)
             self._error = exc
+            return
+        finally:
+            self._kernel_done.set()
+        if meta is None:
+            return
+        try:
+            w0 = scenario_b_fluid_state(fom, meta, order)
+            self._free = (w0, self._kernel.free_response(w0, self._kernel.lags))
+        except Exception as exc:  # noqa: BLE001 (the stage computes them itself: None)
+            log.warning("controller: scenario B's loads in the background failed: %s", exc)
 
     def result(self, fom, h: float, max_lags: int) -> FluidKernel | None:
         """The kernel, if it is that of ``fom`` at ``(h, max_lags)`` (else None)."""
         if (fom_digest(fom), float(h), int(max_lags)) != (self.digest, self.h, self.max_lags):
             return None
-        self._thread.join()
+        self._kernel_done.wait()
         if self._error is not None:
             raise self._error
         return self._kernel
+
+    def free_response(self, kernel: FluidKernel, w0: np.ndarray) -> np.ndarray | None:
+        """The loads of the fluid state ``w0`` under ``kernel``, if this job computed
+        exactly those (waits for the thread); else None."""
+        if kernel is not self._kernel:
+            return None
+        self._thread.join()
+        if self._free is None or not np.array_equal(self._free[0], w0):
+            return None
+        return self._free[1]
 
 
 def start_fluid_kernel(
@@ -114,15 +162,25 @@ def start_fluid_kernel(
     if path is not None and path.is_file():
         return None
     cs = config.control
-    log.info("controller: fluid kernel started beside the ROM stage")
+    log.info("controller: fluid kernel started in the background")
     return BackgroundKernel(
-        assemble_fom(model.aero), cs.substep, model.fluid_order, cs.substeps * cs.tau
+        assemble_fom(model.aero),
+        cs.substep,
+        model.fluid_order,
+        cs.substeps * cs.tau,
+        meta=model.aero.meta,
     )
 
 
-def _scenario_b(model: AeroVehicleModel, stage: ROMStage, kernel: FluidKernel):
+def _scenario_b(
+    model: AeroVehicleModel,
+    stage: ROMStage,
+    kernel: FluidKernel,
+    kernel_job: BackgroundKernel | None = None,
+):
     """Scenario B (paper V.C.2): the FOM's and the ROM's steady states of the
-    V = 35 m/s, gamma = -2 deg flight, and the loads of the FOM's fluid state."""
+    V = 35 m/s, gamma = -2 deg flight, and the loads of the FOM's fluid state (from
+    ``kernel_job`` if it computed them for this state)."""
     sc = scenario_b(
         stage.fom,
         stage.rom.Ar,
@@ -131,7 +189,10 @@ def _scenario_b(model: AeroVehicleModel, stage: ROMStage, kernel: FluidKernel):
         lead=SCENARIO_B_LEAD,
         order=model.fluid_order,
     )
-    free = kernel.free_response(sc.xf0[N_RIGID:], kernel.lags)
+    w0 = sc.xf0[N_RIGID:]
+    free = None if kernel_job is None else kernel_job.free_response(kernel, w0)
+    if free is None:
+        free = kernel.free_response(w0, kernel.lags)
     return sc, free
 
 
@@ -180,7 +241,7 @@ def build_controller_stage(
     seconds["gain_design"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    sc_b, free_b = _scenario_b(model, stage, kernel)
+    sc_b, free_b = _scenario_b(model, stage, kernel, kernel_job)
     # the first term of the error bounds for windows that start on B's pre-intercept flight
     plant_b = ConvolutionPlant(stage.fom, dt=h, kernel=kernel)
     plant_b.register_free_response(sc_b.xf0[N_RIGID:], free_b)  # computed once
