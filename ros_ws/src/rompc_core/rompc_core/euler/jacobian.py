@@ -166,6 +166,11 @@ def pattern_jacobian(
     cell ``r`` (flat) depends only on the cells ``c`` with ``pattern[r, c] != 0``;
     ``colours`` from :func:`colour_pattern`.  Rows and columns are interleaved per cell
     (``kout * r + component``, ``nvar * c + component``).
+
+    The triplets go into arrays allocated once (``pattern.nnz nvar kout`` entries,
+    32-bit indices while they fit): 16 bytes an entry before the CSR conversion, where
+    lists of 64-bit pieces and their concatenation had taken about 48 (the wing's level
+    3: 2.5 GB for 41.8 M nonzeros; docs/benchmarks.md, "CFD stage").
     """
     nvar = w.shape[0]
     n_cells = int(np.prod(w.shape[1:]))
@@ -175,8 +180,9 @@ def pattern_jacobian(
     order = np.argsort(pair_colour, kind="stable")
     rows, cols, pair_colour = rows[order], cols[order], pair_colour[order]
     bounds = np.searchsorted(pair_colour, np.arange(int(colours.max()) + 2))
-    r_idx, c_idx, vals = [], [], []
+    r_all = c_all = v_all = None
     kout = None
+    pos = 0
     for colour in range(int(colours.max()) + 1):
         lo, hi = bounds[colour], bounds[colour + 1]
         if lo == hi:
@@ -187,16 +193,22 @@ def pattern_jacobian(
             wc = w.astype(complex)
             wc[comp][mask] += 1j * step
             out = np.imag(fun(wc)) / step
-            kout = out.shape[0]
+            if kout is None:
+                kout = out.shape[0]
+                size = rows.size * nvar * kout
+                big = max(kout * pattern.shape[0], nvar * n_cells, size)
+                index = np.int32 if big < np.iinfo(np.int32).max else np.int64
+                r_all, c_all = np.empty(size, dtype=index), np.empty(size, dtype=index)
+                v_all = np.empty(size)
             out = out.reshape(kout, -1)
+            k = r.size
             for comp_out in range(kout):
-                r_idx.append(kout * r + comp_out)
-                c_idx.append(nvar * c + comp)
-                vals.append(out[comp_out, r])
-    assert kout is not None
+                r_all[pos : pos + k] = kout * r + comp_out
+                c_all[pos : pos + k] = nvar * c + comp
+                v_all[pos : pos + k] = out[comp_out, r]
+                pos += k
+    assert kout is not None and pos == r_all.size
     n_rows = kout * pattern.shape[0]
-    mat = sp.coo_matrix(
-        (np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
-        shape=(n_rows, nvar * n_cells),
-    )
+    mat = sp.coo_matrix((v_all, (r_all, c_all)), shape=(n_rows, nvar * n_cells))
+    del r_all, c_all, v_all
     return mat.tocsr()
