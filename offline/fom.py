@@ -18,6 +18,7 @@ The fluid subsystem that balanced truncation reduces (paper III.E, V.A) is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -103,6 +104,29 @@ def fluid_subsystem(model: LinearAeroModel) -> DescriptorSystem:
     )
 
 
+#: above this many unknowns the shifts of an eigenvalue search run one after the other:
+#: their factorisations are held at once in threads, and one LU of a model this large
+#: takes gigabytes (docs/benchmarks.md, "CFD stage")
+THREADED_SHIFTS_MAX_N = 250_000
+
+
+def map_shifts(near: Callable[[complex], np.ndarray], shifts, n: int, workers: int) -> list:
+    """``[near(s) for s in shifts]``, in up to ``workers`` threads while ``n`` (the
+    size of each shift's factorisation) is at most :data:`THREADED_SHIFTS_MAX_N`.
+
+    SuperLU's factorisation and solves release the GIL (two factorisations of the
+    wing's fluid matrix took 4.72 s in two threads against 9.30 s one after the
+    other), and ARPACK (scipy's C port) keeps its state per call; with a seeded start
+    vector per call the results do not depend on the threads."""
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    shifts = list(shifts)
+    if workers == 1 or len(shifts) == 1 or n > THREADED_SHIFTS_MAX_N:
+        return [near(sigma) for sigma in shifts]
+    with ThreadPoolExecutor(min(workers, len(shifts))) as pool:
+        return list(pool.map(near, shifts))
+
+
 def rightmost_eigenvalues(
     a: sp.spmatrix,
     order: np.ndarray,
@@ -120,38 +144,20 @@ def rightmost_eigenvalues(
     rigid-body mode first (a shift of exactly 0 would be singular).  Real shifts
     keep the factorisations real (SuperLU's complex LU is about 20 times slower
     here); the eigenvalues nearest a real shift include the complex pairs of the
-    slow rigid-body/fluid modes.
-
-    The shifts run in up to ``workers`` threads: SuperLU's factorisation and solves
-    release the GIL (two factorisations of the wing's fluid matrix took 4.72 s in two
-    threads against 9.30 s one after the other), and ARPACK (scipy's C port) keeps its
-    state per call; each shift's start vector is seeded, so the result does not depend on
-    the threads.
+    slow rigid-body/fluid modes. The shifts run in up to ``workers`` threads
+    (:func:`map_shifts`).
     """
-    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-        raise ValueError(f"rightmost_eigenvalues: workers must be an integer >= 1, got {workers!r}")
     n = a.shape[0]
 
     def near(sigma: float) -> np.ndarray:
         lu = BorderedLU(a - sigma * sp.eye(n), order, n_head=n_head)
         opinv = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
         return spla.eigs(
-            a,
-            k=k,
-            sigma=sigma,
-            which="LM",
-            OPinv=opinv,
-            return_eigenvectors=False,
-            tol=1e-9,
+            a, k=k, sigma=sigma, which="LM", OPinv=opinv, return_eigenvectors=False, tol=1e-9,
             rng=np.random.default_rng(0),  # ARPACK's start vector, seeded
-        )
+        )  # fmt: skip
 
-    if workers == 1 or len(shifts) == 1:
-        found = [near(sigma) for sigma in shifts]
-    else:
-        with ThreadPoolExecutor(min(workers, len(shifts))) as pool:
-            found = list(pool.map(near, shifts))
-    lam = np.concatenate(found)
+    lam = np.concatenate(map_shifts(near, shifts, n, workers))
     lam = lam[lam.imag >= -1e-9 * np.maximum(np.abs(lam), 1.0)]
     lam = np.unique(np.round(lam, 7))
     return lam[np.argsort(-lam.real)]

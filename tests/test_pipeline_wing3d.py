@@ -27,6 +27,9 @@ def test_the_default_job_builds_the_wing_with_its_own_defaults(report):
     r, out = report
     cfd, rom = r["cfd"], r["rom"]
     assert cfd["model"] == "wing3d" and cfd["mesh_level"] == 0 and cfd["n_cfd"] == 1280
+    # issue 14's verification rows: the fluid subsystem is stable
+    assert cfd["fluid_rightmost_eig_real"] < 0.0
+    assert cfd["fluid_rightmost_eig_real"] == max(re for re, _ in cfd["fluid_rightmost_eigs"])
     # the tail criterion (rom.order 0 on the wing) sets the order: tail below rom.tail_tol
     assert rom["hsv_tail_ratio"] <= 1e-3
     assert rom["n_rom_fluid"] != 20 and rom["n_rom"] == rom["n_rom_fluid"] + 6

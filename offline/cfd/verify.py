@@ -17,6 +17,7 @@ import scipy.sparse.linalg as spla
 
 from offline.cfd.linearise import LinearAeroModel
 from offline.cfd.steady import SteadyOptions, SteadySolver
+from offline.fom import map_shifts
 from rompc_core.euler.derivatives import NondimensionalDerivatives
 from rompc_core.euler.residual import EulerResidual
 from rompc_core.sparse_lu import OrderedLU
@@ -168,6 +169,7 @@ def fluid_eigenvalues(
     k: int = 6,
     order: np.ndarray | None = None,
     ncv: int = 40,
+    workers: int = 2,
 ) -> np.ndarray:
     """Eigenvalues of ``-A0^{-1} H0`` (1/s) nearest to shifts ``i w`` on the imaginary axis.
 
@@ -186,11 +188,12 @@ def fluid_eigenvalues(
     ``ncv``: ARPACK's Krylov basis (its default is ``max(2k + 1, 20)``). 40 takes fewer
     restarts: on the default model 537-566 shift-invert solves against 671, 43 s against
     57 s, the same eigenvalues to 1.2e-8 relative (two runs each, a second job on the
-    machine, 2026-12-24).
+    machine, 2026-12-24). The shifts run in up to ``workers`` threads
+    (:func:`offline.fom.map_shifts`).
     """
     jac = (-sp.diags(1.0 / model.A0) @ model.H0).tocsc()
-    found = []
-    for w in shifts_per_s:
+
+    def near(w: float) -> np.ndarray:
         op = jac if w == 0.0 else jac.astype(complex)
         sigma = 1j * w if w else 0.0
         opinv = None
@@ -198,11 +201,12 @@ def fluid_eigenvalues(
             shifted = op - sigma * sp.identity(op.shape[0], dtype=op.dtype, format="csc")
             lu = OrderedLU(shifted, order)
             opinv = spla.LinearOperator(op.shape, matvec=lu.solve, dtype=op.dtype)
-        vals = spla.eigs(
+        return spla.eigs(
             op, k=k, sigma=sigma, which="LM", return_eigenvectors=False, tol=1e-8, OPinv=opinv,
             ncv=min(ncv, op.shape[0] - 1), rng=np.random.default_rng(0),  # seeded start vector
         )  # fmt: skip
-        found.append(vals)
+
+    found = map_shifts(near, shifts_per_s, jac.shape[0], workers)
     lam = np.concatenate(found)
     lam = lam[lam.imag >= -1e-9 * np.abs(lam)]  # one of each conjugate pair
     lam = np.unique(np.round(lam, 8))

@@ -5,8 +5,8 @@ The checks that the main job can afford on the wing's model (docs/cfd.md section
 differences, the linear against the nonlinear load change for a 0.1 deg pitch step,
 the lift slope, aerodynamic centre and span loading at trim against the thick-wing panel
 method and the thin vortex lattice, the induced drag factor from the span loading's
-Trefftz-plane drag against theirs, and the trim beside the paper's and the 2-D
-section's; the figures of :mod:`offline.reports.wing3d_figures`.  The mesh-convergence study (an hour on level 2) is
+Trefftz-plane drag against theirs, the fluid subsystem's rightmost eigenvalues, and
+the trim beside the paper's and the 2-D section's; the figures of :mod:`offline.reports.wing3d_figures`.  The mesh-convergence study (an hour on level 2) is
 ``python -m bench.cfd3d_convergence``, not part of the main job.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from offline.cfd.build import peak_rss_mb
-from offline.cfd.verify import jacobian_errors, linear_vs_nonlinear
+from offline.cfd.verify import fluid_eigenvalues, jacobian_errors, linear_vs_nonlinear
 from offline.cfd3d import panel_method
 from offline.cfd3d.build import Wing3DBuild, Wing3DConfig
 from offline.cfd3d.mesh import HalfWing
@@ -121,6 +121,7 @@ def wing3d_report(
     lift_change = float(np.linalg.norm(lvn.nonlinear[:2]))
     moment_err = abs(lvn.linear[2] - lvn.nonlinear[2]) / lift_change  # per MAC (module doc)
     char = wing_characteristics(problem, w0, d, plan, lu)
+    eigs = fluid_eigenvalues(build.model, order=problem.fill_order())
 
     mach = cfg.flight.mach
     if panel is None:
@@ -190,6 +191,8 @@ def wing3d_report(
         "jacobian_rel_err_by_block": {k: v for k, v in jac.items() if k != "max"},
         "linear_vs_nonlinear_rel_err": lvn.force_rel_err,
         "linear_vs_nonlinear_moment_err_per_lift_mac": float(moment_err),
+        "fluid_rightmost_eig_real": float(eigs[0].real),
+        "fluid_rightmost_eigs": [[float(e.real), float(e.imag)] for e in eigs[:6]],
         "steady_rel_residual": float(meta["steady_rel_residual"]),
         "mesh_convergence": convergence,
         "mesh_convergence_command": "python -m bench.cfd3d_convergence --levels 0 1 2",
@@ -258,6 +261,15 @@ def wing3d_markdown(s: dict) -> str:
         (
             f"| span loading vs the panel method, eta < 0.95 | "
             f"{100 * s['span_loading_max_rel_err_eta_below_0p95']:.1f} % | |"
+        ),
+        (
+            f"| fluid subsystem's rightmost eigenvalue, real part | "
+            f"{s['fluid_rightmost_eig_real']:.4g} 1/s | < 0 |"
+        ),
+        "",
+        (
+            "Rightmost fluid eigenvalues (1/s, shift-invert at 0, 30i, 100i, 300i): "
+            + ", ".join(f"{re:.3f}{im:+.3f}i" for re, im in s["fluid_rightmost_eigs"])
         ),
         "",
         *_convergence_lines(s),

@@ -48,11 +48,9 @@ from rompc_core.nominal import NominalROM
 from rompc_core.nonlinear_plant import fom_digest
 from rompc_core.plant import ConvolutionPlant
 from rompc_core.scenarios import (
-    SCENARIO_B_FLIGHT,
     SCENARIO_B_LEAD,
     flight_from_meta,
-    linear_steady_state,
-    relative_velocity,
+    flight_steady_state,
     scenario_b,
 )
 from rompc_core.vehicle import INPUTS, N_RIGID, RIGID_STATES
@@ -87,9 +85,8 @@ class ControllerStage:
 def scenario_b_fluid_state(fom, meta: dict, order: np.ndarray) -> np.ndarray:
     """The fluid part of scenario B's initial FOM state (the FOM's steady state of the
     V = 35 m/s, gamma = -2 deg flight), as :func:`rompc_core.scenarios.scenario_b` sets it."""
-    f = flight_from_meta(meta)
-    dp_dot = relative_velocity(*SCENARIO_B_FLIGHT, f["v0"], f["gamma0"], f["theta0"])
-    return linear_steady_state(fom, dp_dot, order=order).x[N_RIGID:]
+    _, steady = flight_steady_state(fom, **flight_from_meta(meta), order=order)
+    return steady.x[N_RIGID:]
 
 
 class BackgroundKernel:

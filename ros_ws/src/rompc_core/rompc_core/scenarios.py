@@ -215,6 +215,23 @@ def rom_steady_state(ar: np.ndarray, br: np.ndarray, dp_dot: tuple[float, float]
     return linear_steady_state(rom, dp_dot)
 
 
+def flight_steady_state(
+    fom: DescriptorSystem,
+    *,
+    theta0: float,
+    v0: float,
+    gamma0: float,
+    v: float = SCENARIO_B_FLIGHT[0],
+    gamma: float = SCENARIO_B_FLIGHT[1],
+    order: np.ndarray | None = None,
+) -> tuple[tuple[float, float], SteadyState]:
+    """The velocity relative to the glideslope trim ``(theta0, v0, gamma0)`` of the
+    flight at ``(v, gamma)`` (default: scenario B's) and the FOM's steady state along it
+    (positions zero): where :func:`scenario_b` starts the plant."""
+    dp_dot = relative_velocity(v, gamma, v0, gamma0, theta0)
+    return dp_dot, linear_steady_state(fom, dp_dot, order=order)
+
+
 def scenario_b(
     fom: DescriptorSystem,
     rom_ar: np.ndarray,
@@ -237,8 +254,9 @@ def scenario_b(
     """
     if not np.isfinite(lead) or lead <= 0.0:
         raise ValueError(f"scenario_b: lead must be a positive number of seconds, got {lead}")
-    dp_dot = relative_velocity(v, gamma, v0, gamma0, theta0)
-    ss = linear_steady_state(fom, dp_dot, order=order)
+    dp_dot, ss = flight_steady_state(
+        fom, theta0=theta0, v0=v0, gamma0=gamma0, v=v, gamma=gamma, order=order
+    )
     rs = rom_steady_state(rom_ar, rom_br, dp_dot)
     start = -lead * np.asarray(dp_dot)
     xf0 = ss.x.copy()
