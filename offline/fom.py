@@ -18,14 +18,12 @@ The fluid subsystem that balanced truncation reduces (paper III.E, V.A) is
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from offline.cfd.linearise import LinearAeroModel
+from offline.shift_threads import map_shifts
 from rompc_core.sparse_lu import BorderedLU
 from rompc_core.systems import DescriptorSystem
 from rompc_core.vehicle import DISTURBANCES, INPUTS, N_RIGID, RIGID_STATES
@@ -104,29 +102,6 @@ def fluid_subsystem(model: LinearAeroModel) -> DescriptorSystem:
     )
 
 
-#: above this many unknowns the shifts of an eigenvalue search run one after the other:
-#: their factorisations are held at once in threads, and one LU of a model this large
-#: takes gigabytes (docs/benchmarks.md, "CFD stage")
-THREADED_SHIFTS_MAX_N = 250_000
-
-
-def map_shifts(near: Callable[[complex], np.ndarray], shifts, n: int, workers: int) -> list:
-    """``[near(s) for s in shifts]``, in up to ``workers`` threads while ``n`` (the
-    size of each shift's factorisation) is at most :data:`THREADED_SHIFTS_MAX_N`.
-
-    SuperLU's factorisation and solves release the GIL (two factorisations of the
-    wing's fluid matrix took 4.72 s in two threads against 9.30 s one after the
-    other), and ARPACK (scipy's C port) keeps its state per call; with a seeded start
-    vector per call the results do not depend on the threads."""
-    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    shifts = list(shifts)
-    if workers == 1 or len(shifts) == 1 or n > THREADED_SHIFTS_MAX_N:
-        return [near(sigma) for sigma in shifts]
-    with ThreadPoolExecutor(min(workers, len(shifts))) as pool:
-        return list(pool.map(near, shifts))
-
-
 def rightmost_eigenvalues(
     a: sp.spmatrix,
     order: np.ndarray,
@@ -145,7 +120,7 @@ def rightmost_eigenvalues(
     keep the factorisations real (SuperLU's complex LU is about 20 times slower
     here); the eigenvalues nearest a real shift include the complex pairs of the
     slow rigid-body/fluid modes. The shifts run in up to ``workers`` threads
-    (:func:`map_shifts`).
+    (:func:`offline.shift_threads.map_shifts`).
     """
     n = a.shape[0]
 

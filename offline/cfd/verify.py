@@ -17,7 +17,7 @@ import scipy.sparse.linalg as spla
 
 from offline.cfd.linearise import LinearAeroModel
 from offline.cfd.steady import SteadyOptions, SteadySolver
-from offline.fom import map_shifts
+from offline.shift_threads import map_shifts
 from rompc_core.euler.derivatives import NondimensionalDerivatives
 from rompc_core.euler.residual import EulerResidual
 from rompc_core.sparse_lu import OrderedLU
@@ -189,7 +189,7 @@ def fluid_eigenvalues(
     restarts: on the default model 537-566 shift-invert solves against 671, 43 s against
     57 s, the same eigenvalues to 1.2e-8 relative (two runs each, a second job on the
     machine, 2026-12-24). The shifts run in up to ``workers`` threads
-    (:func:`offline.fom.map_shifts`).
+    (:func:`offline.shift_threads.map_shifts`).
     """
     jac = (-sp.diags(1.0 / model.A0) @ model.H0).tocsc()
 
